@@ -1,0 +1,40 @@
+//! # nulltrack
+//!
+//! Transmittance through participating media, estimated with null-collision trackers:
+//! delta tracking, ratio tracking, ratio tracking that switches to delta tracking, residual
+//! ratio tracking, and next-flight delta and ratio tracking, all walking one [`Medium`]
+//! trait's majorant segments through one shared driver.
+//!
+//! ```
+//! use nulltrack::{Procedural, RatioTracking, Ray, TransmittanceEstimator, Vec3, reference};
+//! use rand::SeedableRng;
+//!
+//! let medium = Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap();
+//! let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+//! let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+//! let n = 10_000;
+//! let mean = (0..n)
+//!     .map(|_| RatioTracking::default().estimate(&medium, &ray, 1.0, &mut rng).value as f64)
+//!     .sum::<f64>() / n as f64;
+//! let exact = reference::transmittance(&medium, &ray, 1.0, 1e-9).unwrap();
+//! assert!((mean - exact).abs() < 0.01);
+//! ```
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod medium;
+mod ray;
+pub mod reference;
+pub mod simd;
+pub mod track;
+
+pub use error::{InputError, ParamError};
+pub use glam::Vec3;
+pub use medium::{
+    Aabb, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Split, VolError, VoxelGrid,
+};
+pub use ray::Ray;
+pub use track::{
+    DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking, RatioDeltaTracking,
+    RatioTracking, ResidualRatioTracking, Status, TransmittanceEstimator,
+};

@@ -1,0 +1,164 @@
+//! Media: deterministic densities and majorant segments along rays.
+//!
+//! A [`Medium`] answers two questions and never draws a random number: the extinction
+//! density at a point, and a piecewise-constant bound on it along a ray (the
+//! [`MajorantSegment`]s). Trackers own all randomness; this split follows pbrt-v4's
+//! `media.h`.
+
+mod aabb;
+mod homogeneous;
+mod loosened;
+mod procedural;
+mod split;
+mod voxel;
+
+pub use aabb::Aabb;
+pub use homogeneous::Homogeneous;
+pub use loosened::Loosened;
+pub use procedural::{DensityField, Gaussian, Procedural, Ramp, Sin2, Step};
+pub use split::Split;
+pub use voxel::{VolError, VoxelGrid};
+
+use crate::Ray;
+use glam::Vec3;
+
+/// One piece of the piecewise-constant majorant along a ray: over `t` in
+/// `[t_min, t_max)` the density is bounded by `majorant`.
+///
+/// Each segment also carries a `control` density, a constant whose optical depth is known,
+/// and a `residual` majorant, a bound on `|density - control|`: residual ratio tracking
+/// samples collisions at rate `residual` and weighs them against `control`; the
+/// power-series and ray-marching estimators use the segments' optical depths as their
+/// control. Where a medium knows nothing better, `control = 0` and `residual = majorant`.
+///
+/// A segment with `majorant == 0` is vacuum to the null-collision trackers: no collision
+/// is sampled there and nothing is looked up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MajorantSegment {
+    /// Where the segment starts along the ray.
+    pub t_min: f32,
+    /// Where the segment ends along the ray (may be `f32::INFINITY`).
+    pub t_max: f32,
+    /// The bound on the density over the segment.
+    pub majorant: f32,
+    /// The control density (a constant with a known integral) over the segment.
+    pub control: f32,
+    /// The bound on `|density - control|` over the segment.
+    pub residual: f32,
+}
+
+impl MajorantSegment {
+    /// A segment with majorant `majorant`, control 0 and residual majorant `majorant`.
+    #[inline(always)]
+    pub fn new(t_min: f32, t_max: f32, majorant: f32) -> MajorantSegment {
+        MajorantSegment {
+            t_min,
+            t_max,
+            majorant,
+            control: 0.0,
+            residual: majorant,
+        }
+    }
+
+    /// The same segment with control density `control` and, as a consequence, residual
+    /// majorant `max(majorant - control, control)`, which bounds `|density - control|`
+    /// whenever `0 <= density <= majorant`.
+    #[inline(always)]
+    pub fn with_control(self, control: f32) -> MajorantSegment {
+        MajorantSegment {
+            control,
+            residual: (self.majorant - control).max(control),
+            ..self
+        }
+    }
+
+    /// The same segment with residual majorant `residual`.
+    #[inline(always)]
+    pub fn with_residual(self, residual: f32) -> MajorantSegment {
+        MajorantSegment { residual, ..self }
+    }
+
+    /// `true` when every number is usable: `t_min <= t_max`, `t_min` finite, the three
+    /// densities finite and `>= 0`.
+    #[inline(always)]
+    pub fn is_valid(&self) -> bool {
+        let ok = |x: f32| x.is_finite() && x >= 0.0;
+        self.t_min.is_finite()
+            && !self.t_max.is_nan()
+            && self.t_min <= self.t_max
+            && ok(self.majorant)
+            && ok(self.control)
+            && ok(self.residual)
+    }
+}
+
+/// A participating medium as the trackers see it.
+///
+/// Implement it for your own volume: `density` is the extinction coefficient at a point
+/// (per unit length, `>= 0`), and `majorants` yields the [`MajorantSegment`]s along a ray in
+/// increasing `t`, clipped to `[0, t_max]`, covering every place where the density is
+/// non-zero; gaps between segments are vacuum. Both must be deterministic: the trackers
+/// own all randomness.
+///
+/// ```
+/// use nulltrack::{Medium, MajorantSegment, Ray, Vec3};
+///
+/// /// A slab of smoke between x = 0 and x = 1 whose density rises with height.
+/// struct Smoke;
+///
+/// impl Medium for Smoke {
+///     type Majorants<'a> = std::option::IntoIter<MajorantSegment>;
+///     fn density(&self, p: Vec3) -> f32 {
+///         if (0.0..1.0).contains(&p.x) { 0.5 + p.y.clamp(0.0, 1.0) } else { 0.0 }
+///     }
+///     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+///         Some(MajorantSegment::new(0.0, t_max, 1.5)).into_iter()
+///     }
+/// }
+/// ```
+///
+/// Values the trackers cannot use are reported, not propagated: a density that is NaN,
+/// infinite or negative is counted in [`Estimate::invalid_densities`](crate::Estimate) and
+/// taken as 0; a segment that is not [`MajorantSegment::is_valid`] or out of order ends the
+/// walk with [`Status::InvalidMedium`](crate::Status).
+pub trait Medium: Sync {
+    /// The iterator over the majorant segments along one ray.
+    type Majorants<'a>: Iterator<Item = MajorantSegment>
+    where
+        Self: 'a;
+
+    /// The extinction density at `p`.
+    fn density(&self, p: Vec3) -> f32;
+
+    /// The majorant segments along `ray` over `[0, t_max]`, in increasing `t`.
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_>;
+
+    /// The exact optical depth over `[0, t_max]` of `ray`, where the medium knows it in closed
+    /// form; `None` otherwise. [`reference::transmittance`](crate::reference::transmittance)
+    /// uses it before falling back to quadrature.
+    fn optical_depth(&self, ray: &Ray, t_max: f32) -> Option<f64> {
+        let _ = (ray, t_max);
+        None
+    }
+}
+
+impl<M: Medium + ?Sized> Medium for &M {
+    type Majorants<'a>
+        = M::Majorants<'a>
+    where
+        Self: 'a;
+
+    #[inline(always)]
+    fn density(&self, p: Vec3) -> f32 {
+        (**self).density(p)
+    }
+
+    #[inline(always)]
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        (**self).majorants(ray, t_max)
+    }
+
+    fn optical_depth(&self, ray: &Ray, t_max: f32) -> Option<f64> {
+        (**self).optical_depth(ray, t_max)
+    }
+}

@@ -1,0 +1,303 @@
+//! Exact answers: optical depths, transmittance and estimators' second moments, in `f64`.
+//!
+//! [`optical_depth`] uses a medium's closed form where it has one
+//! ([`Medium::optical_depth`]) and otherwise integrates the density over the majorant
+//! segments by adaptive Gauss–Kronrod (7–15) quadrature, splitting until the error
+//! estimate is below the tolerance. The [`homogeneous`] module has the closed forms of
+//! the estimators' second moments in a homogeneous medium.
+
+use crate::{MajorantSegment, Medium, Ray};
+use std::fmt;
+
+/// Why an exact answer could not be computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum ReferenceError {
+    /// `t_max` is NaN or negative, or the tolerance is not finite and positive.
+    InvalidInput,
+    /// The medium yielded an invalid or out-of-order segment.
+    InvalidMedium,
+    /// The quadrature did not reach the tolerance (a singular or NaN density).
+    NotConverged,
+}
+
+impl fmt::Display for ReferenceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ReferenceError::InvalidInput => "t_max must be >= 0 and the tolerance finite and > 0",
+            ReferenceError::InvalidMedium => "the medium yielded an invalid majorant segment",
+            ReferenceError::NotConverged => "quadrature did not converge to the tolerance",
+        })
+    }
+}
+
+impl std::error::Error for ReferenceError {}
+
+/// The optical depth `integral_0^t_max density(ray(t)) dt`, to absolute tolerance `tol`
+/// where it is computed by quadrature.
+pub fn optical_depth<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+) -> Result<f64, ReferenceError> {
+    if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
+        return Err(ReferenceError::InvalidInput);
+    }
+    if let Some(tau) = medium.optical_depth(ray, t_max) {
+        return Ok(tau);
+    }
+    integrate_segments(medium, ray, t_max, tol, |mu, _| mu)
+}
+
+/// The transmittance `exp(-optical_depth)`.
+///
+/// ```
+/// use nulltrack::{reference, Procedural, Ray, Vec3};
+/// let m = Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap();
+/// let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+/// let t = reference::transmittance(&m, &ray, 1.0, 1e-10).unwrap();
+/// assert!((t - 0.16235).abs() < 1e-4);
+/// ```
+pub fn transmittance<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+) -> Result<f64, ReferenceError> {
+    optical_depth(medium, ray, t_max, tol).map(|tau| (-tau).exp())
+}
+
+/// `integral f(density(ray(t)), segment at t) dt` over the majorant segments of
+/// `[0, t_max]`, to absolute tolerance `tol`. Gaps between segments are vacuum and count 0.
+pub fn integrate_segments<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+    f: impl Fn(f64, &MajorantSegment) -> f64,
+) -> Result<f64, ReferenceError> {
+    if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
+        return Err(ReferenceError::InvalidInput);
+    }
+    let mut total = 0.0;
+    let mut covered = 0.0f32;
+    for seg in medium.majorants(ray, t_max) {
+        if !seg.is_valid() || seg.t_min < covered {
+            return Err(ReferenceError::InvalidMedium);
+        }
+        let (t0, t1) = (seg.t_min, seg.t_max.min(t_max));
+        if !(t1 > t0) {
+            continue;
+        }
+        covered = t1;
+        let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, &seg);
+        total += if t1.is_finite() {
+            adaptive(&g, t0 as f64, t1 as f64, tol, 0)?
+        } else {
+            // t = t0 + s / (1 - s) maps [0, 1) onto [t0, inf).
+            let h = |s: f64| {
+                if s >= 1.0 {
+                    return 0.0;
+                }
+                let w = 1.0 / (1.0 - s);
+                g(t0 as f64 + s * w) * w * w
+            };
+            match adaptive(&h, 0.0, 1.0, tol, 0) {
+                Ok(v) => v,
+                // A density that does not decay has infinite depth over an infinite segment.
+                Err(_) if g(t0 as f64 + 1e30) > 0.0 => f64::INFINITY,
+                Err(e) => return Err(e),
+            }
+        };
+    }
+    Ok(total)
+}
+
+const XGK: [f64; 8] = [
+    0.991_455_371_120_812_6,
+    0.949_107_912_342_758_5,
+    0.864_864_423_359_769_1,
+    0.741_531_185_599_394_4,
+    0.586_087_235_467_691_1,
+    0.405_845_151_377_397_2,
+    0.207_784_955_007_898_5,
+    0.0,
+];
+const WGK: [f64; 8] = [
+    0.022_935_322_010_529_22,
+    0.063_092_092_629_978_55,
+    0.104_790_010_322_250_18,
+    0.140_653_259_715_525_92,
+    0.169_004_726_639_267_9,
+    0.190_350_578_064_785_4,
+    0.204_432_940_075_298_9,
+    0.209_482_141_084_727_83,
+];
+const WG: [f64; 4] = [
+    0.129_484_966_168_869_7,
+    0.279_705_391_489_276_7,
+    0.381_830_050_505_118_9,
+    0.417_959_183_673_469_4,
+];
+
+/// Gauss–Kronrod 7–15 on `[a, b]`, bisecting until `|K15 - G7| < tol` on each piece.
+fn adaptive(f: &impl Fn(f64) -> f64, a: f64, b: f64, tol: f64, depth: u32) -> Result<f64, ReferenceError> {
+    let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
+    let mut k = WGK[7] * f(c);
+    let mut g = WG[3] * f(c);
+    for i in 0..7 {
+        let (lo, hi) = (f(c - h * XGK[i]), f(c + h * XGK[i]));
+        k += WGK[i] * (lo + hi);
+        if i % 2 == 1 {
+            g += WG[i / 2] * (lo + hi);
+        }
+    }
+    let (k, g) = (k * h, g * h);
+    if !k.is_finite() {
+        return Err(ReferenceError::NotConverged);
+    }
+    if (k - g).abs() <= tol || h < 1e-12 * (1.0 + c.abs()) {
+        return Ok(k);
+    }
+    if depth >= 48 {
+        return Err(ReferenceError::NotConverged);
+    }
+    Ok(adaptive(f, a, c, 0.5 * tol, depth + 1)? + adaptive(f, c, b, 0.5 * tol, depth + 1)?)
+}
+
+/// Ratio tracking's exact second moment on any medium:
+/// `E[X^2] = exp(-integral (2 mu - mu^2 / mubar))`, by quadrature.
+pub fn ratio_second_moment<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+) -> Result<f64, ReferenceError> {
+    integrate_segments(medium, ray, t_max, tol, |mu, s| {
+        if s.majorant > 0.0 { 2.0 * mu - mu * mu / s.majorant as f64 } else { 0.0 }
+    })
+    .map(|x| (-x).exp())
+}
+
+/// Residual ratio tracking's exact second moment on any medium:
+/// `E[X^2] = exp(-2 tau_c) exp(-integral (2 mu_r - mu_r^2 / mubar_r))`, `mu_r = mu - mu_c`.
+pub fn residual_second_moment<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+) -> Result<f64, ReferenceError> {
+    integrate_segments(medium, ray, t_max, tol, |mu, s| {
+        let (c, r) = (s.control as f64, s.residual as f64);
+        let mr = mu - c;
+        2.0 * c + if r > 0.0 { 2.0 * mr - mr * mr / r } else { 0.0 }
+    })
+    .map(|x| (-x).exp())
+}
+
+/// Closed forms of the estimators' moments in a homogeneous medium of density `mu` with a
+/// constant majorant `mubar` over a length `l` (from Campbell's theorem; see the crate's
+/// reference notes).
+pub mod homogeneous {
+    /// Ratio tracking: `E[X^2] = exp(-(2 mu - mu^2/mubar) l)`.
+    pub fn ratio_second_moment(mu: f64, mubar: f64, l: f64) -> f64 {
+        (-(2.0 * mu - mu * mu / mubar) * l).exp()
+    }
+
+    /// Delta tracking: `E[X^2] = T = exp(-mu l)`.
+    pub fn delta_second_moment(mu: f64, _mubar: f64, l: f64) -> f64 {
+        (-mu * l).exp()
+    }
+
+    /// Delta tracking's expected lookups: `(mubar/mu)(1 - exp(-mu l))` (`mubar l` in vacuum).
+    pub fn delta_lookups(mu: f64, mubar: f64, l: f64) -> f64 {
+        if mu == 0.0 { mubar * l } else { mubar / mu * (1.0 - (-mu * l).exp()) }
+    }
+
+    /// Residual ratio tracking with control `mu_c` and residual majorant `mubar_r`:
+    /// `E[X^2] = exp(-2 mu_c l) exp(-(2 mu_r - mu_r^2/mubar_r) l)`.
+    pub fn residual_second_moment(mu: f64, mu_c: f64, mubar_r: f64, l: f64) -> f64 {
+        let mr = mu - mu_c;
+        (-2.0 * mu_c * l).exp() * (-(2.0 * mr - mr * mr / mubar_r) * l).exp()
+    }
+
+    /// Next-flight ratio tracking's second moment.
+    pub fn next_flight_ratio_second_moment(mu: f64, mubar: f64, l: f64) -> f64 {
+        let kappa = 2.0 * mu - mu * mu / mubar;
+        let (a, b) = (mubar + mu, 2.0 * mubar);
+        let r = 1.0 - mu / mubar;
+        mubar * r * r * (-kappa * l).exp() * (2.0 / (a - kappa) - 1.0 / (b - kappa))
+            + 2.0 * mu * (-a * l).exp() / (a - kappa)
+            - mubar * (-b * l).exp() / (b - kappa)
+    }
+
+    /// Next-flight delta tracking's second moment.
+    pub fn next_flight_delta_second_moment(mu: f64, mubar: f64, l: f64) -> f64 {
+        2.0 * ((1.0 - mu / mubar) * (-mu * l).exp() + mu / mubar * (-(mubar + mu) * l).exp())
+            - ((mubar - mu) * (-mu * l).exp() + mubar * (-2.0 * mubar * l).exp())
+                / (2.0 * mubar - mu)
+    }
+
+    /// Ratio-then-delta tracking's moment of order `p` with threshold `theta`, for
+    /// `0 < mu < mubar`: component 0 of `expm(mubar l (A - I)) v`, `v_j = r^(p j)` on the
+    /// states `0..=J`, `J = min{j : r^j < theta}`, `A[j][j+1] = 1`, `A[J][J] = r`.
+    pub fn ratio_delta_moment(mu: f64, mubar: f64, l: f64, theta: f64, p: i32) -> f64 {
+        let r = 1.0 - mu / mubar;
+        let mut big_j = 0usize;
+        while r.powi(big_j as i32) >= theta {
+            big_j += 1;
+        }
+        let n = big_j + 1;
+        let mut q = vec![vec![0.0f64; n]; n];
+        for (j, row) in q.iter_mut().enumerate() {
+            row[j] = -1.0;
+            if j < big_j {
+                row[j + 1] = 1.0;
+            } else {
+                row[j] += r;
+            }
+        }
+        let v: Vec<f64> = (0..n).map(|j| r.powi(p * j as i32)).collect();
+        expm_times(&q, mubar * l, &v)[0]
+    }
+
+    /// `expm(s Q) v` by scaling and squaring with a Taylor series (small dense matrices).
+    fn expm_times(q: &[Vec<f64>], s: f64, v: &[f64]) -> Vec<f64> {
+        let n = v.len();
+        let norm = q.iter().map(|row| row.iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max) * s;
+        let squarings = (norm.max(1.0).log2().ceil() as i32 + 4).max(0);
+        let h = s / 2f64.powi(squarings);
+        let matmul = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+            let mut c = vec![vec![0.0; n]; n];
+            for i in 0..n {
+                for k in 0..n {
+                    for j in 0..n {
+                        c[i][j] += a[i][k] * b[k][j];
+                    }
+                }
+            }
+            c
+        };
+        let hq: Vec<Vec<f64>> = q.iter().map(|row| row.iter().map(|x| x * h).collect()).collect();
+        let mut e: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| (i == j) as u8 as f64).collect()).collect();
+        let mut term = e.clone();
+        for k in 1..30 {
+            term = matmul(&term, &hq);
+            for row in term.iter_mut() {
+                for x in row.iter_mut() {
+                    *x /= k as f64;
+                }
+            }
+            for i in 0..n {
+                for j in 0..n {
+                    e[i][j] += term[i][j];
+                }
+            }
+        }
+        for _ in 0..squarings {
+            e = matmul(&e, &e);
+        }
+        (0..n).map(|i| (0..n).map(|j| e[i][j] * v[j]).sum()).collect()
+    }
+}

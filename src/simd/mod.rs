@@ -1,0 +1,65 @@
+//! The arithmetic the estimators are written in, so that one algorithm source serves the
+//! scalar path and the SIMD lanes (as in Mitsuba 3): the estimators' collision steps are
+//! generic over [`Real`], with masks instead of branches.
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+/// A boolean per lane.
+pub trait Mask: Copy + BitAnd<Output = Self> + BitOr<Output = Self> + Not<Output = Self> {
+    /// `true` when any lane is set.
+    fn any(self) -> bool;
+}
+
+/// A number per lane: `f32` for the scalar path, a vector of `f32` for the lanes.
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// The lane mask.
+    type Mask: Mask;
+    /// `x` in every lane (of the same kind as `self`, which carries the SIMD level).
+    fn splat_like(self, x: f32) -> Self;
+    /// `e^self` per lane.
+    fn exp(self) -> Self;
+    /// `self < other` per lane.
+    fn lt(self, other: Self) -> Self::Mask;
+    /// `self == other` per lane.
+    fn eq(self, other: Self) -> Self::Mask;
+    /// Per lane, `a` where `mask` is set, else `b`.
+    fn select(mask: Self::Mask, a: Self, b: Self) -> Self;
+}
+
+impl Mask for bool {
+    #[inline(always)]
+    fn any(self) -> bool {
+        self
+    }
+}
+
+impl Real for f32 {
+    type Mask = bool;
+    #[inline(always)]
+    fn splat_like(self, x: f32) -> f32 {
+        x
+    }
+    #[inline(always)]
+    fn exp(self) -> f32 {
+        f32::exp(self)
+    }
+    #[inline(always)]
+    fn lt(self, other: f32) -> bool {
+        self < other
+    }
+    #[inline(always)]
+    fn eq(self, other: f32) -> bool {
+        self == other
+    }
+    #[inline(always)]
+    fn select(mask: bool, a: f32, b: f32) -> f32 {
+        if mask { a } else { b }
+    }
+}

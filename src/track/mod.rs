@@ -1,0 +1,173 @@
+//! Transmittance estimators.
+//!
+//! The null-collision trackers (`DeltaTracking` … `NextFlightRatioTracking`) are small
+//! collision rules on top of one driver, which walks the majorant segments, samples the
+//! tentative collisions (restarting at every segment boundary, which is exact by
+//! memorylessness), looks densities up, counts cost and violations and enforces the
+//! collision budget. Each rule is written once, generic over [`Real`](crate::simd::Real),
+//! so that the scalar path and the SIMD lanes share it.
+
+mod delta;
+pub(crate) mod driver;
+mod next_flight_delta;
+mod next_flight_ratio;
+mod ratio;
+mod ratio_delta;
+mod residual;
+
+pub use delta::DeltaTracking;
+pub use next_flight_delta::NextFlightDeltaTracking;
+pub use next_flight_ratio::NextFlightRatioTracking;
+pub use ratio::RatioTracking;
+pub use ratio_delta::RatioDeltaTracking;
+pub use residual::ResidualRatioTracking;
+
+use crate::error::InputError;
+use crate::{Medium, Ray};
+use rand::Rng;
+
+/// The default collision budget of one walk: `2^24` tentative collisions.
+///
+/// A walk that needs more (a majorant optical depth far above ten million, or a ray so
+/// long that `t + dt` no longer moves in `f32`) stops there and says so in
+/// [`Estimate::status`] instead of hanging.
+pub const DEFAULT_MAX_COLLISIONS: u32 = 1 << 24;
+
+/// How a walk ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Status {
+    /// The walk ended normally: `value` is a sample of the estimator.
+    Complete,
+    /// The walk hit its collision budget; `value` is what the walk had when it stopped and
+    /// is not a sample of the estimator.
+    BudgetExhausted,
+    /// The estimate overflowed `f32` (a ratio-family weight exploding under a majorant far
+    /// below the density); `value` is not finite.
+    Overflow,
+    /// The input was rejected before any walk; `value` is 0 and the cost is 0.
+    InvalidInput(InputError),
+    /// The medium yielded a segment that is not [`MajorantSegment::is_valid`](crate::MajorantSegment::is_valid)
+    /// or out of order; the walk stopped there.
+    InvalidMedium,
+}
+
+/// One estimate of transmittance and what it cost.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// The estimated transmittance (a random variable whose mean is the transmittance).
+    pub value: f32,
+    /// Density evaluations.
+    pub lookups: u32,
+    /// Tentative (real or null) collisions sampled.
+    pub collisions: u32,
+    /// Lookups that found the density above the bound the estimator relies on (the
+    /// majorant; for residual ratio tracking, `|density - control|` above the residual
+    /// majorant). Non-zero means the delta-tracking family is biased on this ray.
+    pub majorant_violations: u32,
+    /// Lookups that returned a NaN, infinite or negative density, each taken as 0.
+    pub invalid_densities: u32,
+    /// How the walk ended.
+    pub status: Status,
+}
+
+impl Estimate {
+    pub(crate) fn empty() -> Estimate {
+        Estimate {
+            value: 0.0,
+            lookups: 0,
+            collisions: 0,
+            majorant_violations: 0,
+            invalid_densities: 0,
+            status: Status::Complete,
+        }
+    }
+
+    pub(crate) fn invalid(e: InputError) -> Estimate {
+        Estimate {
+            status: Status::InvalidInput(e),
+            ..Estimate::empty()
+        }
+    }
+
+    /// `true` when the walk ended normally and the medium answered only valid values:
+    /// `value` is then a sample of the estimator.
+    pub fn is_clean(&self) -> bool {
+        self.status == Status::Complete && self.invalid_densities == 0
+    }
+}
+
+/// A transmittance estimator: from one random walk, an estimate of
+/// `T = exp(-integral of density)` over `[0, t_max]` of a ray.
+///
+/// The shape follows rand's distributions: the estimator is a small value holding its
+/// parameters, and `estimate` borrows the medium and the generator.
+pub trait TransmittanceEstimator: Sync {
+    /// One estimate of the transmittance over `[0, t_max]` of `ray` (`t_max` may be
+    /// `f32::INFINITY`). A `t_max` that is NaN or negative gives `Status::InvalidInput`.
+    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut R,
+    ) -> Estimate;
+
+    /// One walk over `[0, t_max]`, and the whole transmittance function it estimates,
+    /// evaluated at `distances` (sorted, within `[0, t_max]`) into `out`. Each `out[i]` is an
+    /// unbiased estimate of `T(distances[i])`, and the returned estimate is that of `t_max`.
+    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        distances: &[f32],
+        out: &mut [f32],
+        rng: &mut R,
+    ) -> Estimate;
+}
+
+/// Check a collision budget given to a constructor.
+pub(crate) fn check_budget(max_collisions: u32) -> Result<u32, crate::ParamError> {
+    if max_collisions == 0 {
+        Err(crate::ParamError::OutOfRange {
+            name: "max_collisions",
+            value: 0.0,
+            range: "at least 1",
+        })
+    } else {
+        Ok(max_collisions)
+    }
+}
+
+/// Implements [`TransmittanceEstimator`] for a driver tracker.
+macro_rules! driven_estimator {
+    ($t:ty) => {
+        impl $crate::TransmittanceEstimator for $t {
+            #[inline]
+            fn estimate<M: $crate::Medium + ?Sized, R: rand::Rng + ?Sized>(
+                &self,
+                medium: &M,
+                ray: &$crate::Ray,
+                t_max: f32,
+                rng: &mut R,
+            ) -> $crate::Estimate {
+                $crate::track::driver::run(self, medium, ray, t_max, rng, None)
+            }
+
+            #[inline]
+            fn estimate_curve<M: $crate::Medium + ?Sized, R: rand::Rng + ?Sized>(
+                &self,
+                medium: &M,
+                ray: &$crate::Ray,
+                t_max: f32,
+                distances: &[f32],
+                out: &mut [f32],
+                rng: &mut R,
+            ) -> $crate::Estimate {
+                $crate::track::driver::run(self, medium, ray, t_max, rng, Some((distances, out)))
+            }
+        }
+    };
+}
+pub(crate) use driven_estimator;

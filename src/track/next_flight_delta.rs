@@ -1,0 +1,68 @@
+use super::driver::{Collision, Depths, RateKind, Tracker};
+use super::next_flight_ratio::NextFlight;
+use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
+use crate::ParamError;
+use crate::simd::Real;
+
+/// Next-flight delta tracking: the delta-tracking walk (a collision is real with
+/// probability `mu / mubar` and ends it), scoring at the start and at every null collision
+/// the probability that the next flight leaves the segment:
+/// `X = sum over visited x_i of Tbar(x_i, b)`, `Tbar(x, b) = exp(-integral_x^b mubar)`.
+///
+/// Needs a bounding majorant (`0 <= mu <= mubar`). Its curve keeps decaying as `Tbar` after
+/// the real collision, so even a walk that stopped early scores something further along.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NextFlightDeltaTracking {
+    max_collisions: u32,
+}
+
+impl NextFlightDeltaTracking {
+    /// Next-flight delta tracking with a collision budget of `max_collisions` (at least 1).
+    pub fn new(max_collisions: u32) -> Result<NextFlightDeltaTracking, ParamError> {
+        Ok(NextFlightDeltaTracking {
+            max_collisions: check_budget(max_collisions)?,
+        })
+    }
+}
+
+impl Default for NextFlightDeltaTracking {
+    fn default() -> Self {
+        NextFlightDeltaTracking {
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+impl Tracker for NextFlightDeltaTracking {
+    type State<V: Real> = NextFlight<V>;
+    const RATE: RateKind = RateKind::Majorant;
+    const DECIDES: bool = true;
+    const TAIL: bool = true;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        self.max_collisions
+    }
+
+    #[inline(always)]
+    fn start<V: Real>(&self, one: V) -> NextFlight<V> {
+        NextFlight::start(one)
+    }
+
+    #[inline(always)]
+    fn collide<V: Real>(&self, s: &mut NextFlight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+        let real = active & (c.u * c.majorant).lt(c.density);
+        let null = active & !real;
+        let a = s.a * (s.last - c.depth).exp() + c.density.splat_like(1.0);
+        s.a = V::select(null, a, s.a);
+        s.last = V::select(null, c.depth, s.last);
+        real
+    }
+
+    #[inline(always)]
+    fn value<V: Real>(&self, s: &NextFlight<V>, at: Depths<V>) -> V {
+        s.value(at)
+    }
+}
+
+driven_estimator!(NextFlightDeltaTracking);

@@ -1,0 +1,94 @@
+use super::driver::{Collision, Depths, RateKind, Tracker};
+use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
+use crate::ParamError;
+use crate::simd::Real;
+
+/// Next-flight ratio tracking (Cramer 1978): at the start and at every tentative collision,
+/// score the running ratio product times the probability that the next flight leaves the
+/// segment, `X = sum_{i=0..N} [prod_{j<=i} r(x_j)] Tbar(x_i, b)`, with `x_0` the start,
+/// `r = 1 - mu/mubar` and `Tbar(x, b) = exp(-integral_x^b mubar)`.
+///
+/// Unbiased for any majorant `mubar > 0`. Lower variance than ratio tracking in thin media;
+/// not zero-variance in vacuum: `E[X^2] = 1.5 - 0.5 exp(-2 mubar L)` there. The sum is kept
+/// as `A_i = A_{i-1} Tbar(x_{i-1}, x_i) + P_i`, so nothing is allocated and the segments
+/// ahead need not be known; the estimate is `A_N Tbar(x_N, b)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NextFlightRatioTracking {
+    max_collisions: u32,
+}
+
+impl NextFlightRatioTracking {
+    /// Next-flight ratio tracking with a collision budget of `max_collisions` (at least 1).
+    pub fn new(max_collisions: u32) -> Result<NextFlightRatioTracking, ParamError> {
+        Ok(NextFlightRatioTracking {
+            max_collisions: check_budget(max_collisions)?,
+        })
+    }
+}
+
+impl Default for NextFlightRatioTracking {
+    fn default() -> Self {
+        NextFlightRatioTracking {
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+/// A next-flight walk: the scored sum `a` carried to the last scored point, that point's
+/// majorant depth `last`, and (ratio) the running product `p`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NextFlight<V> {
+    pub(crate) a: V,
+    pub(crate) p: V,
+    pub(crate) last: V,
+}
+
+impl<V: Real> NextFlight<V> {
+    #[inline(always)]
+    pub(crate) fn start(one: V) -> NextFlight<V> {
+        NextFlight {
+            a: one,
+            p: one,
+            last: one.splat_like(0.0),
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn value(&self, at: Depths<V>) -> V {
+        self.a * (self.last - at.rate).exp()
+    }
+}
+
+impl Tracker for NextFlightRatioTracking {
+    type State<V: Real> = NextFlight<V>;
+    const RATE: RateKind = RateKind::Majorant;
+    const DECIDES: bool = false;
+    const TAIL: bool = true;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        self.max_collisions
+    }
+
+    #[inline(always)]
+    fn start<V: Real>(&self, one: V) -> NextFlight<V> {
+        NextFlight::start(one)
+    }
+
+    #[inline(always)]
+    fn collide<V: Real>(&self, s: &mut NextFlight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+        let p = s.p * (c.density.splat_like(1.0) - c.density / c.majorant);
+        let a = s.a * (s.last - c.depth).exp() + p;
+        s.p = V::select(active, p, s.p);
+        s.a = V::select(active, a, s.a);
+        s.last = V::select(active, c.depth, s.last);
+        active & p.eq(c.density.splat_like(0.0))
+    }
+
+    #[inline(always)]
+    fn value<V: Real>(&self, s: &NextFlight<V>, at: Depths<V>) -> V {
+        s.value(at)
+    }
+}
+
+driven_estimator!(NextFlightRatioTracking);

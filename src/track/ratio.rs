@@ -1,0 +1,109 @@
+use super::driver::{Collision, Depths, RateKind, Tracker};
+use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
+use crate::ParamError;
+use crate::simd::Real;
+
+/// Ratio tracking (Cramer 1978; Novak et al. 2014): walk tentative collisions at the
+/// majorant's rate and multiply the weight by the null-collision ratio
+/// `r = 1 - mu / mubar` at each; score the weight at the end.
+///
+/// Unbiased for any majorant `mubar > 0`: where `mubar < mu` the factors go negative and
+/// the variance grows, but the mean stays right. `E[X^2] = exp(-integral (2 mu - mu^2/mubar))`;
+/// expected lookups are the majorant's optical depth exactly. The walk ends early when the
+/// weight is exactly 0 (a collision where `mu == mubar`). Its curve is piecewise constant.
+///
+/// [`RatioTracking::clamped`] is the biased variant of pbrt-v4 and Falcor, which clamps
+/// `r` at 0 and so has mean `exp(-integral min(mu, mubar))`; it is offered only to compare
+/// against.
+///
+/// ```
+/// use nulltrack::{RatioTracking, Homogeneous, Loosened, Ray, Vec3, TransmittanceEstimator};
+/// use rand::SeedableRng;
+/// let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();
+/// let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+/// let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+/// let n = 20_000;
+/// let mean: f32 = (0..n)
+///     .map(|_| RatioTracking::default().estimate(&fog, &ray, 1.0, &mut rng).value)
+///     .sum::<f32>() / n as f32;
+/// assert!((mean - (-1.0f32).exp()).abs() < 0.01);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RatioTracking {
+    max_collisions: u32,
+    clamp: bool,
+}
+
+impl RatioTracking {
+    /// Ratio tracking with a collision budget of `max_collisions` (at least 1) per walk.
+    pub fn new(max_collisions: u32) -> Result<RatioTracking, ParamError> {
+        Ok(RatioTracking {
+            max_collisions: check_budget(max_collisions)?,
+            clamp: false,
+        })
+    }
+
+    /// The biased variant that clamps each ratio at 0, as pbrt-v4 and Falcor do. Its mean
+    /// is `exp(-integral min(mu, mubar))` where the majorant fails to bound the density.
+    pub fn clamped() -> RatioTracking {
+        RatioTracking {
+            clamp: true,
+            ..RatioTracking::default()
+        }
+    }
+
+    /// Whether this is the clamped (biased) variant.
+    pub fn is_clamped(&self) -> bool {
+        self.clamp
+    }
+}
+
+impl Default for RatioTracking {
+    fn default() -> Self {
+        RatioTracking {
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+            clamp: false,
+        }
+    }
+}
+
+/// A ratio-family walk's weight.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Weight<V> {
+    pub(crate) w: V,
+}
+
+impl Tracker for RatioTracking {
+    type State<V: Real> = Weight<V>;
+    const RATE: RateKind = RateKind::Majorant;
+    const DECIDES: bool = false;
+    const TAIL: bool = false;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        self.max_collisions
+    }
+
+    #[inline(always)]
+    fn start<V: Real>(&self, one: V) -> Weight<V> {
+        Weight { w: one }
+    }
+
+    #[inline(always)]
+    fn collide<V: Real>(&self, s: &mut Weight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+        let zero = c.density.splat_like(0.0);
+        let mut r = c.density.splat_like(1.0) - c.density / c.majorant;
+        if self.clamp {
+            r = V::select(r.lt(zero), zero, r);
+        }
+        s.w = V::select(active, s.w * r, s.w);
+        active & s.w.eq(zero)
+    }
+
+    #[inline(always)]
+    fn value<V: Real>(&self, s: &Weight<V>, _at: Depths<V>) -> V {
+        s.w
+    }
+}
+
+driven_estimator!(RatioTracking);

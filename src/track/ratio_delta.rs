@@ -1,0 +1,109 @@
+use super::driver::{Collision, Depths, RateKind, Tracker};
+use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
+use crate::ParamError;
+use crate::simd::Real;
+
+/// Ratio tracking that switches to delta tracking once its weight drops below a threshold
+/// (the advice of the SIGGRAPH course "Volume rendering in production"; default 0.1).
+///
+/// While the weight `w >= threshold`, each collision multiplies it by `r = 1 - mu/mubar`;
+/// after the collision that takes it below, `w` is frozen and each later collision ends the
+/// walk with probability `mu / mubar` (score 0). Unbiased while `0 <= r <= 1`; its cost
+/// stays bounded in thick media where ratio tracking's grows with the majorant's optical
+/// depth. Not the variant that survives with probability `w` and resets `w = 1`, which
+/// loses ratio tracking's advantage in thick, loosely bounded media.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RatioDeltaTracking {
+    threshold: f32,
+    max_collisions: u32,
+}
+
+impl RatioDeltaTracking {
+    /// The default threshold, 0.1.
+    pub const DEFAULT_THRESHOLD: f32 = 0.1;
+
+    /// Switch to delta tracking below `threshold`, in `[0, 1]` (0 is pure ratio tracking,
+    /// 1 is delta tracking after the first collision).
+    pub fn new(threshold: f32) -> Result<RatioDeltaTracking, ParamError> {
+        if !(0.0..=1.0).contains(&threshold) {
+            return Err(ParamError::OutOfRange {
+                name: "threshold",
+                value: threshold as f64,
+                range: "in [0, 1]",
+            });
+        }
+        Ok(RatioDeltaTracking {
+            threshold,
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+        })
+    }
+
+    /// The same estimator with a collision budget of `max_collisions` (at least 1) per walk.
+    pub fn with_max_collisions(self, max_collisions: u32) -> Result<RatioDeltaTracking, ParamError> {
+        Ok(RatioDeltaTracking {
+            max_collisions: check_budget(max_collisions)?,
+            ..self
+        })
+    }
+
+    /// The threshold.
+    pub fn threshold(&self) -> f32 {
+        self.threshold
+    }
+}
+
+impl Default for RatioDeltaTracking {
+    fn default() -> Self {
+        RatioDeltaTracking {
+            threshold: Self::DEFAULT_THRESHOLD,
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+/// The weight, and 1 once the walk tracks as delta tracking (else 0).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct WeightPhase<V> {
+    w: V,
+    delta: V,
+}
+
+impl Tracker for RatioDeltaTracking {
+    type State<V: Real> = WeightPhase<V>;
+    const RATE: RateKind = RateKind::Majorant;
+    const DECIDES: bool = true;
+    const TAIL: bool = false;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        self.max_collisions
+    }
+
+    #[inline(always)]
+    fn start<V: Real>(&self, one: V) -> WeightPhase<V> {
+        WeightPhase {
+            w: one,
+            delta: one.splat_like(0.0),
+        }
+    }
+
+    #[inline(always)]
+    fn collide<V: Real>(&self, s: &mut WeightPhase<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+        let (zero, one) = (c.density.splat_like(0.0), c.density.splat_like(1.0));
+        let in_delta = s.delta.eq(one);
+        let ratio_step = active & !in_delta;
+        let real = active & in_delta & (c.u * c.majorant).lt(c.density);
+        s.w = V::select(ratio_step, s.w * (one - c.density / c.majorant), s.w);
+        s.w = V::select(real, zero, s.w);
+        let switch = ratio_step & s.w.lt(c.density.splat_like(self.threshold));
+        s.delta = V::select(switch, one, s.delta);
+        active & s.w.eq(zero)
+    }
+
+    #[inline(always)]
+    fn value<V: Real>(&self, s: &WeightPhase<V>, _at: Depths<V>) -> V {
+        s.w
+    }
+}
+
+driven_estimator!(RatioDeltaTracking);

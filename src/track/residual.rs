@@ -1,0 +1,68 @@
+use super::driver::{Collision, Depths, RateKind, Tracker};
+use super::ratio::Weight;
+use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
+use crate::ParamError;
+use crate::simd::Real;
+
+/// Residual ratio tracking (Novak, Selle, Jarosz 2014): the transmittance of each
+/// segment's control density `mu_c` analytically, times ratio tracking of the residual
+/// `mu - mu_c` with collisions at the residual majorant `mubar_r`:
+/// `X = exp(-integral mu_c) prod (1 - (mu(x_i) - mu_c) / mubar_r)`.
+///
+/// Unbiased for any control and any `mubar_r > 0` (factors stay in `[0, 2]` when
+/// `mubar_r >= |mu - mu_c|`); zero variance where `mu == mu_c`, with no lookup at all where
+/// the residual majorant is 0. `E[X^2] = exp(-2 tau_c) exp(-integral (2 mu_r - mu_r^2/mubar_r))`.
+/// The control and residual majorant come from the [`MajorantSegment`](crate::MajorantSegment)s:
+/// wrap a medium in [`Split`](crate::Split) to choose them. Its curve is piecewise exponential.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ResidualRatioTracking {
+    max_collisions: u32,
+}
+
+impl ResidualRatioTracking {
+    /// Residual ratio tracking with a collision budget of `max_collisions` (at least 1).
+    pub fn new(max_collisions: u32) -> Result<ResidualRatioTracking, ParamError> {
+        Ok(ResidualRatioTracking {
+            max_collisions: check_budget(max_collisions)?,
+        })
+    }
+}
+
+impl Default for ResidualRatioTracking {
+    fn default() -> Self {
+        ResidualRatioTracking {
+            max_collisions: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+impl Tracker for ResidualRatioTracking {
+    type State<V: Real> = Weight<V>;
+    const RATE: RateKind = RateKind::Residual;
+    const DECIDES: bool = false;
+    const TAIL: bool = false;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        self.max_collisions
+    }
+
+    #[inline(always)]
+    fn start<V: Real>(&self, one: V) -> Weight<V> {
+        Weight { w: one }
+    }
+
+    #[inline(always)]
+    fn collide<V: Real>(&self, s: &mut Weight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+        let r = c.density.splat_like(1.0) - (c.density - c.control) / c.residual;
+        s.w = V::select(active, s.w * r, s.w);
+        active & s.w.eq(c.density.splat_like(0.0))
+    }
+
+    #[inline(always)]
+    fn value<V: Real>(&self, s: &Weight<V>, at: Depths<V>) -> V {
+        s.w * (-at.control).exp()
+    }
+}
+
+driven_estimator!(ResidualRatioTracking);
