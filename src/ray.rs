@@ -24,8 +24,7 @@ pub struct Ray {
 impl Ray {
     /// A ray from `origin` along `dir`, which is normalised.
     ///
-    /// Errors when a component of either vector is NaN or infinite, or when `dir` is zero
-    /// (or so small that it cannot be normalised in `f32`).
+    /// Errors when a component of either vector is NaN or infinite, or when `dir` is zero.
     pub fn new(origin: Vec3, dir: Vec3) -> Result<Ray, InputError> {
         if !origin.is_finite() {
             return Err(InputError::NonFiniteOrigin);
@@ -33,14 +32,13 @@ impl Ray {
         if !dir.is_finite() {
             return Err(InputError::NonFiniteDirection);
         }
-        let len = dir.length();
-        if !(len > 0.0 && len.is_finite()) {
+        // Scale by the largest component first, so that neither a huge nor a tiny direction
+        // overflows or underflows while its length is taken.
+        let big = dir.abs().max_element();
+        if !(big > 0.0) {
             return Err(InputError::ZeroDirection);
         }
-        let dir = dir / len;
-        if !dir.is_finite() || (dir.length() - 1.0).abs() > 1e-5 {
-            return Err(InputError::ZeroDirection);
-        }
+        let dir = (dir / big).normalize();
         Ok(Ray { origin, dir })
     }
 

@@ -14,10 +14,10 @@ mod voxel;
 
 pub use aabb::Aabb;
 pub use homogeneous::Homogeneous;
-pub use loosened::Loosened;
+pub use loosened::{Loosened, LoosenedMajorants};
 pub use procedural::{DensityField, Gaussian, Procedural, Ramp, Sin2, Step};
-pub use split::Split;
-pub use voxel::{VolError, VoxelGrid};
+pub use split::{Split, SplitMajorants};
+pub use voxel::{VolError, VoxelGrid, VoxelMajorants};
 
 use crate::Ray;
 use glam::Vec3;

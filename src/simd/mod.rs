@@ -25,12 +25,28 @@ pub trait Real:
     fn splat_like(self, x: f32) -> Self;
     /// `e^self` per lane.
     fn exp(self) -> Self;
+    /// `|self|` per lane.
+    fn abs(self) -> Self;
     /// `self < other` per lane.
     fn lt(self, other: Self) -> Self::Mask;
     /// `self == other` per lane.
     fn eq(self, other: Self) -> Self::Mask;
     /// Per lane, `a` where `mask` is set, else `b`.
     fn select(mask: Self::Mask, a: Self, b: Self) -> Self;
+}
+
+/// Below this magnitude a ratio-family weight is flushed to 0 and its walk ends.
+///
+/// Products of factors below 1 would otherwise sink into `f32`'s subnormals, where rounding
+/// can hold them at a fixed point (`8 * 2^-149 * 15/16` rounds back to itself) and the walk
+/// would run to its budget. The bias is below `1.2e-38` in absolute value.
+pub(crate) const WEIGHT_FLOOR: f32 = f32::MIN_POSITIVE;
+
+/// `x` flushed to 0 where `|x| < WEIGHT_FLOOR`, and the lanes that were flushed.
+#[inline(always)]
+pub(crate) fn flush_tiny<V: Real>(x: V) -> (V, V::Mask) {
+    let tiny = x.abs().lt(x.splat_like(WEIGHT_FLOOR));
+    (V::select(tiny, x.splat_like(0.0), x), tiny)
 }
 
 impl Mask for bool {
@@ -49,6 +65,10 @@ impl Real for f32 {
     #[inline(always)]
     fn exp(self) -> f32 {
         f32::exp(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> f32 {
+        f32::abs(self)
     }
     #[inline(always)]
     fn lt(self, other: f32) -> bool {

@@ -180,7 +180,7 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
 
     let budget = e.max_collisions();
     let mut est = Estimate::empty();
-    let mut s = e.start(1.0f32);
+    let mut state = e.start(1.0f32);
     let mut depths = Depths {
         rate: 0.0f32,
         control: 0.0f32,
@@ -201,11 +201,14 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
         let rate = E::RATE.rate(&seg);
 
         if !stopped && rate > 0.0 {
+            // Distances are measured from the segment's start, so that a segment far along
+            // a long ray keeps the resolution of its own length rather than that of t.
             let inv_rate = 1.0 / rate;
-            let mut t = t0;
+            let len = t1 - t0;
+            let mut s = 0.0f32; // distance into the segment
             loop {
-                let t_next = t - (1.0 - uniform(rng)).ln() * inv_rate;
-                if !(t_next < t1) {
+                s -= (1.0 - uniform(rng)).ln() * inv_rate;
+                if !(s < len) {
                     break;
                 }
                 if est.collisions >= budget {
@@ -214,9 +217,9 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
                     break;
                 }
                 est.collisions += 1;
-                t = t_next;
+                let t = t0 + s;
                 if let Some(c) = curve.as_mut() {
-                    c.emit(e, &s, t, t0, depths, rate, seg.control);
+                    c.emit(e, &state, t, t0, depths, rate, seg.control);
                 }
                 let (density, invalid) = sanitise(medium.density(ray.at(t)));
                 est.lookups += 1;
@@ -229,9 +232,9 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
                     control: seg.control,
                     residual: seg.residual,
                     u,
-                    depth: depths.rate + rate * (t - t0),
+                    depth: depths.rate + rate * s,
                 };
-                if e.collide(&mut s, &c, true) {
+                if e.collide(&mut state, &c, true) {
                     stopped = true;
                     break;
                 }
@@ -239,7 +242,7 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
         }
 
         if let Some(c) = curve.as_mut() {
-            c.emit(e, &s, t1, t0, depths, rate, seg.control);
+            c.emit(e, &state, t1, t0, depths, rate, seg.control);
         }
         depths.rate += depth_of(rate, t1 - t0);
         depths.control += depth_of(seg.control, t1 - t0);
@@ -249,9 +252,9 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
     }
 
     if let Some(c) = curve.as_mut() {
-        c.emit(e, &s, f32::INFINITY, f32::INFINITY, depths, 0.0, 0.0);
+        c.emit(e, &state, f32::INFINITY, f32::INFINITY, depths, 0.0, 0.0);
     }
-    est.value = e.value(&s, depths);
+    est.value = e.value(&state, depths);
     if !est.value.is_finite() && est.status == Status::Complete {
         est.status = Status::Overflow;
     }

@@ -1,7 +1,7 @@
 use super::driver::{Collision, Depths, RateKind, Tracker};
 use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
 use crate::ParamError;
-use crate::simd::Real;
+use crate::simd::{Real, flush_tiny};
 
 /// Ratio tracking (Cramer 1978; Novak et al. 2014): walk tentative collisions at the
 /// majorant's rate and multiply the weight by the null-collision ratio
@@ -9,8 +9,9 @@ use crate::simd::Real;
 ///
 /// Unbiased for any majorant `mubar > 0`: where `mubar < mu` the factors go negative and
 /// the variance grows, but the mean stays right. `E[X^2] = exp(-integral (2 mu - mu^2/mubar))`;
-/// expected lookups are the majorant's optical depth exactly. The walk ends early when the
-/// weight is exactly 0 (a collision where `mu == mubar`). Its curve is piecewise constant.
+/// expected lookups are the majorant's optical depth exactly. The walk ends early once the
+/// weight is 0 (a collision where `mu == mubar`) or below `f32::MIN_POSITIVE`, where it is
+/// flushed to 0 (a bias below `1.2e-38`). Its curve is piecewise constant.
 ///
 /// [`RatioTracking::clamped`] is the biased variant of pbrt-v4 and Falcor, which clamps
 /// `r` at 0 and so has mean `exp(-integral min(mu, mubar))`; it is offered only to compare
@@ -96,8 +97,9 @@ impl Tracker for RatioTracking {
         if self.clamp {
             r = V::select(r.lt(zero), zero, r);
         }
-        s.w = V::select(active, s.w * r, s.w);
-        active & s.w.eq(zero)
+        let (w, tiny) = flush_tiny(s.w * r);
+        s.w = V::select(active, w, s.w);
+        active & tiny
     }
 
     #[inline(always)]

@@ -1,0 +1,436 @@
+//! A dense voxel grid of densities, interpolated trilinearly, with a coarse grid of
+//! majorants walked by a 3D DDA.
+
+mod dda;
+mod vol;
+
+pub use dda::VoxelMajorants;
+pub use vol::VolError;
+
+use super::{Aabb, Medium};
+use crate::Ray;
+use crate::error::ParamError;
+use glam::Vec3;
+use std::fmt;
+
+/// The majorant grid's resolution along an axis when none is asked for, clamped to the
+/// voxel grid's resolution.
+const DEFAULT_MAJORANT_RESOLUTION: usize = 16;
+
+/// How far, in voxels, each majorant cell's footprint is widened on every side before the
+/// voxels that influence it are gathered.
+///
+/// The DDA's cell boundaries and the point `origin + t * dir` a tracker looks up are both
+/// rounded, so a point in a segment can land a hair outside the cell it was attributed to.
+/// The widening makes the cell's bound cover such points too. It costs nothing in the usual
+/// case: when the majorant resolution divides the voxel resolution the footprint's ends sit
+/// at half-integer voxel coordinates, and widening them by less than half a voxel gathers
+/// the same voxels.
+const FOOTPRINT_PAD: f64 = 1.0 / 64.0;
+
+/// The factor by which a majorant cell's maximum is rounded up.
+///
+/// Trilinear interpolation is a convex combination of the eight neighbouring samples, so in
+/// exact arithmetic it never exceeds their maximum; in `f32` each of the seven lerps can
+/// round past its endpoints by an ulp or two. Sixteen ulps covers the three nested levels
+/// with room to spare. Cells whose samples are all equal are left exact: the lerps of equal
+/// values are exact, so a constant grid keeps `majorant == control == density`.
+const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
+
+/// A dense grid of densities over an axis-aligned box, interpolated trilinearly.
+///
+/// # Convention
+///
+/// The interpolation follows Mitsuba 3's `gridvolume` (a Dr.Jit texture with linear
+/// filtering and `clamp` wrapping):
+///
+/// - the samples are **cell-centred**: sample `(i, j, k)` of a grid of resolution
+///   `(nx, ny, nz)` sits at `bounds.min + (i + 0.5, j + 0.5, k + 0.5) * extent / res`;
+/// - the continuous index of a point `p` is `u = (p - bounds.min) * res / extent - 0.5`,
+///   **clamped** to `[0, n - 1]` on each axis, so between the box's boundary and the outermost
+///   cell centre the density is the edge sample's value;
+/// - the density is the trilinear interpolation of the eight samples around the clamped
+///   index, and **0 outside the box** (the boundary itself is inside).
+///
+/// The samples are stored x fastest, then y, then z: sample `(i, j, k)` is
+/// `data[(k * ny + j) * nx + i]`, the order of Mitsuba's `.vol` files
+/// ([`read_vol`](VoxelGrid::read_vol), [`write_vol`](VoxelGrid::write_vol)).
+///
+/// # Majorants
+///
+/// A coarse majorant grid over the same box (by default 16 cells per axis, or fewer when
+/// the voxel grid is smaller; see [`with_majorant_resolution`](Self::with_majorant_resolution))
+/// stores, for each cell, the maximum and the minimum of every sample that influences the
+/// density anywhere in the cell. [`majorants`](Medium::majorants) walks the cells the ray
+/// crosses and yields one [`MajorantSegment`](super::MajorantSegment) per cell, whose
+/// `majorant` is the cell's maximum, `control` its minimum and `residual` their difference:
+/// since the density is a convex combination of the samples it is gathered from, it lies
+/// between the two, and `|density - control| <= residual`. The maximum is rounded up by
+/// 16 ulps where the cell's samples differ, so that it bounds the density as computed in
+/// `f32` too; a cell whose samples are all equal keeps `majorant == control` and a residual
+/// of 0.
+///
+/// ```
+/// use nulltrack::{Aabb, Medium, Ray, Vec3, VoxelGrid};
+///
+/// // Two voxels side by side in the unit cube: 0 on the left, 1 on the right.
+/// let grid = VoxelGrid::new([2, 1, 1], Aabb::unit(), vec![0.0, 1.0]).unwrap();
+/// assert_eq!(grid.density(Vec3::new(0.25, 0.5, 0.5)), 0.0); // the left cell's centre
+/// assert_eq!(grid.density(Vec3::new(0.5, 0.5, 0.5)), 0.5); // halfway between the centres
+/// assert_eq!(grid.density(Vec3::new(0.9, 0.5, 0.5)), 1.0); // clamped past the right centre
+/// assert_eq!(grid.density(Vec3::new(1.5, 0.5, 0.5)), 0.0); // outside the box
+///
+/// // The majorant segments of a ray cover its passage through the box.
+/// let ray = Ray::new(Vec3::new(-1.0, 0.5, 0.5), Vec3::X).unwrap();
+/// let segments: Vec<_> = grid.majorants(&ray, f32::INFINITY).collect();
+/// assert_eq!(segments.len(), 2);
+/// assert_eq!((segments[0].t_min, segments[1].t_max), (1.0, 2.0));
+/// assert!(segments.iter().all(|s| s.majorant >= 1.0 && s.control == 0.0));
+/// ```
+#[derive(Clone)]
+pub struct VoxelGrid {
+    res: [usize; 3],
+    bounds: Aabb,
+    data: Vec<f32>,
+    max_density: f32,
+    /// `res / extent`, so that `density` maps a point to its continuous index with a
+    /// subtraction and a multiplication.
+    to_index: Vec3,
+    /// `res - 1`: the upper clamp of the continuous index.
+    index_max: Vec3,
+    majorants: MajorantGrid,
+}
+
+/// The coarse grid of per-cell bounds walked by [`VoxelMajorants`].
+#[derive(Clone)]
+struct MajorantGrid {
+    res: [usize; 3],
+    /// The bound on the density in each cell (x fastest), rounded up by [`ROUND_UP`].
+    max: Vec<f32>,
+    /// The lower bound on the density in each cell, the segments' control.
+    min: Vec<f32>,
+    /// The size of a cell, in world units.
+    cell_size: Vec3,
+    /// `1 / cell_size`.
+    inv_cell_size: Vec3,
+}
+
+impl VoxelGrid {
+    /// The grid of resolution `resolution = [nx, ny, nz]` over `bounds`, with the samples
+    /// `data` stored x fastest (sample `(i, j, k)` is `data[(k * ny + j) * nx + i]`).
+    ///
+    /// Errors with [`ParamError::InvalidGrid`] when a resolution is 0 or above `i32::MAX`
+    /// (the `.vol` format's limit), when the number of voxels overflows, when `data` has
+    /// another length, or when a sample is NaN, infinite or negative (the message names the
+    /// first such voxel); with [`ParamError::InvalidBounds`] when the box's extent is not
+    /// representable.
+    ///
+    /// The majorant grid has the default resolution, 16 cells per axis or the voxel
+    /// resolution when smaller; see [`with_majorant_resolution`](Self::with_majorant_resolution).
+    pub fn new(
+        resolution: [usize; 3],
+        bounds: Aabb,
+        data: Vec<f32>,
+    ) -> Result<VoxelGrid, ParamError> {
+        let len = voxel_count(resolution)?;
+        if data.len() != len {
+            return Err(ParamError::InvalidGrid(format!(
+                "resolution {resolution:?} needs {len} voxels, got {}",
+                data.len()
+            )));
+        }
+        if let Some(index) = data.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            let [nx, ny, _] = resolution;
+            let (i, j, k) = (index % nx, index / nx % ny, index / (nx * ny));
+            return Err(ParamError::InvalidGrid(format!(
+                "voxel {index} (i = {i}, j = {j}, k = {k}) is {}, must be finite and >= 0",
+                data[index]
+            )));
+        }
+        let extent = bounds.max() - bounds.min();
+        let res_f = Vec3::new(
+            resolution[0] as f32,
+            resolution[1] as f32,
+            resolution[2] as f32,
+        );
+        let to_index = res_f / extent;
+        if !(extent.is_finite() && to_index.is_finite() && to_index.cmpgt(Vec3::ZERO).all()) {
+            return Err(ParamError::InvalidBounds);
+        }
+        let max_density = data.iter().copied().fold(0.0, f32::max);
+        let majorant_res = resolution.map(|n| n.min(DEFAULT_MAJORANT_RESOLUTION));
+        let majorants = MajorantGrid::build(resolution, &data, majorant_res, extent);
+        Ok(VoxelGrid {
+            res: resolution,
+            bounds,
+            data,
+            max_density,
+            to_index,
+            index_max: res_f - Vec3::ONE,
+            majorants,
+        })
+    }
+
+    /// The grid of resolution `resolution` over `bounds` whose sample `(i, j, k)` is `f` at
+    /// that sample's cell centre, `bounds.min + (i + 0.5, j + 0.5, k + 0.5) * extent / res`.
+    ///
+    /// `f` is called once per voxel, x fastest, then y, then z. Errors as
+    /// [`new`](Self::new) does; the resolution is checked before anything is allocated.
+    ///
+    /// ```
+    /// use nulltrack::{Aabb, Medium, Vec3, VoxelGrid};
+    /// let grid = VoxelGrid::from_fn([8, 8, 8], Aabb::unit(), |p| p.x).unwrap();
+    /// assert!((grid.density(Vec3::new(0.5, 0.2, 0.7)) - 0.5).abs() < 1e-6);
+    /// assert!(VoxelGrid::from_fn([8, 8, 8], Aabb::unit(), |p| p.x - 0.5).is_err());
+    /// ```
+    pub fn from_fn(
+        resolution: [usize; 3],
+        bounds: Aabb,
+        mut f: impl FnMut(Vec3) -> f32,
+    ) -> Result<VoxelGrid, ParamError> {
+        let len = voxel_count(resolution)?;
+        let (min, extent) = (
+            bounds.min().as_dvec3(),
+            (bounds.max() - bounds.min()).as_dvec3(),
+        );
+        // The centres in f64 so that they are the correctly rounded cell centres.
+        let centre = |axis: usize, i: usize| {
+            (min[axis] + (i as f64 + 0.5) * extent[axis] / resolution[axis] as f64) as f32
+        };
+        let mut data = Vec::with_capacity(len);
+        for k in 0..resolution[2] {
+            let z = centre(2, k);
+            for j in 0..resolution[1] {
+                let y = centre(1, j);
+                for i in 0..resolution[0] {
+                    data.push(f(Vec3::new(centre(0, i), y, z)));
+                }
+            }
+        }
+        VoxelGrid::new(resolution, bounds, data)
+    }
+
+    /// The same grid with a majorant grid of resolution `resolution`.
+    ///
+    /// Each axis must be between 1 and the voxel resolution along that axis, otherwise
+    /// [`ParamError::OutOfRange`]. `[1, 1, 1]` gives a single global majorant (the maximum
+    /// sample) and control (the minimum); finer grids give tighter bounds, hence fewer null
+    /// collisions, for more segments per ray. The default is 16 cells per axis, or the voxel
+    /// resolution when smaller.
+    pub fn with_majorant_resolution(self, resolution: [usize; 3]) -> Result<Self, ParamError> {
+        for (m, n) in resolution.into_iter().zip(self.res) {
+            if m == 0 || m > n {
+                return Err(ParamError::OutOfRange {
+                    name: "majorant_resolution",
+                    value: m as f64,
+                    range: "between 1 and the voxel resolution on each axis",
+                });
+            }
+        }
+        let extent = self.bounds.max() - self.bounds.min();
+        let majorants = MajorantGrid::build(self.res, &self.data, resolution, extent);
+        Ok(VoxelGrid { majorants, ..self })
+    }
+
+    /// The voxel resolution `[nx, ny, nz]`.
+    pub fn resolution(&self) -> [usize; 3] {
+        self.res
+    }
+
+    /// The majorant grid's resolution.
+    pub fn majorant_resolution(&self) -> [usize; 3] {
+        self.majorants.res
+    }
+
+    /// The box the grid spans.
+    pub fn bounds(&self) -> Aabb {
+        self.bounds
+    }
+
+    /// The largest sample, which bounds the density everywhere.
+    pub fn max_density(&self) -> f32 {
+        self.max_density
+    }
+
+    /// The samples, x fastest: sample `(i, j, k)` is at `(k * ny + j) * nx + i`.
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// Sample `(i, j, k)`, which is also the density at that voxel's centre.
+    ///
+    /// # Panics
+    ///
+    /// When an index is not below the resolution along its axis.
+    pub fn density_at_index(&self, i: usize, j: usize, k: usize) -> f32 {
+        let [nx, ny, nz] = self.res;
+        assert!(
+            i < nx && j < ny && k < nz,
+            "voxel index ({i}, {j}, {k}) out of range for resolution {:?}",
+            self.res
+        );
+        self.data[(k * ny + j) * nx + i]
+    }
+}
+
+impl fmt::Debug for VoxelGrid {
+    /// The grid's shape, not its samples.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("VoxelGrid")
+            .field("resolution", &self.res)
+            .field("bounds", &self.bounds)
+            .field("max_density", &self.max_density)
+            .field("majorant_resolution", &self.majorants.res)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Medium for VoxelGrid {
+    type Majorants<'a> = VoxelMajorants<'a>;
+
+    #[inline]
+    fn density(&self, p: Vec3) -> f32 {
+        // Also rejects NaN points.
+        if !self.bounds.contains(p) {
+            return 0.0;
+        }
+        let u = ((p - self.bounds.min()) * self.to_index - Vec3::splat(0.5))
+            .max(Vec3::ZERO)
+            .min(self.index_max);
+        let [nx, ny, _] = self.res;
+        // `u >= 0`, so truncation is the floor.
+        let (i, j, k) = (u.x as usize, u.y as usize, u.z as usize);
+        let f = u - Vec3::new(i as f32, j as f32, k as f32);
+        // The upper neighbour's offset, 0 on the last sample of an axis (where the weight
+        // of the upper neighbour is 0 anyway).
+        let dx = usize::from(i + 1 < nx);
+        let dy = nx * usize::from(j + 1 < ny);
+        let dz = nx * ny * usize::from(k + 1 < self.res[2]);
+        let base = (k * ny + j) * nx + i;
+        let d = &self.data;
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let c00 = lerp(d[base], d[base + dx], f.x);
+        let c10 = lerp(d[base + dy], d[base + dy + dx], f.x);
+        let c01 = lerp(d[base + dz], d[base + dz + dx], f.x);
+        let c11 = lerp(d[base + dz + dy], d[base + dz + dy + dx], f.x);
+        lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z)
+    }
+
+    #[inline]
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        VoxelMajorants::new(self, ray, t_max)
+    }
+}
+
+impl MajorantGrid {
+    /// The majorant grid of resolution `res` of the voxels `data` of resolution `voxel_res`
+    /// over a box of extent `extent`.
+    ///
+    /// A cell's bounds are the maximum and minimum over a box of voxels, so they separate
+    /// into three one-dimensional reductions, one axis after the other.
+    fn build(voxel_res: [usize; 3], data: &[f32], res: [usize; 3], extent: Vec3) -> MajorantGrid {
+        let ranges = [0, 1, 2].map(|axis| support_ranges(voxel_res[axis], res[axis]));
+        let reduce = |op: fn(f32, f32) -> f32| {
+            let mut values = reduce_axis(data, voxel_res, 0, &ranges[0], op);
+            let mut dims = [res[0], voxel_res[1], voxel_res[2]];
+            for axis in 1..3 {
+                values = reduce_axis(&values, dims, axis, &ranges[axis], op);
+                dims[axis] = res[axis];
+            }
+            values
+        };
+        let min = reduce(f32::min);
+        let max = reduce(f32::max)
+            .into_iter()
+            .zip(&min)
+            .map(|(hi, &lo)| {
+                if hi > lo {
+                    (hi * ROUND_UP).min(f32::MAX)
+                } else {
+                    hi
+                }
+            })
+            .collect();
+        let res_f = Vec3::new(res[0] as f32, res[1] as f32, res[2] as f32);
+        MajorantGrid {
+            res,
+            max,
+            min,
+            cell_size: extent / res_f,
+            inv_cell_size: res_f / extent,
+        }
+    }
+}
+
+/// For each of the `m` majorant cells along an axis of `n` voxels, the inclusive range of
+/// voxels whose samples can influence the density somewhere in the cell.
+///
+/// Majorant cell `c` spans the continuous voxel index `u` in
+/// `[c * n / m - 0.5, (c + 1) * n / m - 0.5]` (widened by [`FOOTPRINT_PAD`]); a point at
+/// index `u` blends samples `floor(u)` and `floor(u) + 1`, after clamping `u` to `[0, n - 1]`.
+/// Clamping commutes with the floor, so clamping the range's ends to `[0, n - 1]` accounts
+/// for it.
+fn support_ranges(n: usize, m: usize) -> Vec<(usize, usize)> {
+    let last = (n - 1) as f64;
+    let scale = n as f64 / m as f64;
+    (0..m)
+        .map(|c| {
+            let lo = c as f64 * scale - 0.5 - FOOTPRINT_PAD;
+            let hi = (c + 1) as f64 * scale - 0.5 + FOOTPRINT_PAD;
+            let lo = lo.floor().clamp(0.0, last) as usize;
+            let hi = (hi.floor() + 1.0).clamp(0.0, last) as usize;
+            (lo, hi)
+        })
+        .collect()
+}
+
+/// Reduce `src` (dimensions `dims`, x fastest) with `op` along `axis`, over each of the
+/// voxel ranges in `ranges`: the result has `ranges.len()` entries along `axis`.
+fn reduce_axis(
+    src: &[f32],
+    dims: [usize; 3],
+    axis: usize,
+    ranges: &[(usize, usize)],
+    op: fn(f32, f32) -> f32,
+) -> Vec<f32> {
+    let stride = [1, dims[0], dims[0] * dims[1]];
+    let mut out_dims = dims;
+    out_dims[axis] = ranges.len();
+    let mut out = Vec::with_capacity(out_dims.iter().product());
+    for z in 0..out_dims[2] {
+        for y in 0..out_dims[1] {
+            for x in 0..out_dims[0] {
+                let mut at = [x, y, z];
+                let (lo, hi) = ranges[at[axis]];
+                at[axis] = lo;
+                let first = at[0] + at[1] * stride[1] + at[2] * stride[2];
+                let value = (1..=hi - lo)
+                    .map(|s| src[first + s * stride[axis]])
+                    .fold(src[first], op);
+                out.push(value);
+            }
+        }
+    }
+    out
+}
+
+/// The number of voxels of a grid of resolution `res`, checked: every axis in
+/// `1..=i32::MAX`, and the samples' byte size representable.
+fn voxel_count(res: [usize; 3]) -> Result<usize, ParamError> {
+    for (axis, n) in ["x", "y", "z"].into_iter().zip(res) {
+        if n == 0 || n > i32::MAX as usize {
+            return Err(ParamError::InvalidGrid(format!(
+                "resolution along {axis} is {n}, must be between 1 and {}",
+                i32::MAX
+            )));
+        }
+    }
+    res[0]
+        .checked_mul(res[1])
+        .and_then(|n| n.checked_mul(res[2]))
+        .filter(|n| {
+            n.checked_mul(size_of::<f32>())
+                .is_some_and(|bytes| bytes <= isize::MAX as usize)
+        })
+        .ok_or_else(|| ParamError::InvalidGrid(format!("resolution {res:?} has too many voxels")))
+}
