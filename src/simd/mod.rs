@@ -42,11 +42,15 @@ pub trait Real:
 /// would run to its budget. The bias is below `1.2e-38` in absolute value.
 pub(crate) const WEIGHT_FLOOR: f32 = f32::MIN_POSITIVE;
 
-/// `x` flushed to 0 where `|x| < WEIGHT_FLOOR`, and the lanes that were flushed.
+/// A ratio-family weight after a collision: flushed to 0 where `|x| < WEIGHT_FLOOR`, and
+/// the lanes whose walk should end: flushed ones, and ones that overflowed to infinity or
+/// NaN (whose estimate no further factor can mend; the driver reports `Status::Overflow`).
 #[inline(always)]
-pub(crate) fn flush_tiny<V: Real>(x: V) -> (V, V::Mask) {
-    let tiny = x.abs().lt(x.splat_like(WEIGHT_FLOOR));
-    (V::select(tiny, x.splat_like(0.0), x), tiny)
+pub(crate) fn settle<V: Real>(x: V) -> (V, V::Mask) {
+    let a = x.abs();
+    let tiny = a.lt(x.splat_like(WEIGHT_FLOOR));
+    let finite = a.lt(x.splat_like(f32::INFINITY));
+    (V::select(tiny, x.splat_like(0.0), x), tiny | !finite)
 }
 
 impl Mask for bool {

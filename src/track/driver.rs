@@ -255,7 +255,7 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
         c.emit(e, &state, f32::INFINITY, f32::INFINITY, depths, 0.0, 0.0);
     }
     est.value = e.value(&state, depths);
-    if !est.value.is_finite() && est.status == Status::Complete {
+    if !est.value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
         est.status = Status::Overflow;
     }
     est

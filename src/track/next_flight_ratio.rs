@@ -1,7 +1,7 @@
 use super::driver::{Collision, Depths, RateKind, Tracker};
 use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
 use crate::ParamError;
-use crate::simd::{Real, flush_tiny};
+use crate::simd::{Real, settle};
 
 /// Next-flight ratio tracking (Cramer 1978): at the start and at every tentative collision,
 /// score the running ratio product times the probability that the next flight leaves the
@@ -77,12 +77,12 @@ impl Tracker for NextFlightRatioTracking {
 
     #[inline(always)]
     fn collide<V: Real>(&self, s: &mut NextFlight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
-        let (p, tiny) = flush_tiny(s.p * (c.density.splat_like(1.0) - c.density / c.majorant));
+        let (p, done) = settle(s.p * (c.density.splat_like(1.0) - c.density / c.majorant));
         let a = s.a * (s.last - c.depth).exp() + p;
         s.p = V::select(active, p, s.p);
         s.a = V::select(active, a, s.a);
         s.last = V::select(active, c.depth, s.last);
-        active & tiny
+        active & done
     }
 
     #[inline(always)]

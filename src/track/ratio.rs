@@ -1,7 +1,7 @@
 use super::driver::{Collision, Depths, RateKind, Tracker};
 use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
 use crate::ParamError;
-use crate::simd::{Real, flush_tiny};
+use crate::simd::{Real, settle};
 
 /// Ratio tracking (Cramer 1978; Novak et al. 2014): walk tentative collisions at the
 /// majorant's rate and multiply the weight by the null-collision ratio
@@ -97,9 +97,9 @@ impl Tracker for RatioTracking {
         if self.clamp {
             r = V::select(r.lt(zero), zero, r);
         }
-        let (w, tiny) = flush_tiny(s.w * r);
+        let (w, done) = settle(s.w * r);
         s.w = V::select(active, w, s.w);
-        active & tiny
+        active & done
     }
 
     #[inline(always)]

@@ -1,7 +1,7 @@
 use super::driver::{Collision, Depths, RateKind, Tracker};
 use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
 use crate::ParamError;
-use crate::simd::{Real, flush_tiny};
+use crate::simd::{Real, settle};
 
 /// Ratio tracking that switches to delta tracking once its weight drops below a threshold
 /// (the advice of the SIGGRAPH course "Volume rendering in production"; default 0.1).
@@ -93,12 +93,12 @@ impl Tracker for RatioDeltaTracking {
         let in_delta = s.delta.eq(one);
         let ratio_step = active & !in_delta;
         let real = active & in_delta & (c.u * c.majorant).lt(c.density);
-        let (w, tiny) = flush_tiny(s.w * (one - c.density / c.majorant));
+        let (w, done) = settle(s.w * (one - c.density / c.majorant));
         s.w = V::select(ratio_step, w, s.w);
         s.w = V::select(real, zero, s.w);
         let switch = ratio_step & s.w.lt(c.density.splat_like(self.threshold));
         s.delta = V::select(switch, one, s.delta);
-        real | (ratio_step & tiny)
+        real | (ratio_step & done)
     }
 
     #[inline(always)]

@@ -2,7 +2,7 @@ use super::driver::{Collision, Depths, RateKind, Tracker};
 use super::ratio::Weight;
 use super::{DEFAULT_MAX_COLLISIONS, check_budget, driven_estimator};
 use crate::ParamError;
-use crate::simd::{Real, flush_tiny};
+use crate::simd::{Real, settle};
 
 /// Residual ratio tracking (Novak, Selle, Jarosz 2014): the transmittance of each
 /// segment's control density `mu_c` analytically, times ratio tracking of the residual
@@ -55,9 +55,9 @@ impl Tracker for ResidualRatioTracking {
     #[inline(always)]
     fn collide<V: Real>(&self, s: &mut Weight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
         let r = c.density.splat_like(1.0) - (c.density - c.control) / c.residual;
-        let (w, tiny) = flush_tiny(s.w * r);
+        let (w, done) = settle(s.w * r);
         s.w = V::select(active, w, s.w);
-        active & tiny
+        active & done
     }
 
     #[inline(always)]
