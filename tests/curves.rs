@@ -1,0 +1,461 @@
+//! The `curves` example's data: its EXR files read back to the same values and layout, its
+//! running averages converge on the exact curve, and its outputs do not depend on the
+//! number of threads. The example's own modules are included, so these tests check the code
+//! that writes the files, not a copy of it.
+
+#[allow(dead_code)]
+#[path = "../examples/curves/cloud.rs"]
+mod cloud;
+#[allow(dead_code)]
+#[path = "../examples/curves/curves.rs"]
+mod curves;
+#[allow(dead_code)]
+#[path = "../examples/curves/estimators.rs"]
+mod estimators;
+#[allow(dead_code)]
+#[path = "../examples/curves/layout.rs"]
+mod layout;
+#[allow(dead_code)]
+#[path = "../examples/curves/png.rs"]
+mod png;
+#[allow(dead_code)]
+#[path = "../examples/curves/scene.rs"]
+mod scene;
+
+use curves::{Config, Figure, Rows};
+use estimators::{ESTIMATORS, Spec};
+use layout::{Table, Value};
+use nulltrack::{Ray, Vec3, reference};
+use scene::MediumKind;
+use std::path::PathBuf;
+
+/// A fresh folder under the system's temporary folder, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> TempDir {
+        let dir =
+            std::env::temp_dir().join(format!("nulltrack-curves-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn all_specs() -> Vec<&'static Spec> {
+    ESTIMATORS.iter().collect()
+}
+
+fn figure(medium: MediumKind, k: f32, walks: usize, resolution: usize, seed: u64) -> Figure {
+    let config = Config {
+        medium,
+        k,
+        walks,
+        resolution,
+        t_max: 1.0,
+        seed,
+    };
+    curves::compute(&config, &all_specs(), &|_| {}).unwrap()
+}
+
+// ---------------------------------------------------------------------------------------
+// Statistics
+
+/// The complementary error function (Numerical Recipes' `erfcc`, fractional error below
+/// 1.2e-7 everywhere, enough for tail probabilities of a few in a million).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+/// The two-sided critical value: `P(|Z| > z) = alpha` for a standard normal `Z`, by bisection.
+fn z_critical(alpha: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 40.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if erfc(mid / std::f64::consts::SQRT_2) > alpha {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The per-test level that keeps the family-wise level at `alpha` over `m` tests (Sidak).
+fn sidak(alpha: f64, m: usize) -> f64 {
+    1.0 - (1.0 - alpha).powf(1.0 / m as f64)
+}
+
+#[test]
+fn critical_values_are_the_normal_quantiles() {
+    assert!((z_critical(0.05) - 1.959_964).abs() < 1e-4);
+    assert!((z_critical(1e-3) - 3.290_527).abs() < 1e-4);
+}
+
+// ---------------------------------------------------------------------------------------
+// The EXR layout
+
+/// The table `t` says what the docs say it says: the shape, the channels, the distances,
+/// the exact curve, and the attributes naming the medium, the estimators, k, the seed and
+/// the sample count.
+fn check_curve_layout(t: &Table, f: &Figure, rows: Rows) {
+    let c = &f.config;
+    assert_eq!(t.layer, "curves");
+    assert_eq!((t.width, t.height), (c.resolution, c.walks));
+    let mut names: Vec<String> = f
+        .estimators
+        .iter()
+        .map(|e| e.spec.name.to_string())
+        .collect();
+    names.extend(["distance".to_string(), "exact".to_string()]);
+    names.sort();
+    assert_eq!(t.channels.keys().cloned().collect::<Vec<_>>(), names);
+    let ray = scene::ray().unwrap();
+    let medium = c.medium.build().unwrap();
+    for row in [0, c.walks / 2, c.walks - 1] {
+        let d = t.row("distance", row).unwrap();
+        let exact = t.row("exact", row).unwrap();
+        for (j, (&dj, &ej)) in d.iter().zip(exact).enumerate() {
+            let want = c.t_max * (j as f32 / (c.resolution - 1) as f32);
+            assert_eq!(dj, want, "distance of column {j}");
+            let tr = reference::transmittance(&medium, &ray, dj, 1e-12).unwrap();
+            assert_eq!(ej, tr as f32, "exact of column {j}");
+        }
+    }
+    assert_eq!(t.text("medium"), Some(c.medium.name()));
+    assert_eq!(t.text("medium_description"), Some(c.medium.description()));
+    assert_eq!(t.float("k"), Some(c.k as f64));
+    assert_eq!(t.float("t_max"), Some(c.t_max as f64));
+    assert_eq!(t.text("seed"), Some(c.seed.to_string().as_str()));
+    assert_eq!(t.int("walks"), Some(c.walks as i32));
+    assert_eq!(
+        t.text("rows"),
+        Some(match rows {
+            Rows::Walks => "walks",
+            Rows::Averages => "running averages",
+        })
+    );
+    assert_eq!(
+        t.attributes.get("estimators"),
+        Some(&Value::TextList(
+            f.estimators
+                .iter()
+                .map(|e| e.spec.name.to_string())
+                .collect()
+        ))
+    );
+    for e in &f.estimators {
+        assert_eq!(
+            t.float(&format!("{}.lookups", e.spec.name)),
+            Some(e.mean_lookups)
+        );
+    }
+}
+
+#[test]
+fn curve_files_read_back_to_the_same_values_and_layout() {
+    let dir = TempDir::new("roundtrip");
+    for (medium, k) in [
+        (MediumKind::Sin2, 1.0),
+        (MediumKind::Step, 16.0),
+        (MediumKind::Ramp, 0.5),
+    ] {
+        let f = figure(medium, k, 40, 33, 7);
+        let walks_path = dir.0.join("walks.exr");
+        let avg_path = dir.0.join("averages.exr");
+        let (walks, averages) = (f.table(Rows::Walks), f.table(Rows::Averages));
+        walks.write(&walks_path).unwrap();
+        averages.write(&avg_path).unwrap();
+        let (w, a) = (
+            Table::read(&walks_path).unwrap(),
+            Table::read(&avg_path).unwrap(),
+        );
+        // Bit for bit: every channel, every attribute.
+        assert_eq!(w, walks);
+        assert_eq!(a, averages);
+        check_curve_layout(&w, &f, Rows::Walks);
+        check_curve_layout(&a, &f, Rows::Averages);
+        // Row i of the averages is the mean of rows 0..=i of the walks, read from the files.
+        for e in &f.estimators {
+            let name = e.spec.name;
+            let walks_read = w.channel(name).unwrap();
+            assert_eq!(walks_read, e.walks.as_slice());
+            for i in [0, 1, 17, f.config.walks - 1] {
+                for j in 0..w.width {
+                    let mean = (0..=i)
+                        .map(|r| walks_read[r * w.width + j] as f64)
+                        .sum::<f64>()
+                        / (i + 1) as f64;
+                    assert_eq!(
+                        a.row(name, i).unwrap()[j],
+                        mean as f32,
+                        "{name} row {i} column {j}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn image_file_reads_back_to_the_same_values_and_layout() {
+    let dir = TempDir::new("image");
+    let grid = cloud::procedural_cloud().unwrap();
+    let camera = cloud::Camera::framing(grid.bounds(), 24, 16);
+    let exact = cloud::exact_image(&grid, &camera, &|_| {}).unwrap();
+    let mut t = Table::new("image", 24, 16);
+    t.channels.insert("exact".into(), exact);
+    for spec in ESTIMATORS {
+        let (img, _) = cloud::render(&grid, &camera, spec, 3, 5, 1, &|_| {}).unwrap();
+        t.channels.insert(spec.name.into(), img);
+        t.set(&format!("{}.spp", spec.name), Value::I32(3));
+        t.set(&format!("{}.seconds", spec.name), Value::F64(0.125));
+    }
+    t.set("camera", Value::Text(camera.describe()));
+    t.set("budget_seconds", Value::F64(2.0));
+    t.set("k", Value::F32(1.0));
+    let path = dir.0.join("cloud.exr");
+    t.write(&path).unwrap();
+    let back = Table::read(&path).unwrap();
+    assert_eq!(back, t);
+    assert_eq!(back.row("exact", 15).unwrap().len(), 24);
+}
+
+#[test]
+fn malformed_tables_are_refused_with_a_message() {
+    let dir = TempDir::new("refuse");
+    let mut t = Table::new("curves", 4, 2);
+    t.channels.insert("exact".into(), vec![0.0; 7]);
+    let e = t.write(&dir.0.join("bad.exr")).unwrap_err();
+    assert!(e.to_string().contains("needs 8"), "{e}");
+    t.channels.insert("exact".into(), vec![0.0; 8]);
+    t.set("medium", Value::Text("\u{3bc} = 1".into()));
+    let e = t.write(&dir.0.join("bad.exr")).unwrap_err();
+    assert!(e.to_string().contains("ASCII"), "{e}");
+    let e = Table::read(&dir.0.join("missing.exr")).unwrap_err();
+    assert!(e.to_string().contains("missing.exr"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------
+// Statistics of the curves
+
+/// The mean of `n` walks at each distance against the exact curve, one z-test per distance
+/// with the standard error from the walks' sample variance; family-wise level `alpha` over
+/// every distance, estimator and k by Sidak's correction. Distances where the sample
+/// variance is 0 are checked to be exact instead (at t = 0 every walk scores exactly 1).
+#[test]
+fn running_averages_converge_on_the_exact_curve() {
+    const ALPHA: f64 = 1e-3;
+    const WALKS: usize = 20_000;
+    const RESOLUTION: usize = 32;
+    let ks = [1.0f32, 16.0];
+    let figures: Vec<Figure> = ks
+        .iter()
+        .map(|&k| figure(MediumKind::Sin2, k, WALKS, RESOLUTION, 20_240_601))
+        .collect();
+    let m = ks.len() * ESTIMATORS.len() * RESOLUTION;
+    let z_max = z_critical(sidak(ALPHA, m));
+    let mut worst = (0.0f64, String::new());
+    for f in &figures {
+        for e in &f.estimators {
+            assert_eq!(e.failed, 0, "{} walks failed", e.spec.name);
+            assert_eq!(
+                e.violations, 0,
+                "{} saw the density above its bound",
+                e.spec.name
+            );
+            let last = &e.averages[(WALKS - 1) * RESOLUTION..];
+            for (j, &last_j) in last.iter().enumerate() {
+                let column = (0..WALKS).map(|i| e.walks[i * RESOLUTION + j] as f64);
+                let mean = column.clone().sum::<f64>() / WALKS as f64;
+                let var = column.map(|x| (x - mean).powi(2)).sum::<f64>() / (WALKS - 1) as f64;
+                let exact = f.exact[j];
+                // The file's last running average is this mean, rounded to f32.
+                assert_eq!(last_j, mean as f32);
+                let what = format!(
+                    "{} at k = {}, t = {}",
+                    e.spec.name, f.config.k, f.distances[j]
+                );
+                if var == 0.0 {
+                    assert!(
+                        (mean - exact).abs() <= 1e-6,
+                        "{what}: constant {mean}, exact {exact}"
+                    );
+                    continue;
+                }
+                let z = (mean - exact) / (var / WALKS as f64).sqrt();
+                if z.abs() > worst.0 {
+                    worst = (z.abs(), what.clone());
+                }
+                assert!(
+                    z.abs() < z_max,
+                    "{what}: mean {mean:.5} vs exact {exact:.5}, z = {z:.2} beyond {z_max:.2}"
+                );
+            }
+        }
+    }
+    eprintln!(
+        "largest |z| = {:.2} ({}), threshold {z_max:.2}",
+        worst.0, worst.1
+    );
+}
+
+/// The walks and the images are the same whatever the number of threads.
+#[test]
+fn outputs_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let f = figure(MediumKind::Gaussian, 4.0, 64, 17, 3);
+            let grid = cloud::procedural_cloud().unwrap();
+            let camera = cloud::Camera::framing(grid.bounds(), 20, 12);
+            let images: Vec<Vec<f32>> = ESTIMATORS
+                .iter()
+                .map(|spec| {
+                    cloud::render(&grid, &camera, spec, 2, 9, 1, &|_| {})
+                        .unwrap()
+                        .0
+                })
+                .collect();
+            (f.table(Rows::Walks), f.table(Rows::Averages), images)
+        })
+    };
+    let (one, three) = (run(1), run(3));
+    assert_eq!(one.0, three.0);
+    assert_eq!(one.1, three.1);
+    assert_eq!(one.2, three.2);
+}
+
+// ---------------------------------------------------------------------------------------
+// The image's exact transmittance and encoders
+
+/// The piecewise Gauss-Legendre optical depth through the trilinear cloud agrees with the
+/// crate's adaptive quadrature. Both integrate the same `f32` density, so they differ by the
+/// quadrature's tolerance and the density's rounding (a few ulps of `f32` per lookup).
+#[test]
+fn grid_optical_depth_matches_the_reference_quadrature() {
+    let grid = cloud::procedural_cloud().unwrap();
+    let camera = cloud::Camera::framing(grid.bounds(), 16, 12);
+    let mut checked = 0;
+    for (x, y) in [(8, 6), (3, 5), (12, 7), (5, 9), (10, 3), (0, 0)] {
+        let ray = camera.ray(x, y).unwrap();
+        let ours = cloud::grid_optical_depth(&grid, &ray, camera.far);
+        let theirs = reference::optical_depth(&grid, &ray, camera.far, 1e-8).unwrap();
+        let tol = 1e-8 + 1e-6 * theirs;
+        assert!(
+            (ours - theirs).abs() <= tol,
+            "pixel ({x}, {y}): {ours} vs {theirs}"
+        );
+        checked += (theirs > 0.1) as usize;
+    }
+    assert!(checked >= 3, "the rays should cross the cloud");
+    // Along an axis, where a direction component is 0 and planes are crossed on one axis only.
+    let ray = Ray::new(Vec3::new(-2.0, 0.1, 0.05), Vec3::X).unwrap();
+    let ours = cloud::grid_optical_depth(&grid, &ray, 10.0);
+    let theirs = reference::optical_depth(&grid, &ray, 10.0, 1e-8).unwrap();
+    assert!(
+        (ours - theirs).abs() <= 1e-8 + 1e-6 * theirs,
+        "{ours} vs {theirs}"
+    );
+}
+
+#[test]
+fn png_checksums_and_base64_match_their_standards() {
+    // The check values of the CRC-32 and Adler-32 specifications' examples.
+    assert_eq!(png::crc32(b"123456789"), 0xcbf4_3926);
+    assert_eq!(png::crc32(b"IEND"), 0xae42_6082);
+    assert_eq!(png::adler32(b"Wikipedia"), 0x11e6_0398);
+    // RFC 4648's test vectors.
+    for (raw, enc) in [
+        ("", ""),
+        ("f", "Zg=="),
+        ("fo", "Zm8="),
+        ("foo", "Zm9v"),
+        ("foobar", "Zm9vYmFy"),
+    ] {
+        assert_eq!(png::base64(raw.as_bytes()), enc);
+    }
+}
+
+/// Decode a zlib stream of stored blocks (the only kind the encoder writes), checking every
+/// field the format fixes.
+fn inflate_stored(z: &[u8]) -> Vec<u8> {
+    assert_eq!(z[0], 0x78);
+    assert_eq!(u16::from_be_bytes([z[0], z[1]]) % 31, 0);
+    let (mut pos, mut out) = (2, Vec::new());
+    loop {
+        let header = z[pos];
+        assert_eq!(header >> 1, 0, "stored block");
+        let len = u16::from_le_bytes([z[pos + 1], z[pos + 2]]);
+        let nlen = u16::from_le_bytes([z[pos + 3], z[pos + 4]]);
+        assert_eq!(len, !nlen);
+        out.extend_from_slice(&z[pos + 5..pos + 5 + len as usize]);
+        pos += 5 + len as usize;
+        if header & 1 == 1 {
+            break;
+        }
+    }
+    assert_eq!(&z[pos..], png::adler32(&out).to_be_bytes());
+    out
+}
+
+#[test]
+fn png_holds_the_pixels() {
+    // Large enough for two stored blocks.
+    let (w, h) = (300u32, 251u32);
+    let pixels: Vec<u8> = (0..w * h).map(|i| (i * 7 % 251) as u8).collect();
+    let file = png::encode_grey(w, h, &pixels).unwrap();
+    assert_eq!(&file[..8], b"\x89PNG\r\n\x1a\n");
+    let mut pos = 8;
+    let mut idat = Vec::new();
+    let mut kinds = Vec::new();
+    while pos < file.len() {
+        let len = u32::from_be_bytes(file[pos..pos + 4].try_into().unwrap()) as usize;
+        let body = &file[pos + 4..pos + 8 + len];
+        let crc = u32::from_be_bytes(file[pos + 8 + len..pos + 12 + len].try_into().unwrap());
+        assert_eq!(png::crc32(body), crc);
+        let kind = std::str::from_utf8(&body[..4]).unwrap().to_string();
+        if kind == "IHDR" {
+            assert_eq!(&body[4..12], [w.to_be_bytes(), h.to_be_bytes()].concat());
+            assert_eq!(&body[12..], [8, 0, 0, 0, 0]);
+        }
+        if kind == "IDAT" {
+            idat.extend_from_slice(&body[4..]);
+        }
+        kinds.push(kind);
+        pos += 12 + len;
+    }
+    assert_eq!(kinds, ["IHDR", "IDAT", "IEND"]);
+    let raw = inflate_stored(&idat);
+    assert_eq!(raw.len(), ((w + 1) * h) as usize);
+    for (row, line) in raw.chunks(w as usize + 1).enumerate() {
+        assert_eq!(line[0], 0, "filter type of row {row}");
+        assert_eq!(
+            &line[1..],
+            &pixels[row * w as usize..(row + 1) * w as usize]
+        );
+    }
+    assert!(png::encode_grey(2, 2, &[0; 3]).is_err());
+}
