@@ -92,8 +92,9 @@ pub fn integrate_segments<M: Medium + ?Sized>(
         }
         covered = t1;
         let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, &seg);
+        let mut budget = MAX_EVALUATIONS;
         total += if t1.is_finite() {
-            adaptive(&g, t0 as f64, t1 as f64, tol, 0)?
+            adaptive(&g, t0 as f64, t1 as f64, tol, 0, FINITE, &mut budget)?
         } else {
             // t = t0 + s / (1 - s) maps [0, 1) onto [t0, inf).
             let h = |s: f64| {
@@ -103,7 +104,10 @@ pub fn integrate_segments<M: Medium + ?Sized>(
                 let w = 1.0 / (1.0 - s);
                 g(t0 as f64 + s * w) * w * w
             };
-            match adaptive(&h, 0.0, 1.0, tol, 0) {
+            // No piece is accepted for being short here, and bisection stops while 1 - s is
+            // still resolved in f64: next to s = 1 an integrand that does not decay never
+            // converges, and must not be taken as finite.
+            match adaptive(&h, 0.0, 1.0, tol, 0, MAPPED, &mut budget) {
                 Ok(v) => v,
                 // A density that does not decay has infinite depth over an infinite segment.
                 Err(_) if g(t0 as f64 + 1e30) > 0.0 => f64::INFINITY,
@@ -141,29 +145,75 @@ const WG: [f64; 4] = [
     0.417_959_183_673_469_4,
 ];
 
-/// Gauss–Kronrod 7–15 on `[a, b]`, bisecting until `|K15 - G7| < tol` on each piece.
-fn adaptive(f: &impl Fn(f64) -> f64, a: f64, b: f64, tol: f64, depth: u32) -> Result<f64, ReferenceError> {
+/// The most density evaluations one segment's quadrature may take before it reports
+/// [`ReferenceError::NotConverged`] instead of running on.
+const MAX_EVALUATIONS: u64 = 50_000_000;
+
+/// How far [`adaptive`] may bisect, and whether it accepts a piece for being too short to
+/// split.
+#[derive(Clone, Copy)]
+struct Bisection {
+    max_depth: u32,
+    accept_short: bool,
+}
+
+/// A finite segment.
+const FINITE: Bisection = Bisection {
+    max_depth: 60,
+    accept_short: true,
+};
+
+/// An infinite segment mapped onto `[0, 1)`: 40 halvings leave `1 - s >= 2^-41`.
+const MAPPED: Bisection = Bisection {
+    max_depth: 40,
+    accept_short: false,
+};
+
+/// Gauss–Kronrod 7–15 on `[a, b]`, bisecting until each piece's `|K15 - G7|` is below its
+/// share of `tol`, or below the rounding of `f32` densities (`4 eps_f32` of the piece's
+/// `integral |f|`: the densities carry no more digits, and asking for more only bisects
+/// noise), or (where `how` accepts it) the piece is too short to split in `f64`: a jump in
+/// the density then contributes at most its height times that length.
+fn adaptive(
+    f: &impl Fn(f64) -> f64,
+    a: f64,
+    b: f64,
+    tol: f64,
+    depth: u32,
+    how: Bisection,
+    budget: &mut u64,
+) -> Result<f64, ReferenceError> {
+    if *budget < 15 {
+        return Err(ReferenceError::NotConverged);
+    }
+    *budget -= 15;
     let (c, h) = (0.5 * (a + b), 0.5 * (b - a));
-    let mut k = WGK[7] * f(c);
-    let mut g = WG[3] * f(c);
+    let fc = f(c);
+    let mut k = WGK[7] * fc;
+    let mut g = WG[3] * fc;
+    let mut abs = WGK[7] * fc.abs();
     for i in 0..7 {
         let (lo, hi) = (f(c - h * XGK[i]), f(c + h * XGK[i]));
         k += WGK[i] * (lo + hi);
+        abs += WGK[i] * (lo.abs() + hi.abs());
         if i % 2 == 1 {
             g += WG[i / 2] * (lo + hi);
         }
     }
-    let (k, g) = (k * h, g * h);
+    let (k, g, abs) = (k * h, g * h, abs * h);
     if !k.is_finite() {
         return Err(ReferenceError::NotConverged);
     }
-    if (k - g).abs() <= tol || h < 1e-12 * (1.0 + c.abs()) {
+    let noise = 4.0 * f32::EPSILON as f64 * abs;
+    let short = how.accept_short && h < 1e-12 * (1.0 + c.abs());
+    if (k - g).abs() <= tol.max(noise) || short {
         return Ok(k);
     }
-    if depth >= 48 {
+    if depth >= how.max_depth {
         return Err(ReferenceError::NotConverged);
     }
-    Ok(adaptive(f, a, c, 0.5 * tol, depth + 1)? + adaptive(f, c, b, 0.5 * tol, depth + 1)?)
+    let left = adaptive(f, a, c, 0.5 * tol, depth + 1, how, budget)?;
+    Ok(left + adaptive(f, c, b, 0.5 * tol, depth + 1, how, budget)?)
 }
 
 /// Ratio tracking's exact second moment on any medium:
@@ -244,6 +294,10 @@ pub mod homogeneous {
     /// states `0..=J`, `J = min{j : r^j < theta}`, `A[j][j+1] = 1`, `A[J][J] = r`.
     pub fn ratio_delta_moment(mu: f64, mubar: f64, l: f64, theta: f64, p: i32) -> f64 {
         let r = 1.0 - mu / mubar;
+        if !(theta > 0.0) || !(r < 1.0) {
+            // The weight never falls below the threshold: pure ratio tracking.
+            return (-mubar * l * (1.0 - r.powi(p))).exp();
+        }
         let mut big_j = 0usize;
         while r.powi(big_j as i32) >= theta {
             big_j += 1;

@@ -1,0 +1,385 @@
+//! Unbiasedness of every estimator on random media and random rays: the sample mean of the
+//! estimates against the exact transmittance, by z-test with sigma from the sample variance,
+//! Sidak-corrected over every z-test of this file.
+//!
+//! Each medium kind is a property test over random parameters and rays. Every case runs
+//! every estimator under majorants loosened by each `k` in [`KS`], and the estimators that
+//! need no bounding majorant (ratio, residual ratio, next-flight ratio) also under the
+//! non-bounding factors [`KS_NON_BOUNDING`], over a ray shortened to optical depth at most
+//! [`TAU_NON_BOUNDING`] so that their variance stays moderate (ratio tracking's
+//! `Var = T^2 (exp(integral mu^2/mubar) - 1)` is at most `T^2 (e^(tau/k) - 1)`).
+//! The whole run is deterministic: the property tests draw from ChaCha generators seeded
+//! from the test's name, and every z-test from a generator seeded from its case's
+//! description.
+
+mod common;
+
+use common::{Estimator, Family, Path};
+use nulltrack::{Aabb, Homogeneous, Loosened, Medium, Procedural, Ray, Vec3, VoxelGrid};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+use rand::{RngExt, SeedableRng};
+use std::fmt::Debug;
+
+/// Random cases per medium kind.
+const CASES: u32 = 8;
+/// The medium kinds, one property test each.
+const KINDS: usize = 6;
+/// Majorant looseness factors at which every estimator is unbiased.
+const KS: [f32; 5] = [1.0, 2.0, 4.0, 16.0, 64.0];
+/// Non-bounding factors, for the estimators that stay unbiased under them.
+const KS_NON_BOUNDING: [f32; 2] = [0.5, 0.8];
+/// z-tests per case.
+const PER_CASE: usize = (Estimator::COUNT * KS.len()
+    + Estimator::ANY_MAJORANT_COUNT * KS_NON_BOUNDING.len())
+    * Path::ALL.len();
+/// Every z-test of this file.
+const Z_FILE: usize = KINDS * CASES as usize * PER_CASE;
+
+/// The optical depths of the cases: thin enough that `T` is not tiny, thick enough that the
+/// estimators have work to do (and that a Bernoulli estimate has both outcomes often).
+const TAU_MIN: f64 = 0.1;
+const TAU_MAX: f64 = 4.0;
+/// The largest optical depth of the non-bounding cases.
+const TAU_NON_BOUNDING: f64 = 1.0;
+
+/// Density lookups one z-test may spend, and the bounds on its sample size.
+const LOOKUP_BUDGET: f64 = 1.5e6;
+const N_MIN: usize = 8_000;
+const N_MAX: usize = 40_000;
+
+fn runner(name: &str) -> TestRunner {
+    let config = Config {
+        cases: CASES,
+        failure_persistence: None,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        // A failing case replays from its seed; shrinking it would rerun whole cases.
+        max_shrink_iters: 8,
+        max_local_rejects: 100_000,
+        fork: false,
+        timeout: 0,
+        ..Config::default()
+    };
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &common::seed_bytes(name));
+    TestRunner::new_with_rng(config, rng)
+}
+
+/// Run the property test `name` over `strategy`, each case building its medium and ray
+/// with `case` and testing every estimator on them.
+fn property<S, M>(name: &'static str, strategy: S, case: impl Fn(&S::Value) -> (M, Ray, f32))
+where
+    S: Strategy,
+    S::Value: Debug,
+    M: Medium,
+{
+    let family = Family::new(name, CASES as usize * PER_CASE, Z_FILE);
+    let mut runner = runner(name);
+    let result = runner.run(&strategy, |params| {
+        let (medium, ray, t_max) = case(&params);
+        check_case(&family, &format!("{name} {params:?}"), &medium, &ray, t_max)
+    });
+    if let Err(e) = result {
+        family.report();
+        panic!("{name}: {e}");
+    }
+    family.finish();
+}
+
+/// Every estimator on `medium` along `ray` over `[0, t_max]`, at every looseness.
+fn check_case<M: Medium>(
+    family: &Family,
+    desc: &str,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+) -> Result<(), TestCaseError> {
+    let tau = common::exact_depth(medium, ray, t_max);
+    prop_assume!((TAU_MIN..=TAU_MAX).contains(&tau));
+    let depth = common::majorant_depth(medium, ray, t_max);
+    for path in Path::ALL {
+        for est in Estimator::all() {
+            for k in KS {
+                let loose = Loosened::new(medium, k).unwrap();
+                let label = format!("{desc} t_max={t_max} {} k={k} {}", est.name(), path.name());
+                let n = common::sample_size(1.0 + k as f64 * depth, LOOKUP_BUDGET, N_MIN, N_MAX);
+                let s = common::sample(path, est, &loose, ray, t_max, n, common::seed_of(&label));
+                prop_assert!(
+                    s.not_clean == 0,
+                    "{label}: {} estimates not clean, first {:?}",
+                    s.not_clean,
+                    s.first_bad_status
+                );
+                // The built-in media's majorants bound their densities.
+                prop_assert!(
+                    s.majorant_violations == 0,
+                    "{label}: {} majorant violations",
+                    s.majorant_violations
+                );
+                family
+                    .mean(&label, &s.value, (-tau).exp())
+                    .map_err(TestCaseError::fail)?;
+            }
+        }
+    }
+
+    // Non-bounding majorants, over a ray short enough that the variance stays moderate.
+    let t_short = shorten(medium, ray, t_max, TAU_NON_BOUNDING);
+    let tau_short = common::exact_depth(medium, ray, t_short);
+    let depth_short = common::majorant_depth(medium, ray, t_short);
+    for path in Path::ALL {
+        for est in Estimator::any_majorant() {
+            for k in KS_NON_BOUNDING {
+                let loose = Loosened::new(medium, k).unwrap();
+                let label = format!(
+                    "{desc} t_max={t_short} {} k={k} {}",
+                    est.name(),
+                    path.name()
+                );
+                let n =
+                    common::sample_size(1.0 + k as f64 * depth_short, LOOKUP_BUDGET, N_MAX, N_MAX);
+                let s = common::sample(path, est, &loose, ray, t_short, n, common::seed_of(&label));
+                prop_assert!(
+                    s.not_clean == 0,
+                    "{label}: {} estimates not clean, first {:?}",
+                    s.not_clean,
+                    s.first_bad_status
+                );
+                family
+                    .mean(&label, &s.value, (-tau_short).exp())
+                    .map_err(TestCaseError::fail)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The largest `t <= t_max` with optical depth at most `tau_max` (to bisection accuracy).
+fn shorten<M: Medium>(medium: &M, ray: &Ray, t_max: f32, tau_max: f64) -> f32 {
+    if common::exact_depth(medium, ray, t_max) <= tau_max {
+        return t_max;
+    }
+    // An infinite ray through a bounded medium: search up to where its segments end.
+    let (mut lo, mut hi) = (
+        0.0f32,
+        if t_max.is_finite() {
+            t_max
+        } else {
+            medium
+                .majorants(ray, t_max)
+                .map(|s| s.t_max)
+                .fold(0.0, f32::max)
+        },
+    );
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if common::exact_depth(medium, ray, mid) <= tau_max {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+// ---------------------------------------------------------------------------------------
+// Strategies.
+
+/// A unit direction, uniform on the sphere.
+fn direction() -> impl Strategy<Value = [f32; 2]> {
+    [-1.0f32..1.0, 0.0f32..std::f32::consts::TAU]
+}
+
+fn unit(d: [f32; 2]) -> Vec3 {
+    let s = (1.0 - d[0] * d[0]).max(0.0).sqrt();
+    Vec3::new(s * d[1].cos(), s * d[1].sin(), d[0])
+}
+
+fn point(r: f32) -> impl Strategy<Value = [f32; 3]> {
+    [-r..r, -r..r, -r..r]
+}
+
+/// A box: a lower corner in `[-1, 0]^3` and a size in `[0.3, 2]^3`.
+fn aabb() -> impl Strategy<Value = ([f32; 3], [f32; 3])> {
+    (
+        [-1.0f32..0.0, -1.0f32..0.0, -1.0f32..0.0],
+        [0.3f32..2.0, 0.3f32..2.0, 0.3f32..2.0],
+    )
+}
+
+fn make_box(b: &([f32; 3], [f32; 3])) -> Aabb {
+    let min = Vec3::from(b.0);
+    Aabb::new(min, min + Vec3::from(b.1)).unwrap()
+}
+
+/// A ray through `p` along `dir`, starting `back` before it, over `[0, back + forward]`, or
+/// to infinity.
+fn ray_through(p: Vec3, dir: [f32; 2], back: f32, forward: f32, infinite: bool) -> (Ray, f32) {
+    let d = unit(dir);
+    let ray = Ray::new(p - d * back, d).unwrap();
+    (
+        ray,
+        if infinite {
+            f32::INFINITY
+        } else {
+            back + forward
+        },
+    )
+}
+
+/// Where along the box a point sits, per axis, in `[0, 1]`.
+fn in_box(b: &Aabb, u: [f32; 3]) -> Vec3 {
+    b.min() + Vec3::from(u) * (b.max() - b.min())
+}
+
+// ---------------------------------------------------------------------------------------
+// The property tests, one per medium kind.
+
+#[test]
+fn homogeneous() {
+    let strategy = (0.05f32..3.0, point(2.0), direction(), 0.05f32..4.0);
+    property("homogeneous", strategy, |(mu, o, d, t_max)| {
+        let ray = Ray::new(Vec3::from(*o), unit(*d)).unwrap();
+        (Homogeneous::new(*mu).unwrap(), ray, *t_max)
+    });
+}
+
+#[test]
+fn ramp() {
+    let strategy = (
+        -1.0f32..2.0,
+        point(2.0),
+        aabb(),
+        (
+            [0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0],
+            direction(),
+            0.0f32..2.0,
+            0.05f32..3.0,
+        ),
+        prop::bool::weighted(0.3),
+    );
+    property(
+        "ramp",
+        strategy,
+        |(base, g, b, (u, d, back, fwd), infinite)| {
+            let bounds = make_box(b);
+            let medium = Procedural::ramp(*base, Vec3::from(*g), bounds).unwrap();
+            let (ray, t_max) = ray_through(in_box(&bounds, *u), *d, *back, *fwd, *infinite);
+            (medium, ray, t_max)
+        },
+    );
+}
+
+#[test]
+fn sin2() {
+    let strategy = (
+        (
+            0.0f32..2.0,
+            -1.0f32..1.0,
+            0.5f32..8.0,
+            prop_oneof![Just(1.0f32), 1.0f32..1.5],
+        ),
+        point(2.0),
+        direction(),
+        0.05f32..3.0,
+    );
+    property("sin2", strategy, |((a, b, c, loose), o, d, t_max)| {
+        // b in [-a, 2], so that a + b >= 0.
+        let b = if *b < 0.0 { b * a } else { 2.0 * b };
+        let medium = Procedural::sin2(*a, b, *c, a.max(a + b) * loose).unwrap();
+        (medium, Ray::new(Vec3::from(*o), unit(*d)).unwrap(), *t_max)
+    });
+}
+
+#[test]
+fn gaussian() {
+    let strategy = (
+        point(1.0),
+        0.2f32..1.2,
+        0.2f32..4.0,
+        (point(1.0), direction(), 0.0f32..2.0, 0.05f32..3.0),
+    );
+    property(
+        "gaussian",
+        strategy,
+        |(c, sigma, peak, (off, d, back, fwd))| {
+            let center = Vec3::from(*c);
+            let medium = Procedural::gaussian(center, *sigma, *peak).unwrap();
+            // Through a point within a sigma of the centre.
+            let (ray, t_max) =
+                ray_through(center + Vec3::from(*off) * *sigma, *d, *back, *fwd, false);
+            (medium, ray, t_max)
+        },
+    );
+}
+
+#[test]
+fn step() {
+    let strategy = (
+        (
+            -1.0f32..1.0,
+            0.1f32..1.5,
+            0.0f32..3.0,
+            prop_oneof![Just(0.0f32), 0.0f32..3.0],
+        ),
+        (
+            [0.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0],
+            direction(),
+            0.0f32..2.0,
+            0.05f32..3.0,
+        ),
+    );
+    property(
+        "step",
+        strategy,
+        |((x0, width, inside, outside), (u, d, back, fwd))| {
+            let medium = Procedural::step(*x0, x0 + width, *inside, *outside).unwrap();
+            // Through a point of the slab.
+            let p = Vec3::new(x0 + u[0] * width, u[1], u[2]);
+            let (ray, t_max) = ray_through(p, *d, *back, *fwd, false);
+            (medium, ray, t_max)
+        },
+    );
+}
+
+#[test]
+fn voxel_grid() {
+    let strategy = (
+        (
+            [1usize..=5, 1usize..=5, 1usize..=5],
+            [0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0],
+        ),
+        (any::<u64>(), 0.5f32..3.0, 0.0f32..0.5),
+        aabb(),
+        (
+            [0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0],
+            direction(),
+            0.0f32..2.0,
+            0.05f32..3.0,
+        ),
+        prop::bool::weighted(0.3),
+    );
+    property(
+        "voxel_grid",
+        strategy,
+        |((res, mres), (seed, dmax, empty), b, (u, d, back, fwd), infinite)| {
+            let bounds = make_box(b);
+            // The samples: a fraction `empty` of vacuum voxels, the rest uniform in [0, dmax].
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(*seed);
+            let len = res.iter().product();
+            let data: Vec<f32> = (0..len)
+                .map(|_| {
+                    let (v, w): (f32, f32) = (rng.random(), rng.random());
+                    if v < *empty { 0.0 } else { w * dmax }
+                })
+                .collect();
+            // A majorant resolution between 1 and the voxel resolution on each axis.
+            let mres = [0, 1, 2].map(|a| 1 + ((mres[a] * res[a] as f32) as usize).min(res[a] - 1));
+            let grid = VoxelGrid::new(*res, bounds, data)
+                .unwrap()
+                .with_majorant_resolution(mres)
+                .unwrap();
+            let (ray, t_max) = ray_through(in_box(&bounds, *u), *d, *back, *fwd, *infinite);
+            (grid, ray, t_max)
+        },
+    );
+}
