@@ -21,6 +21,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod batch;
 pub mod error;
 pub mod medium;
 mod ray;
@@ -28,6 +29,7 @@ pub mod reference;
 pub mod simd;
 pub mod track;
 
+pub use batch::{BatchError, Stats, estimate_batch, estimate_stats};
 pub use error::{InputError, ParamError};
 pub use glam::Vec3;
 pub use medium::{
@@ -35,6 +37,7 @@ pub use medium::{
 };
 pub use ray::Ray;
 pub use track::{
-    DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking, RatioDeltaTracking,
-    RatioTracking, ResidualRatioTracking, Status, TransmittanceEstimator,
+    DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking,
+    PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
+    ResidualRatioTracking, Status, TransmittanceEstimator, UnbiasedRayMarching,
 };

@@ -3,8 +3,9 @@
 //! line's `--estimators` all follow the table.
 
 use nulltrack::{
-    DeltaTracking, Estimate, Loosened, NextFlightDeltaTracking, NextFlightRatioTracking,
-    RatioDeltaTracking, RatioTracking, Ray, ResidualRatioTracking, TransmittanceEstimator,
+    DebiasedRayMarching, DeltaTracking, Estimate, Loosened, NextFlightDeltaTracking,
+    NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking,
+    RatioTracking, Ray, ResidualRatioTracking, TransmittanceEstimator, UnbiasedRayMarching,
     VoxelGrid,
 };
 use rand_pcg::Pcg64;
@@ -108,6 +109,34 @@ pub static ESTIMATORS: &[Spec] = &[
         shape: "a sum of ratio weights times exp(-mubar (t - x_i)) over the start and every collision: continuous, decaying",
         needs_bound: false,
         make: || Box::new(NextFlightRatioTracking::default()),
+    },
+    Spec {
+        name: "power-series-cumulative",
+        title: "power series, cumulative (Georgiev et al. 2019)",
+        shape: "continuous: a randomly truncated Taylor series of exp(-tau) around the control, from one set of uniform samples",
+        needs_bound: false,
+        make: || Box::new(PowerSeriesCumulative::default()),
+    },
+    Spec {
+        name: "power-series-cmf",
+        title: "power series, p-series CMF (Georgiev et al. 2019)",
+        shape: "continuous: Poisson-CMF terms surely, then roulette; one set of samples for every distance",
+        needs_bound: false,
+        make: || Box::new(PowerSeriesCmf::default()),
+    },
+    Spec {
+        name: "unbiased-ray-marching",
+        title: "unbiased ray marching (Kettunen et al. 2021)",
+        shape: "smooth: jittered combs debiased by Bhanot-Kennedy roulette; may leave [0, 1]",
+        needs_bound: false,
+        make: || Box::new(UnbiasedRayMarching::default()),
+    },
+    Spec {
+        name: "debiased-ray-marching",
+        title: "debiased ray marching (Misso et al. 2022)",
+        shape: "smooth: ray marching with a randomly truncated telescoping correction; may leave [0, 1]",
+        needs_bound: false,
+        make: || Box::new(DebiasedRayMarching::default()),
     },
 ];
 

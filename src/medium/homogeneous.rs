@@ -1,6 +1,8 @@
 use super::{MajorantSegment, Medium};
 use crate::Ray;
 use crate::error::{ParamError, non_negative};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A medium of constant density filling all space.
@@ -40,6 +42,12 @@ impl Medium for Homogeneous {
     #[inline(always)]
     fn density(&self, _p: Vec3) -> f32 {
         self.density
+    }
+
+    /// Bitwise the scalar `density`.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+        f32x16::splat(p.x.simd, self.density)
     }
 
     #[inline(always)]

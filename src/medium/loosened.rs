@@ -1,6 +1,8 @@
 use super::{MajorantSegment, Medium};
 use crate::Ray;
 use crate::error::{ParamError, positive};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A medium whose majorants are those of another multiplied by `k`: the looseness knob of
@@ -63,6 +65,12 @@ impl<M: Medium> Medium for Loosened<M> {
     #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
         self.inner.density(p)
+    }
+
+    /// The inner medium's.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        self.inner.density_lanes(p, active)
     }
 
     #[inline(always)]

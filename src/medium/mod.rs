@@ -20,6 +20,8 @@ pub use split::{Split, SplitMajorants};
 pub use voxel::{VolError, VoxelGrid, VoxelMajorants};
 
 use crate::Ray;
+use crate::simd::{Vec3x16, density_per_lane};
+use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// One piece of the piecewise-constant majorant along a ray: over `t` in
@@ -133,6 +135,43 @@ pub trait Medium: Sync {
     /// The majorant segments along `ray` over `[0, t_max]`, in increasing `t`.
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_>;
 
+    /// The density at 16 points at once, one per lane, for the SIMD walk of the
+    /// [`batch`](crate::batch) API; only the lanes of `active` are used (the others may hold
+    /// any point, and any value may be returned there).
+    ///
+    /// The default calls [`density`](Self::density) once per active lane
+    /// ([`density_per_lane`]), so a medium that does not
+    /// override it works unchanged. An override must return, in every active lane, the value
+    /// `density` returns for that lane's point (bitwise where it can; the built-in media
+    /// state their bound) and must be `#[inline(always)]`: it is compiled into the walk for
+    /// each instruction set, and a call that is not inlined loses the target features.
+    ///
+    /// ```
+    /// use nulltrack::simd::{Vec3x16, fearless_simd::{Simd, f32x16, mask32x16}};
+    /// use nulltrack::{MajorantSegment, Medium, Ray, Vec3};
+    ///
+    /// /// Density 2 - x, vectorised.
+    /// struct Wedge;
+    ///
+    /// impl Medium for Wedge {
+    ///     type Majorants<'a> = std::option::IntoIter<MajorantSegment>;
+    ///     fn density(&self, p: Vec3) -> f32 {
+    ///         2.0 - p.x
+    ///     }
+    ///     #[inline(always)]
+    ///     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+    ///         -p.x + 2.0
+    ///     }
+    ///     fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+    ///         Some(MajorantSegment::new(0.0, t_max.min(1.0), 2.0)).into_iter()
+    ///     }
+    /// }
+    /// ```
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        density_per_lane(p, active, |q| self.density(q))
+    }
+
     /// The exact optical depth over `[0, t_max]` of `ray`, where the medium knows it in closed
     /// form; `None` otherwise. [`reference::transmittance`](crate::reference::transmittance)
     /// uses it before falling back to quadrature.
@@ -156,6 +195,11 @@ impl<M: Medium + ?Sized> Medium for &M {
     #[inline(always)]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         (**self).majorants(ray, t_max)
+    }
+
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        (**self).density_lanes(p, active)
     }
 
     fn optical_depth(&self, ray: &Ray, t_max: f32) -> Option<f64> {

@@ -1,6 +1,8 @@
 use super::{Aabb, MajorantSegment, Medium};
 use crate::Ray;
 use crate::error::{ParamError, finite, non_negative, positive};
+use crate::simd::{Vec3x16, contains_lanes, density_per_lane, math};
+use fearless_simd::{Select, Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A density function of position, with an optional closed-form optical depth.
@@ -11,6 +13,14 @@ use glam::Vec3;
 pub trait DensityField: Sync {
     /// The density at `p`.
     fn density(&self, p: Vec3) -> f32;
+
+    /// The density at 16 points at once, for the SIMD walk (see
+    /// [`Medium::density_lanes`]); only the lanes of `active` are used. The default calls
+    /// [`density`](Self::density) once per active lane, which is what closures get.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        density_per_lane(p, active, |q| self.density(q))
+    }
 
     /// The exact optical depth over `[t0, t1]` of `ray` (`t1` may be infinite), where known.
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
@@ -122,6 +132,20 @@ impl<F: DensityField> Medium for Procedural<F> {
         }
     }
 
+    /// The field's lane-wise density (see each field for its agreement with `density`),
+    /// 0 outside the box.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        match &self.bounds {
+            Some(b) => {
+                let inside = contains_lanes(b.min(), b.max(), p);
+                let d = self.field.density_lanes(p, active & inside);
+                inside.select(d, f32x16::splat(p.x.simd, 0.0))
+            }
+            None => self.field.density_lanes(p, active),
+        }
+    }
+
     #[inline(always)]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         self.clip(ray, t_max)
@@ -157,6 +181,16 @@ impl DensityField for Ramp {
     #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
         (self.base + self.gradient.dot(p)).max(0.0)
+    }
+
+    /// Bitwise the scalar `density` (the same products and sums in the same order; a
+    /// negative zero may come out as a positive one).
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+        let g = self.gradient;
+        let dot = p.x * g.x + p.y * g.y + p.z * g.z;
+        let v = f32x16::splat(p.x.simd, self.base) + dot;
+        v.simd_gt(0.0).select(v, f32x16::splat(p.x.simd, 0.0))
     }
 
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
@@ -199,6 +233,14 @@ impl DensityField for Sin2 {
         self.a + self.b * s * s
     }
 
+    /// The scalar formula with [`math::sin`] for `f32::sin`: within a few ulps of
+    /// `density` (the bound is measured in `tests/batch.rs`).
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+        let s = math::sin(p.x * self.c);
+        f32x16::splat(p.x.simd, self.a) + s * self.b * s
+    }
+
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
         let (a, b, c) = (self.a as f64, self.b as f64, self.c as f64);
         if !t1.is_finite() {
@@ -234,16 +276,30 @@ impl DensityField for Gaussian {
         self.peak * (-r2 / (2.0 * self.sigma * self.sigma)).exp()
     }
 
+    /// The scalar formula with [`math::exp`] for `f32::exp`: within a few ulps of
+    /// `density` (the bound is measured in `tests/batch.rs`).
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+        let c = self.center;
+        let (dx, dy, dz) = (p.x - c.x, p.y - c.y, p.z - c.z);
+        let r2 = dx * dx + dy * dy + dz * dz;
+        math::exp(-r2 / (2.0 * self.sigma * self.sigma)) * self.peak
+    }
+
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
         let (s, peak) = (self.sigma as f64, self.peak as f64);
         let oc = (ray.origin() - self.center).as_dvec3();
+        // The f32 direction is unit only to rounding; its own length squared `a` keeps the
+        // closed form exact for the ray the trackers walk, tails included.
         let d = ray.dir().as_dvec3();
-        // |p(t) - c|^2 = (t - t_c)^2 + h^2 with t_c the closest approach.
-        let tc = -oc.dot(d);
+        let a = d.length_squared();
+        // |p(t) - c|^2 = a (t - t_c)^2 + h^2 with t_c the closest approach.
+        let tc = -oc.dot(d) / a;
         let h2 = (oc + d * tc).length_squared();
-        let scale = peak * (-h2 / (2.0 * s * s)).exp() * s * (std::f64::consts::PI / 2.0).sqrt();
-        let k = 1.0 / (s * std::f64::consts::SQRT_2);
-        Some(scale * (erf((t1 - tc) * k) - erf((t0 - tc) * k)))
+        let scale =
+            peak * (-h2 / (2.0 * s * s)).exp() * s * (std::f64::consts::PI / (2.0 * a)).sqrt();
+        let k = a.sqrt() / (s * std::f64::consts::SQRT_2);
+        Some(scale * erf_diff((t0 - tc) * k, (t1 - tc) * k))
     }
 }
 
@@ -265,6 +321,14 @@ impl DensityField for Step {
     #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
         if p.x >= self.x0 && p.x < self.x1 { self.inside } else { self.outside }
+    }
+
+    /// Bitwise the scalar `density`.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
+        let simd = p.x.simd;
+        let slab = p.x.simd_ge(self.x0) & p.x.simd_lt(self.x1);
+        slab.select(f32x16::splat(simd, self.inside), f32x16::splat(simd, self.outside))
     }
 
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
@@ -366,22 +430,104 @@ impl Procedural<Step> {
     }
 }
 
-/// The error function, from the complementary error function's Chebyshev fit
-/// (Numerical Recipes' `erfcc`, fractional error below 1.2e-7 everywhere).
+/// `erf(b) - erf(a)` for `a <= b`, from whichever side keeps its digits: in a tail both
+/// values are close to +-1 and their difference is taken from `erfc` instead.
+pub(crate) fn erf_diff(a: f64, b: f64) -> f64 {
+    if a >= 0.0 {
+        erfc(a) - erfc(b)
+    } else if b <= 0.0 {
+        erfc(-b) - erfc(-a)
+    } else {
+        erf(b) - erf(a)
+    }
+}
+
+/// The error function to within 1e-15: its Taylor series below 2.5, `1 - erfc` above.
 pub(crate) fn erf(x: f64) -> f64 {
-    if x.is_infinite() {
-        return x.signum();
+    if x.is_nan() {
+        return x;
     }
     let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let poly = -z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98
-                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-    let erfc = t * poly.exp();
-    if x >= 0.0 { 1.0 - erfc } else { erfc - 1.0 }
+    let v = if z < 2.5 {
+        // erf z = 2/sqrt(pi) sum_n (-1)^n z^(2n+1) / (n! (2n+1)); the terms peak near
+        // n = z^2 at about 2e2 for z = 2.5, so at most two digits are lost to cancellation.
+        let z2 = z * z;
+        let (mut term, mut sum) = (z, z);
+        for n in 1..200 {
+            term *= -z2 / n as f64;
+            let add = term / (2 * n + 1) as f64;
+            sum += add;
+            if add.abs() < 1e-17 * sum.abs() {
+                break;
+            }
+        }
+        sum * std::f64::consts::FRAC_2_SQRT_PI
+    } else {
+        1.0 - erfc(z)
+    };
+    v.copysign(x)
+}
+
+/// The complementary error function, `1 - erf x`, to a relative 1e-12 all the way into the
+/// far tail: below 2.5 from the series, above by its continued fraction (modified Lentz),
+/// which converges quickly there.
+pub(crate) fn erfc(x: f64) -> f64 {
+    if x.is_nan() {
+        return x;
+    }
+    if x < 2.5 {
+        return 1.0 - erf(x);
+    }
+    if x > 27.0 {
+        return 0.0;
+    }
+    // erfc x = exp(-x^2)/sqrt(pi) * 1/(x + (1/2)/(x + 1/(x + (3/2)/(x + 2/(x + ...))))).
+    let tiny = 1e-300;
+    let (mut f, mut c, mut d) = (x, x, 0.0f64);
+    for n in 1..500 {
+        let an = n as f64 * 0.5;
+        d = x + an * d;
+        d = if d.abs() < tiny { tiny } else { d };
+        c = x + an / c;
+        c = if c.abs() < tiny { tiny } else { c };
+        d = 1.0 / d;
+        let delta = c * d;
+        f *= delta;
+        if (delta - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    (-x * x).exp() / (f * std::f64::consts::PI.sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{erf, erf_diff, erfc};
+
+    #[test]
+    fn erf_and_erfc_match_reference_values() {
+        // Values from a libm erf/erfc (CPython's math module).
+        let table = [
+            (0.1, 0.1124629160182849, 0.8875370839817152),
+            (0.5, 0.5204998778130465, 0.4795001221869535),
+            (1.0, 0.8427007929497149, 0.15729920705028513),
+            (2.0, 0.9953222650189527, 0.004677734981047265),
+            (2.49, 0.9995707121322661, 0.000429287867733913),
+            (2.51, 0.9996142945182758, 0.0003857054817242798),
+            (3.0, 0.9999779095030014, 2.2090496998585438e-05),
+            (5.0, 0.9999999999984626, 1.5374597944280351e-12),
+            (10.0, 1.0, 2.088487583762545e-45),
+            (26.0, 1.0, 5.663192408856143e-296),
+        ];
+        for (x, e, c) in table {
+            assert!((erf(x) - e).abs() < 2e-15, "erf({x}) = {} vs {e}", erf(x));
+            assert!((erf(-x) + e).abs() < 2e-15, "erf(-{x})");
+            assert!(((erfc(x) - c) / c).abs() < 1e-12, "erfc({x}) = {} vs {c}", erfc(x));
+        }
+        assert_eq!(erf(f64::INFINITY), 1.0);
+        assert_eq!(erf(f64::NEG_INFINITY), -1.0);
+        assert_eq!(erfc(f64::INFINITY), 0.0);
+        let tail = erf_diff(5.0, 10.0);
+        assert!(((tail - 1.5374597944280351e-12) / tail).abs() < 1e-12);
+    }
 }

@@ -1,6 +1,8 @@
 use super::{MajorantSegment, Medium};
 use crate::Ray;
 use crate::error::{ParamError, non_negative};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A medium seen as a constant control density plus a residual with its own majorant: the
@@ -69,6 +71,12 @@ impl<M: Medium> Medium for Split<M> {
     #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
         self.inner.density(p)
+    }
+
+    /// The inner medium's.
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        self.inner.density_lanes(p, active)
     }
 
     #[inline(always)]

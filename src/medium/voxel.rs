@@ -10,6 +10,8 @@ pub use vol::VolError;
 use super::{Aabb, Medium};
 use crate::Ray;
 use crate::error::ParamError;
+use crate::simd::{Vec3x16, contains_lanes, density_per_lane, gather, gather_pairs};
+use fearless_simd::{Bytes, Select, Simd, SimdBase, SimdFloat, SimdInt, f32x16, i32x16, mask32x16};
 use glam::Vec3;
 use std::fmt;
 
@@ -314,6 +316,85 @@ impl Medium for VoxelGrid {
         let c01 = lerp(d[base + dz], d[base + dz + dx], f.x);
         let c11 = lerp(d[base + dz + dy], d[base + dz + dy + dx], f.x);
         lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z)
+    }
+
+    /// Bitwise the scalar `density`: the same clamped continuous index and the same seven
+    /// lerps in the same order, with the eight samples fetched by hardware gathers on
+    /// AVX-512 and AVX2 (lane by lane on the other instruction sets).
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        let simd = p.x.simd;
+        // The gathers take 32-bit offsets.
+        if self.data.len() > i32::MAX as usize {
+            return density_per_lane(p, active, |q| self.density(q));
+        }
+        let (min, max) = (self.bounds.min(), self.bounds.max());
+        let zero = f32x16::splat(simd, 0.0);
+        // Nested functions rather than closures: a closure is not always inlined, and SIMD
+        // code in a function that is not inlined into the dispatched walk loses its target
+        // features.
+        /// The clamped continuous index along an axis, as `Vec3::max` and `Vec3::min` do
+        /// it (`if u > 0 { u } else { 0 }`, which also maps NaN to 0, so every lane's index
+        /// is in range whatever its point). On x86 `max` and `min` are `maxps` and `minps`,
+        /// which are exactly these selections; elsewhere they may differ for NaN (a point
+        /// outside the box, whose density is 0 whatever its index) and signed zeros.
+        #[inline(always)]
+        fn index<S: Simd>(x: f32x16<S>, lo: f32, scale: f32, top: f32) -> f32x16<S> {
+            let u = (x - lo) * scale - 0.5;
+            #[cfg(target_arch = "x86_64")]
+            {
+                u.max(0.0).min(top)
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                let u = u.simd_gt(0.0).select(u, f32x16::splat(x.simd, 0.0));
+                u.simd_lt(top).select(u, f32x16::splat(x.simd, top))
+            }
+        }
+        #[inline(always)]
+        fn lerp<S: Simd>(a: f32x16<S>, b: f32x16<S>, t: f32x16<S>) -> f32x16<S> {
+            a + (b - a) * t
+        }
+        /// The two samples along x of the row starting at `r`: `(d[r], d[r + dx])`.
+        #[inline(always)]
+        fn row<S: Simd>(d: &[f32], nx: i32, r: i32x16<S>, dx: i32x16<S>) -> (f32x16<S>, f32x16<S>) {
+            if nx >= 2 {
+                // The pair at `r` when the upper neighbour exists (`dx = 1`), else the pair
+                // ending at `r` (`dx = 0`: the last sample of a row, so `r >= 1`), whose upper
+                // half is `d[r]`.
+                let (lo, hi) = gather_pairs(d, (r + dx - 1).bitcast());
+                (dx.simd_eq(0).select(hi, lo), hi)
+            } else {
+                let a = gather(d, r.bitcast());
+                (a, a)
+            }
+        }
+        let ux = index(p.x, min.x, self.to_index.x, self.index_max.x);
+        let uy = index(p.y, min.y, self.to_index.y, self.index_max.y);
+        let uz = index(p.z, min.z, self.to_index.z, self.index_max.z);
+        let (i, j, k): (i32x16<S>, i32x16<S>, i32x16<S>) = (ux.to_int(), uy.to_int(), uz.to_int());
+        let (fx, fy, fz) = (
+            ux - i.to_float::<f32x16<S>>(),
+            uy - j.to_float::<f32x16<S>>(),
+            uz - k.to_float::<f32x16<S>>(),
+        );
+        // Every axis and the voxel count are below 2^31 (checked above).
+        let [nx, ny, nz] = self.res.map(|n| n as i32);
+        let izero = i32x16::splat(simd, 0);
+        let dx = (i + 1).simd_lt(nx).select(i32x16::splat(simd, 1), izero);
+        let dy = (j + 1).simd_lt(ny).select(i32x16::splat(simd, nx), izero);
+        let dz = (k + 1).simd_lt(nz).select(i32x16::splat(simd, nx * ny), izero);
+        // `(k ny + j) nx + i` with its two products side by side (shorter latency).
+        let base = i + j * nx + k * (nx * ny);
+        let d = &self.data[..];
+        let ((a00, b00), (a10, b10)) = (row(d, nx, base, dx), row(d, nx, base + dy, dx));
+        let ((a01, b01), (a11, b11)) = (row(d, nx, base + dz, dx), row(d, nx, base + dz + dy, dx));
+        let c00 = lerp(a00, b00, fx);
+        let c10 = lerp(a10, b10, fx);
+        let c01 = lerp(a01, b01, fx);
+        let c11 = lerp(a11, b11, fx);
+        let v = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        contains_lanes(min, max, p).select(v, zero)
     }
 
     #[inline]

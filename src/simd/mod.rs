@@ -1,6 +1,24 @@
 //! The arithmetic the estimators are written in, so that one algorithm source serves the
 //! scalar path and the SIMD lanes (as in Mitsuba 3): the estimators' collision steps are
 //! generic over [`Real`], with masks instead of branches.
+//!
+//! [`Real`] is implemented for `f32` (the scalar path) and for `fearless_simd`'s `f32x16`
+//! (16 lanes, one vector on AVX-512, two on AVX2, four on SSE2), which the batch API runs
+//! with run-time dispatch ([`batch`](crate::batch)). This module also holds what the lanes
+//! need: vectorised [`math`] (`ln`, `exp`, `sin` with stated error bounds), the
+//! per-estimate random streams ([`EstimateRng`]) and points in lanes ([`Vec3x16`], the
+//! argument of [`Medium::density_lanes`](crate::Medium::density_lanes)).
+
+mod lanes;
+pub mod math;
+mod rng;
+
+pub use fearless_simd;
+pub use lanes::{Vec3x16, density_per_lane};
+pub use rng::EstimateRng;
+
+pub(crate) use lanes::{Lanewise, blend, contains_lanes, gather, gather_pairs};
+pub(crate) use rng::{LaneRng, ray_key, seed_key, stream_state, uniform};
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 

@@ -1,5 +1,7 @@
 use super::driver::uniform;
-use super::ray_marching::{ControlTable, counts_for, finish, prepare, ratio_at, transparent};
+use super::ray_marching::{
+    ControlTable, counts_for, decision, finish, prepare, ratio_at, transparent,
+};
 use super::{Estimate, TransmittanceEstimator};
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
@@ -19,15 +21,16 @@ const INLINE_SUBS: usize = 16;
 ///
 /// # The estimator
 ///
-/// With the control optical depth `tau_c = sum majorant * length` of the majorant segments,
-/// and points placed in the control coordinate `s(t) = integral_0^t mubar` (uniform in `t`
-/// on a single segment; the integrand is `mu / mubar`, since
-/// `tau = integral_0^tau_c (mu / mubar)(t(s)) ds`):
+/// With the control optical depth `tau_c = sum majorant * length` of the majorant segments
+/// (which sets the cost only) and the length `L` they cover (segments of majorant 0 are
+/// vacuum and skipped; [`in_control_coordinate`](Self::in_control_coordinate) places the
+/// points uniformly in `s = integral mubar` instead, with integrand `mu / mubar`):
 ///
 /// 1. `k = clamp(round(tau_c), 1, 1024)` base samples ([`base_samples`](Self::base_samples)).
 /// 2. A level `J` with `P(J = j) = (1 - q) q^j` for `j < L` and `P(J = L) = q^L` (the tail
 ///    lumped into the cut): Cycles' `q = 0.1`, `L = 4`, so `P(J = j) = 0.9 * 0.1^j`.
-/// 3. `N = 2^J`; one jittered comb of `N k` points `s_i = (u + i) tau_c / (N k)`.
+/// 3. `N = 2^J`; one jittered comb of `N k` points at covered lengths
+///    `l_i = (u + i) L / (N k)`; `tau_hat` of a comb of `n` points is `(L/n) sum mu`.
 /// 4. `J = 0`: the estimate is `exp(-tau_hat)` of the `k`-point comb. `J >= 1`: with
 ///    `T_k` the mean over `n < N` of `exp(-tau_hat)` of the interleaved `k`-point sub-combs
 ///    `i = n mod N`, `T_2N` that of the whole comb and `T_N` the mean of its even and odd
@@ -38,7 +41,8 @@ const INLINE_SUBS: usize = 16;
 /// the mean of `exp(-tau_hat)` of a jittered `n`-point comb: **unbiased apart from the cut**,
 /// whose bias `T - B_{2^L k}` is `O((2^L k)^-2)` on smooth media (on a linear ramp of slope
 /// `beta` along one segment of length `l`, `B_n = T sinh(a) / a` with `a = |beta| l^2 / (2n)`;
-/// with the defaults and `tau_c = 10` the relative bias is below `2e-4`). A deeper cut
+/// with the defaults, on the ramp from 0 to 10 over a unit length, `k = 10` and the
+/// relative bias is `1.6e-4`). A deeper cut
 /// ([`new`](Self::new) with a larger `max_level`) makes it as small as wanted for a
 /// geometrically rarer cost. **Estimates may leave `[0, 1]`**: the correction is divided
 /// by `P(J)` (down to `1e-4`). No majorant bound is relied on:
@@ -84,6 +88,7 @@ pub struct DebiasedRayMarching {
     max_level: u32,
     base_samples: Option<u32>,
     max_base_samples: u32,
+    by_length: bool,
 }
 
 impl DebiasedRayMarching {
@@ -130,6 +135,22 @@ impl DebiasedRayMarching {
         })
     }
 
+    /// The same estimator with its comb uniform in the control coordinate
+    /// `s(t) = integral_0^t mubar` instead of in length (the integrand becomes `mu / mubar`);
+    /// see [`UnbiasedRayMarching::in_control_coordinate`](crate::UnbiasedRayMarching::in_control_coordinate)
+    /// for when that wins.
+    pub fn in_control_coordinate(self) -> DebiasedRayMarching {
+        DebiasedRayMarching {
+            by_length: false,
+            ..self
+        }
+    }
+
+    /// `true` when the comb is uniform in the control coordinate rather than in length.
+    pub fn is_in_control_coordinate(&self) -> bool {
+        !self.by_length
+    }
+
     /// The level continuation probability `q`.
     pub fn q(&self) -> f32 {
         self.q
@@ -147,7 +168,11 @@ impl DebiasedRayMarching {
             return k;
         }
         let k = tau_c.round();
-        if k.is_nan() { 1 } else { k.clamp(1.0, self.max_base_samples as f64) as u32 }
+        if k.is_nan() {
+            1
+        } else {
+            k.clamp(1.0, self.max_base_samples as f64) as u32
+        }
     }
 
     /// `P(J = j)`: `(1 - q) q^j` below the cut, `q^L` at it.
@@ -164,7 +189,7 @@ impl DebiasedRayMarching {
     #[inline]
     pub(crate) fn sample_level<R: Rng + ?Sized>(&self, rng: &mut R) -> u32 {
         let mut j = 0;
-        while j < self.max_level && uniform(rng) < self.q {
+        while j < self.max_level && decision(rng) < self.q as f64 {
             j += 1;
         }
         j
@@ -178,8 +203,13 @@ impl DebiasedRayMarching {
         mut curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
-        let table = match prepare(medium, ray, t_max, curve.as_ref().map(|(d, o)| (*d, o.len())))
-        {
+        let table = match prepare(
+            medium,
+            ray,
+            t_max,
+            curve.as_ref().map(|(d, o)| (*d, o.len())),
+            self.by_length,
+        ) {
             Ok(t) => t,
             Err(e) => return e,
         };
@@ -192,7 +222,7 @@ impl DebiasedRayMarching {
         let level = self.sample_level(rng);
         let sums = Level {
             n: 1 << level,
-            h: tau_c / ((k as u64) << level) as f64,
+            h: table.extent() / ((k as u64) << level) as f64,
             pmf: self.level_probability(level),
         };
         let mut inline = [0.0f64; INLINE_SUBS];
@@ -216,18 +246,11 @@ impl DebiasedRayMarching {
             t_max,
         );
         finish(&mut est, value);
-        if let Some((distances, out)) = curve {
-            for (&d, o) in distances.iter().zip(out.iter_mut()) {
-                if d >= t_max {
-                    *o = est.value;
-                }
-            }
-        }
         est
     }
 }
 
-/// One level's shape: `n = 2^J` sub-combs, point spacing `h` in the control coordinate,
+/// One level's shape: `n = 2^J` sub-combs, point spacing `h` in the comb's coordinate,
 /// and `P(J)`.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Level {
@@ -285,10 +308,8 @@ fn march<M: Medium + ?Sized>(
         subs[i as usize & mask] += r;
     });
     let value = level.value(all, halves, subs);
-    if let Some((distances, out)) = curve {
-        for q in q..distances.len() {
-            out[q] = value as f32;
-        }
+    if let Some((_, out)) = curve {
+        out[q..].fill(value as f32);
     }
     value
 }
@@ -314,6 +335,7 @@ impl Default for DebiasedRayMarching {
             max_level: 4,
             base_samples: None,
             max_base_samples: 1024,
+            by_length: true,
         }
     }
 }

@@ -9,7 +9,7 @@
 
 use super::{Estimate, Status};
 use crate::error::InputError;
-use crate::simd::Real;
+use crate::simd::{Lanewise, Real};
 use crate::{MajorantSegment, Medium, Ray};
 use rand::Rng;
 
@@ -51,8 +51,9 @@ pub(crate) struct Depths<V: Real> {
 
 /// A collision rule on top of the driver.
 pub(crate) trait Tracker: Sync {
-    /// The walk's state (weights, flags), per lane.
-    type State<V: Real>: Copy;
+    /// The walk's state (weights, flags), per lane. Its fields must all be of type `V`
+    /// (the [`Lanewise`] contract), so that the SIMD driver can restart single lanes.
+    type State<V: Real>: Copy + Lanewise;
     /// Which bound the collision rate is.
     const RATE: RateKind;
     /// Whether the rule draws a uniform at each collision.
@@ -99,6 +100,22 @@ pub(crate) fn uniform<R: Rng + ?Sized>(rng: &mut R) -> f32 {
     (rng.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
+/// `true` when a segment cannot be used: not [`MajorantSegment::is_valid`], or starting
+/// before the end of the last one used (`covered`).
+#[inline(always)]
+pub(crate) fn unusable(seg: &MajorantSegment, covered: f32) -> bool {
+    !seg.is_valid() || seg.t_min < covered
+}
+
+/// Store the walk's final value, reporting `Status::Overflow` where it is not finite.
+#[inline(always)]
+pub(crate) fn set_value(est: &mut Estimate, value: f32) {
+    est.value = value;
+    if !value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
+        est.status = Status::Overflow;
+    }
+}
+
 /// Optical depth of a constant density over a length, with `0 * inf = 0`.
 #[inline(always)]
 pub(crate) fn depth_of(density: f32, len: f32) -> f32 {
@@ -120,7 +137,8 @@ struct Curve<'a> {
 
 impl Curve<'_> {
     /// Write every remaining distance below `limit` with the current state, interpolating
-    /// the depths inside the segment that starts at `t0` with depths `base`.
+    /// the depths inside the segment that starts at `t0` with depths `base`. A `limit` of
+    /// infinity takes every remaining distance, `t = inf` included (nothing lies beyond it).
     #[inline]
     fn emit<E: Tracker>(
         &mut self,
@@ -132,7 +150,8 @@ impl Curve<'_> {
         rate: f32,
         control: f32,
     ) {
-        while self.next < self.distances.len() && self.distances[self.next] < limit {
+        let all = limit == f32::INFINITY;
+        while self.next < self.distances.len() && (all || self.distances[self.next] < limit) {
             let dt = (self.distances[self.next] - t0).max(0.0);
             let at = Depths {
                 rate: base.rate + depth_of(rate, dt),
@@ -189,7 +208,7 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
     let mut covered = 0.0f32;
 
     for seg in medium.majorants(ray, t_max) {
-        if !seg.is_valid() || seg.t_min < covered {
+        if unusable(&seg, covered) {
             est.status = Status::InvalidMedium;
             break;
         }
@@ -254,9 +273,6 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
     if let Some(c) = curve.as_mut() {
         c.emit(e, &state, f32::INFINITY, f32::INFINITY, depths, 0.0, 0.0);
     }
-    est.value = e.value(&state, depths);
-    if !est.value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
-        est.status = Status::Overflow;
-    }
+    set_value(&mut est, e.value(&state, depths));
     est
 }

@@ -9,12 +9,20 @@
 
 mod delta;
 pub(crate) mod driver;
+pub(crate) mod lanes;
 mod next_flight_delta;
 mod next_flight_ratio;
 mod ratio;
 mod ratio_delta;
 mod residual;
+mod power_series;
+mod ray_marching;
+mod unbiased_ray_marching;
+mod debiased_ray_marching;
 
+pub use power_series::{PowerSeriesCmf, PowerSeriesCumulative};
+pub use unbiased_ray_marching::UnbiasedRayMarching;
+pub use debiased_ray_marching::DebiasedRayMarching;
 pub use delta::DeltaTracking;
 pub use next_flight_delta::NextFlightDeltaTracking;
 pub use next_flight_ratio::NextFlightRatioTracking;
@@ -125,6 +133,25 @@ pub trait TransmittanceEstimator: Sync {
         out: &mut [f32],
         rng: &mut R,
     ) -> Estimate;
+
+    /// One estimate per job of `jobs` into `out` (which is as long as `jobs`): the engine of
+    /// the [`batch`](crate::batch) API, called once per batch of up to
+    /// [`BATCH`](crate::batch::BATCH) estimates inside a rayon task.
+    ///
+    /// The default runs [`estimate`](Self::estimate) once per job with the job's own random
+    /// stream ([`Job::rng`](crate::batch::Job::rng)), so any estimator works in the batch
+    /// API; the null-collision trackers override it with 16 SIMD lanes at the jobs'
+    /// [`level`](crate::batch::Jobs::level). An override must give each job the estimate of
+    /// its own stream, independent of the other jobs, so that the batch API's output does
+    /// not depend on how the work is cut.
+    fn estimate_jobs<M: Medium + ?Sized>(
+        &self,
+        medium: &M,
+        jobs: &crate::batch::Jobs<'_>,
+        out: &mut [Estimate],
+    ) {
+        crate::batch::scalar_jobs(self, medium, jobs, out)
+    }
 }
 
 /// Check a collision budget given to a constructor.
@@ -166,6 +193,17 @@ macro_rules! driven_estimator {
                 rng: &mut R,
             ) -> $crate::Estimate {
                 $crate::track::driver::run(self, medium, ray, t_max, rng, Some((distances, out)))
+            }
+
+            /// On 16 SIMD lanes (see [`batch`](crate::batch)).
+            #[inline]
+            fn estimate_jobs<M: $crate::Medium + ?Sized>(
+                &self,
+                medium: &M,
+                jobs: &$crate::batch::Jobs<'_>,
+                out: &mut [$crate::Estimate],
+            ) {
+                $crate::track::lanes::run_jobs(self, medium, jobs, out)
             }
         }
     };

@@ -4,20 +4,22 @@
 //! ([`UnbiasedRayMarching`](crate::UnbiasedRayMarching),
 //! [`DebiasedRayMarching`](crate::DebiasedRayMarching)).
 //!
-//! These estimators place their density lookups uniformly (or on jittered combs) in the
-//! optical depth `s(t) = integral_0^t mubar` of the majorant segments, the *control*:
-//! `s` runs over `[0, tau_c]`, `tau_c = sum majorant * length`, and a point `s` maps back to
-//! the distance `t` inside the segment that holds it. With `dt = ds / mubar`,
-//! `tau = integral_0^tau_c (mu / mubar)(t(s)) ds`, so a comb or a uniform sample in `s`
-//! estimates `tau` with the ratio `mu / mubar` as integrand. On a single segment this is
-//! ray marching uniform in `t`; on a majorant grid it puts the lookups where the majorant
-//! is high and none in empty cells. The majorant need not bound the density: the
-//! estimators are unbiased as long as the density is 0 wherever no segment with a positive
-//! majorant covers the ray (which the [`Medium`] contract already promises).
+//! These estimators place their density lookups uniformly (or on jittered combs) in a
+//! coordinate along the positive-majorant segments: the covered length (ray marching
+//! uniform in `t`, vacuum skipped; integrand `mu`), or the control optical depth
+//! `s(t) = integral_0^t mubar` of the majorant segments (`s` runs over `[0, tau_c]`,
+//! `tau_c = sum majorant * length`; with `dt = ds / mubar`,
+//! `tau = integral_0^tau_c (mu / mubar)(t(s)) ds`, so the integrand is `mu / mubar`). The
+//! power series sample in the control coordinate (their samples are drawn with density
+//! `mubar / tau_c`); ray marching uses the length by default. On a single segment the two
+//! coincide. A point maps back to the distance `t` inside the segment that holds it. The
+//! majorant need not bound the density: the estimators are unbiased as long as the density
+//! is 0 wherever no segment with a positive majorant covers the ray (which the [`Medium`]
+//! contract already promises).
 //!
 //! Segments of majorant 0 are vacuum and skipped. An infinite segment (from
 //! `t_max = f32::INFINITY` on an unbounded medium) with a positive majorant has an infinite
-//! control depth that no comb can cover: the estimate is then
+//! extent that no comb can cover: the estimate is then
 //! `Status::InvalidInput(InputError::InvalidTMax)`, at no cost.
 
 use super::driver::{check_distances, sanitise};
@@ -25,7 +27,7 @@ use super::{Estimate, Status};
 use crate::error::InputError;
 use crate::{Medium, Ray};
 
-/// One majorant segment as the control coordinate sees it.
+/// One majorant segment as the sampling coordinate sees it.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct ControlSegment {
     /// Where the segment starts along the ray.
@@ -50,12 +52,17 @@ pub(crate) struct ControlTable {
     inline: [ControlSegment; INLINE],
     len: usize,
     spill: Vec<ControlSegment>,
+    /// The coordinate's extent: `tau_c`, or the covered length.
     total: f64,
-    t_max: f32,
+    /// The control depth `tau_c`.
+    control: f64,
 }
 
 impl ControlTable {
-    /// Walk `medium`'s segments over `[0, t_max]` of `ray` (`t_max` already validated).
+    /// Walk `medium`'s segments over `[0, t_max]` of `ray` (`t_max` already validated). The
+    /// coordinate is the control depth, or with `by_length` the length covered by the
+    /// positive-majorant segments (ray marching uniform in `t`, skipping vacuum; the
+    /// integrand is then `mu` itself).
     ///
     /// Errors with the status the estimate must report: `InvalidMedium` for an invalid or
     /// out-of-order segment (checked as the driver does), `InvalidInput(InvalidTMax)` for an
@@ -64,13 +71,14 @@ impl ControlTable {
         medium: &M,
         ray: &Ray,
         t_max: f32,
+        by_length: bool,
     ) -> Result<ControlTable, Status> {
         let mut table = ControlTable {
             inline: [ControlSegment::default(); INLINE],
             len: 0,
             spill: Vec::new(),
             total: 0.0,
-            t_max,
+            control: 0.0,
         };
         let mut covered = 0.0f32;
         for seg in medium.majorants(ray, t_max) {
@@ -88,15 +96,17 @@ impl ControlTable {
             if !t1.is_finite() {
                 return Err(Status::InvalidInput(InputError::InvalidTMax));
             }
-            let majorant = seg.majorant as f64;
+            let len = t1 as f64 - t0 as f64;
+            let weight = if by_length { 1.0 } else { seg.majorant as f64 };
             let c = ControlSegment {
                 t0,
                 t1,
                 start: table.total,
-                inv: 1.0 / majorant,
+                inv: 1.0 / weight,
             };
             table.push(c);
-            table.total += majorant * (t1 as f64 - t0 as f64);
+            table.total += weight * len;
+            table.control += seg.majorant as f64 * len;
         }
         Ok(table)
     }
@@ -116,30 +126,26 @@ impl ControlTable {
     /// The segments, in increasing `t`.
     #[inline(always)]
     pub(crate) fn segments(&self) -> &[ControlSegment] {
-        if self.len <= INLINE { &self.inline[..self.len] } else { &self.spill }
+        if self.len <= INLINE {
+            &self.inline[..self.len]
+        } else {
+            &self.spill
+        }
     }
 
     /// The control optical depth `tau_c` of the whole ray.
     #[inline(always)]
     pub(crate) fn depth(&self) -> f64 {
+        self.control
+    }
+
+    /// The coordinate's extent (`tau_c`, or the covered length).
+    #[inline(always)]
+    pub(crate) fn extent(&self) -> f64 {
         self.total
     }
 
-    /// The control depth from the ray's start to `t`; `tau_c` itself at `t >= t_max`.
-    pub(crate) fn depth_to(&self, t: f32) -> f64 {
-        if t >= self.t_max {
-            return self.total;
-        }
-        let segs = self.segments();
-        let i = segs.partition_point(|c| c.t0 <= t);
-        if i == 0 {
-            return 0.0;
-        }
-        let c = &segs[i - 1];
-        c.start + (t.min(c.t1) as f64 - c.t0 as f64) / c.inv
-    }
-
-    /// The distance of the control coordinate `s` in `[0, tau_c)` (binary search), and the
+    /// The distance of the coordinate `s` in `[0, extent)` (binary search), and the
     /// segment that holds it.
     #[inline]
     pub(crate) fn locate(&self, s: f64) -> (f32, &ControlSegment) {
@@ -149,7 +155,7 @@ impl ControlTable {
         (to_distance(c, s), c)
     }
 
-    /// Visit the `count` points `s_j = (offset + j) tau_c / count`, `j = 0..count`, of a
+    /// Visit the `count` points `s_j = (offset + j) extent / count`, `j = 0..count`, of a
     /// jittered comb (`offset` in `[0, 1)`), in increasing `t`: `visit(j, t, segment)`.
     ///
     /// The segments are walked alongside the comb, so a comb costs `O(count + segments)`.
@@ -181,7 +187,16 @@ fn to_distance(c: &ControlSegment, s: f64) -> f32 {
     (t as f32).clamp(c.t0, c.t1)
 }
 
-/// Look the density up at distance `t` and return `mu / mubar` there, counting the lookup
+/// A uniform in `[0, 1)` with 53 random bits, for the roulettes' decisions: `P(u < p)` is
+/// then `p` to `2^-53`, where the 24-bit [`uniform`](super::driver::uniform) would round
+/// a probability such as `c / k` by up to `2^-24`, a bias of the weights `1 / p`.
+#[inline(always)]
+pub(crate) fn decision<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
+}
+
+/// Look the density up at distance `t` and return the integrand there (`mu / mubar` in the
+/// control coordinate, `mu` in the length coordinate), counting the lookup
 /// and sanitising the density as the driver does.
 #[inline(always)]
 pub(crate) fn ratio_at<M: Medium + ?Sized>(
@@ -205,16 +220,17 @@ pub(crate) fn prepare<M: Medium + ?Sized>(
     ray: &Ray,
     t_max: f32,
     curve: Option<(&[f32], usize)>,
+    by_length: bool,
 ) -> Result<ControlTable, Estimate> {
     if !(t_max >= 0.0) {
         return Err(Estimate::invalid(InputError::InvalidTMax));
     }
-    if let Some((distances, out_len)) = curve {
-        if !check_distances(distances, out_len, t_max) {
-            return Err(Estimate::invalid(InputError::InvalidCurveDistances));
-        }
+    if let Some((distances, out_len)) = curve
+        && !check_distances(distances, out_len, t_max)
+    {
+        return Err(Estimate::invalid(InputError::InvalidCurveDistances));
     }
-    ControlTable::build(medium, ray, t_max).map_err(|status| Estimate {
+    ControlTable::build(medium, ray, t_max, by_length).map_err(|status| Estimate {
         status,
         ..Estimate::empty()
     })
@@ -236,7 +252,7 @@ pub(crate) fn transparent(out: Option<&mut [f32]>) -> Estimate {
 #[inline(always)]
 pub(crate) fn finish(est: &mut Estimate, value: f64) {
     est.value = value as f32;
-    if !est.value.is_finite() && est.status == Status::Complete {
+    if !est.value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
         est.status = Status::Overflow;
     }
 }

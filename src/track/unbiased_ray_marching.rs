@@ -1,5 +1,7 @@
 use super::driver::uniform;
-use super::ray_marching::{ControlTable, counts_for, finish, prepare, ratio_at, transparent};
+use super::ray_marching::{
+    ControlTable, counts_for, decision, finish, prepare, ratio_at, transparent,
+};
 use super::{Estimate, Status, TransmittanceEstimator};
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
@@ -17,11 +19,8 @@ const MAX_COMB_LIMIT: u32 = 1 << 24;
 /// # The estimator
 ///
 /// With the control optical depth `tau_c = sum majorant * length` of the majorant segments
-/// (segments of majorant 0 are vacuum and skipped): the combs are uniform in the control
-/// coordinate `s(t) = integral_0^t mubar`, which is uniform in `t` on a single segment and
-/// puts the lookups where the majorant is high on a majorant grid; a point `s` maps back to
-/// `t` inside its segment, and the integrand is `mu / mubar` there, since
-/// `tau = integral_0^tau_c (mu / mubar)(t(s)) ds`:
+/// (which sets the cost only) and the length `L` they cover (segments of majorant 0 are
+/// vacuum and skipped, their density must be 0):
 ///
 /// 1. Draw the order `N` from the roulette. The default, *aggressive* Bhanot–Kennedy
 ///    roulette with `p_z = 0.9`, `K = 2`, `c = 2`, gives `N = 0` with probability `p_z`,
@@ -29,21 +28,35 @@ const MAX_COMB_LIMIT: u32 = 1 << 24;
 ///    with probability `min(1, c / k)`. Hence `P(N >= k) = (1 - p_z) prod_{j=K+1..k} min(1, c/j)`
 ///    for `k >= 1`; for the defaults `(1 - p_z) 2^(k-1) / k!` ([`order_survival`](Self::order_survival)).
 ///    [`plain`](Self::plain) is `p_z = 0`.
-/// 2. Draw `N + 1` independent jittered combs of `M` points, `u_i` uniform:
-///    `X_i = -(tau_c / M) sum_{j<M} (mu / mubar)(s = (u_i + j) tau_c / M)`,
-///    an unbiased estimate of `-tau` (on one segment, `-(L/M) sum mu(a + (L/M)(u_i + j))`).
+/// 2. Draw `N + 1` independent jittered combs of `M` points, `u_i` uniform, over the covered
+///    length: `X_i = -(L/M) sum_{j<M} mu(t(l = (u_i + j) L / M))`, `l` the length covered
+///    before `t`, an unbiased estimate of `-tau` (on one segment `[a, b]`,
+///    `-(L/M) sum mu(a + (L/M)(u_i + j))`). With
+///    [`in_control_coordinate`](Self::in_control_coordinate) the combs are uniform in
+///    `s(t) = integral_0^t mubar` instead, `X_i = -(tau_c/M) sum (mu / mubar)(t(s_j))`, since
+///    `tau = integral_0^tau_c (mu / mubar)(t(s)) ds`: the same on one segment.
 /// 3. For each pivot `j`, the elementary symmetric means `m_k` of `Y_i = X_i - X_j`
 ///    (`i != j`) by the stable recurrence `m_k += (k/n)(m_{k-1} Y_n - m_k)`
-///    ([`esm_push`]), and
+///    (`esm_push`), and
 ///    `estimate = 1/(N+1) sum_j exp(X_j) sum_{k<=N} m_k / (k! P(N >= k))`.
 ///
 /// `E[m_k | X_j] = (-tau - X_j)^k`, so each pivot's series is the Taylor series of
 /// `exp(-tau)` around `X_j`: unbiased with no majorant bound at all (the density only has
-/// to vanish where no segment has a positive majorant), and zero-variance when `mu / mubar`
-/// is constant along the ray (every `X_i = -tau` exactly). **Estimates may leave `[0, 1]`**
-/// (and may be negative): the roulette's weights `1 / P(N >= k)` amplify the rare high
-/// orders; only the mean is the transmittance. [`majorant_violations`](Estimate::majorant_violations)
-/// is therefore always 0.
+/// to vanish where no segment has a positive majorant), and zero-variance when the
+/// integrand is constant along the ray (every `X_i = -tau` exactly: a homogeneous medium).
+/// **Estimates may leave `[0, 1]`** (and may be negative): the roulette's weights
+/// `1 / P(N >= k)` amplify the rare high orders; only the mean is the transmittance. No
+/// bound is relied on: [`majorant_violations`](Estimate::majorant_violations) is always 0.
+///
+/// # Placement
+///
+/// Uniform in length (the default, as Kettunen et al. and Cycles march) keeps the integrand
+/// `mu` continuous wherever the density is; the control coordinate's integrand `mu / mubar`
+/// jumps at every majorant-cell boundary, and a comb's error at a jump is of first order.
+/// Measured against ratio tracking on a 32^3 trilinear spiky grid with per-cell majorants,
+/// length combs are 1200-2800x as efficient and control-coordinate combs only 4-13x; on a
+/// long thin ray with one short dense part the control coordinate wins (570x against
+/// 120x), because length combs rarely land in the dense part.
 ///
 /// # Cost
 ///
@@ -60,7 +73,13 @@ const MAX_COMB_LIMIT: u32 = 1 << 24;
 /// the small `N` the roulette yields.
 ///
 /// The per-sample math is in small functions shared with the batched forms:
-/// [`pivot_estimate`], [`esm_push`], the comb walk of the control table.
+/// `pivot_estimate`, `esm_push`, the comb walk of the control table.
+///
+/// # Input
+///
+/// As the trackers for `t_max` and the curve's distances; an infinite segment with a
+/// positive majorant (an unbounded medium with `t_max = f32::INFINITY`) cannot be marched
+/// and gives `Status::InvalidInput(InputError::InvalidTMax)` at no cost.
 ///
 /// # Curve
 ///
@@ -93,6 +112,7 @@ pub struct UnbiasedRayMarching {
     comb_size: Option<u32>,
     max_comb_size: u32,
     max_order: u32,
+    by_length: bool,
 }
 
 impl UnbiasedRayMarching {
@@ -100,7 +120,7 @@ impl UnbiasedRayMarching {
     /// `[0, 1)`; 0 is the plain roulette), `k` guaranteed orders past the zero draw (at most
     /// 32, the default cap) and continuation constant `c` (finite, `> 0`).
     pub fn new(p_z: f32, k: u32, c: f32) -> Result<UnbiasedRayMarching, ParamError> {
-        if !(p_z >= 0.0 && p_z < 1.0) {
+        if !(0.0..1.0).contains(&p_z) {
             return Err(ParamError::OutOfRange {
                 name: "p_z",
                 value: p_z as f64,
@@ -164,6 +184,24 @@ impl UnbiasedRayMarching {
         })
     }
 
+    /// The same estimator with its combs uniform in the control coordinate
+    /// `s(t) = integral_0^t mubar` instead of in length: the integrand becomes `mu / mubar`,
+    /// so the points crowd where the majorant is high and avoid thin cells. It wins when a
+    /// long, thin ray holds a short dense part that the length combs would rarely hit; it
+    /// loses on continuous densities under a majorant grid, where `mu / mubar` jumps at every
+    /// cell boundary and a comb's error at a jump is of first order.
+    pub fn in_control_coordinate(self) -> UnbiasedRayMarching {
+        UnbiasedRayMarching {
+            by_length: false,
+            ..self
+        }
+    }
+
+    /// `true` when the combs are uniform in the control coordinate rather than in length.
+    pub fn is_in_control_coordinate(&self) -> bool {
+        !self.by_length
+    }
+
     /// The zero-order probability `p_z` (0 for the plain roulette).
     pub fn p_z(&self) -> f32 {
         self.p_z
@@ -192,8 +230,16 @@ impl UnbiasedRayMarching {
     /// `P(N >= k | N >= k - 1)`, for `k >= 1`.
     #[inline]
     fn step(&self, k: u32) -> f64 {
-        let bk = if k <= self.k { 1.0 } else { (self.c as f64 / k as f64).min(1.0) };
-        if k == 1 { (1.0 - self.p_z as f64) * bk } else { bk }
+        let bk = if k <= self.k {
+            1.0
+        } else {
+            (self.c as f64 / k as f64).min(1.0)
+        };
+        if k == 1 {
+            (1.0 - self.p_z as f64) * bk
+        } else {
+            bk
+        }
     }
 
     /// The roulette's `P(N >= k)` (without the cap):
@@ -222,19 +268,23 @@ impl UnbiasedRayMarching {
             return m;
         }
         let m = (n_cmf(tau_c) / (self.expected_order() + 1.0)).round();
-        if m.is_nan() { 1 } else { m.clamp(1.0, self.max_comb_size as f64) as u32 }
+        if m.is_nan() {
+            1
+        } else {
+            m.clamp(1.0, self.max_comb_size as f64) as u32
+        }
     }
 
     /// Draw the order: `(N, capped)`, `capped` when the roulette would have gone past the
     /// cap (then `N` is the cap).
     #[inline]
     pub(crate) fn sample_order<R: Rng + ?Sized>(&self, rng: &mut R) -> (u32, bool) {
-        if self.p_z > 0.0 && uniform(rng) < self.p_z {
+        if self.p_z > 0.0 && decision(rng) < self.p_z as f64 {
             return (0, false);
         }
         let mut n = self.k;
         loop {
-            let go_on = (uniform(rng) as f64) < self.step(n + 1);
+            let go_on = decision(rng) < self.step(n + 1);
             if !go_on {
                 return (n, false);
             }
@@ -262,8 +312,13 @@ impl UnbiasedRayMarching {
         mut curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
-        let table = match prepare(medium, ray, t_max, curve.as_ref().map(|(d, o)| (*d, o.len())))
-        {
+        let table = match prepare(
+            medium,
+            ray,
+            t_max,
+            curve.as_ref().map(|(d, o)| (*d, o.len())),
+            self.by_length,
+        ) {
             Ok(t) => t,
             Err(e) => return e,
         };
@@ -278,7 +333,7 @@ impl UnbiasedRayMarching {
             est.status = Status::BudgetExhausted;
         }
         let order = n as usize;
-        let h = tau_c / m as f64;
+        let h = table.extent() / m as f64;
         // The comb sums of each distance, row by row (curves only).
         let mut partial = match &curve {
             Some((d, _)) => vec![0.0f64; d.len() * (order + 1)],
@@ -287,9 +342,19 @@ impl UnbiasedRayMarching {
         let distances = curve.as_ref().map_or(&[][..], |(d, _)| *d);
         let mut x = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
         for (i, xi) in x.iter_mut().enumerate().take(order + 1) {
-            let sum = comb_sum(&table, medium, ray, m, uniform(rng) as f64, &mut est, |q, s| {
-                partial[q * (order + 1) + i] = s;
-            }, distances, t_max);
+            let sum = comb_sum(
+                &table,
+                medium,
+                ray,
+                m,
+                uniform(rng) as f64,
+                &mut est,
+                |q, s| {
+                    partial[q * (order + 1) + i] = s;
+                },
+                distances,
+                t_max,
+            );
             *xi = -sum * h;
         }
         let mut w = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
@@ -335,6 +400,7 @@ impl Default for UnbiasedRayMarching {
             comb_size: None,
             max_comb_size: 1 << 16,
             max_order: 32,
+            by_length: true,
         }
     }
 }

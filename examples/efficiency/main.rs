@@ -1,0 +1,495 @@
+//! `cargo run --release --example efficiency`: cost against variance of every estimator on
+//! thin, thick, smooth and spiky media, as the majorant is loosened by k = 1 ... 64.
+//!
+//! For each medium x estimator x k: the mean, the variance, the bias z-score against the
+//! exact answer, the time and the lookups and tentative collisions per estimate, and the
+//! efficiencies `1 / (variance x time)` and `1 / (variance x lookups)`. Written to a CSV and a
+//! JSON file, Markdown summaries, and SVG charts (variance against cost, efficiency against
+//! k). The figures are checked before the program exits: every row finite and clean, every
+//! mean within its Sidak-corrected z threshold of the exact answer, every variance with a
+//! closed form within its threshold of it; the exit status is non-zero otherwise.
+//!
+//! Times are wall times of one run on a single-thread pool (a per-core figure), measured
+//! one row after another; they are noisy. Everything else is deterministic: the same seed
+//! gives the same numbers whatever the thread count. See `docs/efficiency.md`.
+
+mod output;
+mod plot;
+// The bench and the test include this file too and use parts the example does not.
+#[allow(dead_code)]
+mod study;
+
+use clap::Parser;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::fmt;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::output::{best_at, best_table, relative_table};
+use crate::plot::Efficiency;
+use crate::study::{Budget, Case, ESTIMATORS, Engine, Family, KS, Row, Spec, StudyError};
+
+/// Family-wise level of the program's checks (Sidak over the rows checked).
+const ALPHA: f64 = 0.01;
+
+/// The looseness of the summary tables.
+const SUMMARY_K: f32 = 16.0;
+
+/// Cost against variance of transmittance estimators under loose majorants.
+///
+/// With no arguments: 8 media (ramps and sin^2 media of optical depth 0.5, 2 and 8, and a
+/// spiky voxel grid with a global majorant and with its majorant grid), every estimator,
+/// k = 1, 2, 4, 8, 16, 64; each row gets as many estimates as --lookups allows, between
+/// 4096 and --samples, and more for rare-event rows (delta tracking at T = 3e-4) up to 200
+/// effective samples; timed on one thread with the batch API's SIMD lanes; everything is
+/// written to out/efficiency.
+#[derive(Parser, Debug)]
+#[command(name = "efficiency", version, about, long_about)]
+struct Args {
+    /// A small version for CI: k = 1, 16, 64, between 1024 and 65536 estimates and 2^19
+    /// lookups per row; checks the rows as the full study does.
+    #[arg(long)]
+    quick: bool,
+
+    /// Folder to write into (created if missing).
+    #[arg(long, short, value_name = "DIR", default_value = "out/efficiency")]
+    out: PathBuf,
+
+    /// Also write the README's three overview charts (efficiency_variance_cost.svg,
+    /// efficiency_per_lookup.svg, efficiency_per_second.svg) into DIR, e.g. docs/img.
+    #[arg(long, value_name = "DIR")]
+    docs: Option<PathBuf>,
+
+    /// Seed of every random number.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+
+    /// Most estimates per row [default: 131072, or 65536 with --quick].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(16..=1 << 30))]
+    samples: Option<u64>,
+
+    /// Density lookups per row the sample size aims at (never fewer than 4096 estimates, 1024
+    /// with --quick)
+    /// [default: 2^22, or 2^19 with --quick].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    lookups: Option<u64>,
+
+    /// Media to run, comma-separated [default: all].
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    media: Vec<String>,
+
+    /// The engine: the batch API's SIMD lanes (null-collision trackers on 16 lanes, the
+    /// other estimators one scalar call each), or scalar calls for every estimator.
+    #[arg(long, value_enum, default_value_t = EngineArg::Lanes)]
+    engine: EngineArg,
+
+    /// Estimators to run, comma-separated [default: all].
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    estimators: Vec<String>,
+}
+
+/// The `--engine` choices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum EngineArg {
+    /// SIMD lanes at the best level of this CPU.
+    Lanes,
+    /// One scalar call per estimate.
+    Scalar,
+}
+
+/// "lanes (Avx512)" or "scalar".
+fn engine_label(engine: Engine) -> String {
+    match engine {
+        Engine::Lanes(level) => {
+            let name = format!("{level:?}");
+            format!("lanes ({})", name.split('(').next().unwrap_or(&name))
+        }
+        Engine::Scalar => "scalar".to_string(),
+    }
+}
+
+/// What went wrong, in words.
+enum AppError {
+    Study(StudyError),
+    Io(PathBuf, std::io::Error),
+    Dir(PathBuf, std::io::Error),
+    Plot(PathBuf, String),
+    Usage(String),
+    Check(Vec<String>),
+}
+
+impl fmt::Display for AppError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AppError::Study(e) => write!(f, "{e}"),
+            AppError::Io(p, e) => write!(f, "cannot write {}: {e}", p.display()),
+            AppError::Dir(p, e) => write!(f, "cannot create the folder {}: {e}", p.display()),
+            AppError::Plot(p, e) => write!(f, "cannot draw {}: {e}", p.display()),
+            AppError::Usage(e) => write!(f, "{e}"),
+            AppError::Check(problems) => {
+                writeln!(f, "{} check(s) failed:", problems.len())?;
+                for p in problems {
+                    writeln!(f, "  {p}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+// `main` returning `Err` prints the `Debug` form: make it the message.
+impl fmt::Debug for AppError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(self, f)
+    }
+}
+
+impl From<StudyError> for AppError {
+    fn from(e: StudyError) -> Self {
+        AppError::Study(e)
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), AppError> {
+    fs::write(path, text).map_err(|e| AppError::Io(path.to_path_buf(), e))
+}
+
+fn make_dir(dir: &Path) -> Result<(), AppError> {
+    fs::create_dir_all(dir).map_err(|e| AppError::Dir(dir.to_path_buf(), e))
+}
+
+fn draw(path: PathBuf, f: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), AppError> {
+    f(&path).map_err(|e| AppError::Plot(path.clone(), e))
+}
+
+/// The names in `wanted` that are not in `known`, as a usage error.
+fn pick<'a, T>(
+    all: &'a [T],
+    name: impl Fn(&T) -> &str,
+    wanted: &[String],
+    what: &str,
+) -> Result<Vec<&'a T>, AppError> {
+    if wanted.is_empty() {
+        return Ok(all.iter().collect());
+    }
+    let names: Vec<&str> = all.iter().map(&name).collect();
+    wanted
+        .iter()
+        .map(|w| {
+            all.iter().find(|x| name(x) == w).ok_or_else(|| {
+                AppError::Usage(format!("unknown {what} '{w}'; known: {}", names.join(", ")))
+            })
+        })
+        .collect()
+}
+
+/// The outcome of [`check`].
+struct Checks {
+    /// What failed.
+    problems: Vec<String>,
+    /// Rows whose mean had too few effective samples for a z-test.
+    untested: Vec<String>,
+    /// The |z| threshold of the means.
+    z_mean: f64,
+    /// The |z| threshold of the closed-form variances.
+    z_var: f64,
+}
+
+/// Every problem with the rows: not finite, not clean, a bound violated, a mean or a
+/// closed-form variance outside its Sidak-corrected threshold (over the rows z-tested).
+fn check(rows: &[Row]) -> Checks {
+    let testable = rows.iter().filter(|r| r.mean_testable()).count();
+    let z_mean = study::sidak_z(ALPHA, testable);
+    let with_closed = rows
+        .iter()
+        .filter(|r| r.mean_testable() && r.closed_variance.is_some())
+        .count();
+    let z_var = study::sidak_z(ALPHA, with_closed);
+    let (mut problems, mut untested) = (Vec::new(), Vec::new());
+    for r in rows {
+        let s = &r.stats;
+        let id = format!("{} / {} / k = {}", r.medium, r.estimator, r.k);
+        let finite = [
+            s.mean,
+            s.variance,
+            s.std_error,
+            s.variance_se,
+            s.mean_lookups,
+            s.mean_collisions,
+            r.seconds,
+        ]
+        .iter()
+        .all(|x| x.is_finite());
+        if !finite || s.variance < 0.0 || s.clean < 2 {
+            problems.push(format!(
+                "{id}: not finite (mean {}, variance {}, {} clean)",
+                s.mean, s.variance, s.clean
+            ));
+            continue;
+        }
+        if s.failed > 0 {
+            problems.push(format!(
+                "{id}: {} of {} walks gave no sample",
+                s.failed, s.walks
+            ));
+        }
+        if s.violations > 0 {
+            problems.push(format!(
+                "{id}: {} lookups above the bound the estimator relies on",
+                s.violations
+            ));
+        }
+        if !r.mean_testable() {
+            untested.push(format!(
+                "{id} ({:.1} effective samples, {:.1} expected)",
+                r.effective_samples(),
+                s.clean as f64 * r.exact
+            ));
+            continue;
+        }
+        if !r.mean_agrees(z_mean) {
+            problems.push(format!(
+                "{id}: mean {:.9e} vs exact {:.9e}, z = {:.2} beyond {z_mean:.2} (+ numerical floor {:.2e})",
+                s.mean,
+                r.exact,
+                r.z(),
+                r.numerical_floor()
+            ));
+        }
+        if let (Some(c), Some(z)) = (r.closed_variance, r.variance_z())
+            && (z.is_nan() || z.abs() > z_var)
+        {
+            problems.push(format!(
+                "{id}: variance {:.6e} vs closed form {c:.6e}, z = {z:.2} beyond {z_var:.2}",
+                s.variance
+            ));
+        }
+    }
+    Checks {
+        problems,
+        untested,
+        z_mean,
+        z_var,
+    }
+}
+
+fn main() -> Result<(), AppError> {
+    let args = Args::parse();
+    let started = Instant::now();
+    let ks: Vec<f32> = if args.quick {
+        vec![1.0, 16.0, 64.0]
+    } else {
+        KS.to_vec()
+    };
+    let budget = Budget {
+        min_samples: if args.quick { 1024 } else { 4096 },
+        max_samples: args
+            .samples
+            .unwrap_or(if args.quick { 1 << 16 } else { 1 << 17 }),
+        lookups: args
+            .lookups
+            .unwrap_or(if args.quick { 1 << 19 } else { 1 << 22 }) as f64,
+        events: if args.quick { 60.0 } else { 200.0 },
+        events_cost: 16.0,
+        min_seconds: if args.quick { 0.005 } else { 0.05 },
+    };
+    let budget = Budget {
+        min_samples: budget.min_samples.min(budget.max_samples),
+        ..budget
+    };
+
+    let ray = study::study_ray()?;
+    let all_cases = study::cases(&ray)?;
+    let cases: Vec<Case> = pick(&all_cases, |c| c.name, &args.media, "medium")?
+        .into_iter()
+        .cloned()
+        .collect();
+    let specs: Vec<&Spec> = pick(ESTIMATORS, |s| s.name, &args.estimators, "estimator")?;
+    make_dir(&args.out)?;
+    if let Some(d) = &args.docs {
+        make_dir(d)?;
+    }
+
+    let pool = study::single_thread_pool()?;
+    let engine = match args.engine {
+        EngineArg::Lanes => Engine::lanes(),
+        EngineArg::Scalar => Engine::Scalar,
+    };
+    let runner = study::Runner {
+        pool: &pool,
+        engine,
+        budget,
+        seed: args.seed,
+    };
+    let total = cases.len() * specs.len() * ks.len();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} rows  {elapsed_precise}  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut rows = Vec::with_capacity(total);
+    for case in &cases {
+        for spec in &specs {
+            for &k in &ks {
+                bar.set_message(format!("{} / {} / k = {k}", case.name, spec.name));
+                rows.push(runner.row(spec, case, k, &ray)?);
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let measured = started.elapsed().as_secs_f64();
+
+    let settings = [
+        ("seed", args.seed.to_string()),
+        ("engine", format!("\"{}\"", engine_label(engine))),
+        ("quick", args.quick.to_string()),
+        ("min_samples", budget.min_samples.to_string()),
+        ("max_samples", budget.max_samples.to_string()),
+        ("lookup_budget", format!("{}", budget.lookups)),
+        ("events", format!("{}", budget.events)),
+        ("events_cost", format!("{}", budget.events_cost)),
+        ("min_seconds", format!("{}", budget.min_seconds)),
+        ("t_max", format!("{}", study::T_MAX)),
+        (
+            "ray",
+            "\"origin (0, 0.45, 0.55), direction +x\"".to_string(),
+        ),
+        ("measure_seconds", format!("{measured:.3}")),
+    ];
+    write(&args.out.join("efficiency.csv"), &output::csv(&rows))?;
+    write(
+        &args.out.join("efficiency.json"),
+        &output::json(&settings, &rows),
+    )?;
+
+    let checks = check(&rows);
+    let (z_mean, z_var) = (checks.z_mean, checks.z_var);
+    let ok = |r: &Row| {
+        r.stats.failed == 0
+            && r.stats.violations == 0
+            && (!r.mean_testable() || r.mean_agrees(z_mean))
+            && r.stats.variance > 0.0
+    };
+    let tracker = |r: &Row| {
+        ESTIMATORS
+            .iter()
+            .any(|s| s.name == r.estimator && s.family == Family::Tracker)
+    };
+    let best_of = |k: f32, only_trackers: bool| {
+        let pick = |r: &Row| ok(r) && (!only_trackers || tracker(r));
+        let l = best_at(&cases, &rows, k, Row::efficiency_lookups, pick);
+        let t = best_at(&cases, &rows, k, Row::efficiency_time, pick);
+        (best_table(&l, &t, k), l.is_empty())
+    };
+    let (best, no_summary) = best_of(SUMMARY_K, false);
+    let (best_trackers, _) = best_of(SUMMARY_K, true);
+    let (best_tight, _) = best_of(1.0, false);
+    let (best_tight_trackers, _) = best_of(1.0, true);
+    let verdict = if checks.problems.is_empty() {
+        "all passed".to_string()
+    } else {
+        format!(
+            "{} failed:\n\n{}",
+            checks.problems.len(),
+            checks
+                .problems
+                .iter()
+                .map(|p| format!("- {p}\n"))
+                .collect::<String>()
+        )
+    };
+    let untested = if checks.untested.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "\n\nRows whose mean was not z-tested (fewer than {} effective and expected samples):\n\n{}",
+            study::MIN_EVENTS,
+            checks
+                .untested
+                .iter()
+                .map(|p| format!("- {p}\n"))
+                .collect::<String>()
+        )
+    };
+    let summary = format!(
+        "# Efficiency study: summary\n\nSeed {}, engine {}, {} rows, {:.1} s of measurement; samples per row between {} and {} \
+         (aiming at {} lookups per row). Checks (alpha = {ALPHA}, Sidak over the rows z-tested): |z| of the mean <= \
+         {z_mean:.2} (plus the f32 floor), |z| of the closed-form variances <= {z_var:.2}: {verdict}{untested}\n\n\
+         ## Media along the study ray\n\n{}\n\
+         ## The best estimator against delta tracking at k = {SUMMARY_K}\n\n{best}\n\
+         ## The best null-collision tracker against delta tracking at k = {SUMMARY_K}\n\n{best_trackers}\n\
+         ## The best estimator against delta tracking at k = 1\n\n{best_tight}\n\
+         ## The best null-collision tracker against delta tracking at k = 1\n\n{best_tight_trackers}\n\
+         ## Efficiency per lookup relative to delta tracking, k = {SUMMARY_K}\n\n{}\n\
+         ## Efficiency per second relative to delta tracking, k = {SUMMARY_K}\n\n{}",
+        args.seed,
+        engine_label(engine),
+        rows.len(),
+        measured,
+        budget.min_samples,
+        budget.max_samples,
+        budget.lookups,
+        output::media_table(&cases),
+        relative_table(&cases, &rows, SUMMARY_K, Row::efficiency_lookups),
+        relative_table(&cases, &rows, SUMMARY_K, Row::efficiency_time),
+    );
+    write(&args.out.join("summary.md"), &summary)?;
+
+    for case in &cases {
+        draw(
+            args.out.join(format!("variance_cost_{}.svg", case.name)),
+            |p| plot::variance_cost_chart(p, case, &rows),
+        )?;
+        draw(
+            args.out.join(format!("efficiency_{}.svg", case.name)),
+            |p| plot::efficiency_chart(p, case, &rows),
+        )?;
+    }
+    let mut dirs = vec![args.out.clone()];
+    dirs.extend(args.docs.iter().cloned());
+    for dir in &dirs {
+        draw(dir.join("efficiency_variance_cost.svg"), |p| {
+            plot::variance_cost_overview(p, &cases, &rows)
+        })?;
+        draw(dir.join("efficiency_per_lookup.svg"), |p| {
+            plot::efficiency_overview(p, &cases, &rows, Efficiency::Lookups)
+        })?;
+        draw(dir.join("efficiency_per_second.svg"), |p| {
+            plot::efficiency_overview(p, &cases, &rows, Efficiency::Time)
+        })?;
+    }
+
+    println!(
+        "{} rows ({} media x {} estimators x {} k) in {measured:.1} s of measurement, {:.1} s in all; written to {}",
+        rows.len(),
+        cases.len(),
+        specs.len(),
+        ks.len(),
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    if no_summary {
+        println!("(no summary: it needs delta tracking and k = {SUMMARY_K} in the run)");
+    } else {
+        println!("\nThe best estimator against delta tracking at k = {SUMMARY_K}:\n\n{best}");
+        println!(
+            "The best null-collision tracker against delta tracking at k = {SUMMARY_K}:\n\n{best_trackers}"
+        );
+    }
+    if !checks.untested.is_empty() {
+        println!(
+            "{} row(s) had too few effective samples for a z-test of the mean (listed in summary.md)",
+            checks.untested.len()
+        );
+    }
+    if checks.problems.is_empty() {
+        println!(
+            "checks passed: every row finite and clean, |z| of the mean <= {z_mean:.2}, closed-form variances |z| <= {z_var:.2}"
+        );
+        Ok(())
+    } else {
+        Err(AppError::Check(checks.problems))
+    }
+}

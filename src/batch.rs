@@ -1,0 +1,662 @@
+//! Many estimates at once: SIMD lanes inside rayon tasks, with the same statistics as the
+//! scalar path and the same numbers whatever the thread count.
+//!
+//! Two calls cover what renderers and researchers ask of an estimator:
+//!
+//! - [`estimate_batch`]: one estimate per ray of a wavefront (shadow rays), `rays[i]` over
+//!   `[0, t_max[i]]`;
+//! - [`estimate_stats`]: `n` estimates of one segment reduced to [`Stats`] (mean, variance,
+//!   second moment, cost, and counts of every way an estimate can go wrong).
+//!
+//! # How they run
+//!
+//! The work is cut into fixed batches of [`BATCH`] estimates, one rayon task each, in the
+//! caller's current rayon pool (install a `rayon::ThreadPool` to choose the threads; this
+//! crate sets no global pool). Inside a task the estimator's
+//! [`estimate_jobs`](crate::TransmittanceEstimator::estimate_jobs) computes the batch: for
+//! the null-collision trackers, on 16 SIMD lanes (structure of arrays, AVX-512, AVX2 or
+//! SSE2 chosen at run time by `fearless_simd`, each lane an estimate, a finished lane
+//! refilled with the next); for every other estimator, one scalar call per estimate.
+//!
+//! # Determinism
+//!
+//! Every estimate draws from its own random stream, [`EstimateRng::new`]`(seed, ray, sample)`
+//! (xoshiro128++ seeded from a hash of the three), never from a lane's or a thread's: ray
+//! `i` of [`estimate_batch`] uses `(seed, i, 0)`, sample `j` of [`estimate_stats`] uses
+//! `(seed, 0, j)`. Lanes do not interact, batches are fixed, and [`Stats`] are reduced in
+//! index order within a batch and then over batches in order (Chan et al.'s pairwise
+//! update), so for a seed the output is bitwise the same whatever the thread count. The
+//! lanes' `ln` and `exp` are vectorised ([`math`](crate::simd::math)), so the SIMD path is
+//! not bitwise the scalar one (nor one instruction set bitwise another), but the walks take
+//! the same random numbers: the scalar twins ([`estimate_batch_scalar`],
+//! [`estimate_stats_scalar`]) run the scalar estimators on the same streams, for
+//! comparisons.
+//!
+//! ```
+//! use nulltrack::{batch, reference, Procedural, RatioTracking, Ray, Vec3};
+//! let medium = Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap();
+//! let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+//! let stats = batch::estimate_stats(&RatioTracking::default(), &medium, &ray, 1.0, 100_000, 1)
+//!     .unwrap();
+//! let exact = reference::transmittance(&medium, &ray, 1.0, 1e-9).unwrap();
+//! assert!((stats.mean - exact).abs() < 5.0 * stats.std_error);
+//! assert_eq!(stats.not_clean, 0);
+//! ```
+
+use crate::error::InputError;
+use crate::simd::fearless_simd::Level;
+use crate::simd::{EstimateRng, ray_key, seed_key, stream_state};
+use crate::{Estimate, Medium, Ray, Status, TransmittanceEstimator};
+use rayon::prelude::*;
+use std::fmt;
+
+/// Estimates per rayon task. Fixed, so that the work's cut, and with it the reduction's
+/// order, does not depend on the number of threads.
+pub const BATCH: usize = 4096;
+
+/// Batches whose partial [`Stats`] are kept at once before being merged, which bounds the
+/// memory of [`estimate_stats`] whatever `n`.
+const BATCHES_PER_ROUND: u64 = 256;
+
+/// Why a batch call was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum BatchError {
+    /// [`estimate_batch`]'s `rays` and `t_max` have different lengths.
+    LengthMismatch {
+        /// The number of rays.
+        rays: usize,
+        /// The number of `t_max` values.
+        t_max: usize,
+    },
+    /// [`estimate_stats`] was asked for no estimate (`n == 0`): there are no statistics.
+    NoSamples,
+    /// [`estimate_stats`]'s one segment is invalid (`t_max` NaN or negative).
+    Input(InputError),
+}
+
+impl fmt::Display for BatchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BatchError::LengthMismatch { rays, t_max } => {
+                write!(f, "{rays} rays but {t_max} t_max values: one t_max per ray")
+            }
+            BatchError::NoSamples => f.write_str("statistics of no estimate (n = 0)"),
+            BatchError::Input(e) => write!(f, "invalid segment: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for BatchError {}
+
+/// Which engine computes a batch.
+#[derive(Clone, Copy, Debug)]
+pub enum Engine {
+    /// The estimator's [`estimate_jobs`](TransmittanceEstimator::estimate_jobs): SIMD lanes
+    /// at this level for the null-collision trackers (a level the CPU does not have falls
+    /// back to the best it has below), one scalar call per estimate for the others.
+    Lanes(Level),
+    /// One scalar [`estimate`](TransmittanceEstimator::estimate) per estimate, on the same
+    /// random streams.
+    Scalar,
+}
+
+impl Engine {
+    /// The SIMD lanes at the best level of this CPU (`fearless_simd::Level::new()`).
+    pub fn lanes() -> Engine {
+        Engine::Lanes(Level::new())
+    }
+}
+
+impl Default for Engine {
+    fn default() -> Engine {
+        Engine::lanes()
+    }
+}
+
+/// A run of estimates for [`TransmittanceEstimator::estimate_jobs`]: job `i` (for `i` below
+/// [`len`](Self::len)) is a ray, a `t_max` and the estimate's random stream.
+#[derive(Clone, Copy, Debug)]
+pub struct Jobs<'a> {
+    source: Source<'a>,
+    first: u64,
+    len: usize,
+    level: Level,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Source<'a> {
+    /// Job `i` is ray `first + i` of a wavefront, sample 0.
+    Rays {
+        rays: &'a [Ray],
+        t_max: &'a [f32],
+        seed_key: u64,
+    },
+    /// Job `i` is sample `first + i` of one segment (ray 0).
+    Samples { ray: Ray, t_max: f32, ray_key: u64 },
+}
+
+/// One job of a [`Jobs`]: estimate the transmittance over `[0, t_max]` of `ray` with the
+/// random stream [`rng`](Self::rng).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Job {
+    /// The ray.
+    pub ray: Ray,
+    /// The end of the segment (may be NaN or negative: the estimate then reports
+    /// `Status::InvalidInput`, as [`estimate`](TransmittanceEstimator::estimate) does).
+    pub t_max: f32,
+    stream: [u32; 4],
+}
+
+impl Job {
+    /// The estimate's random stream (a fresh copy each call).
+    pub fn rng(&self) -> EstimateRng {
+        EstimateRng::from_state(self.stream)
+    }
+
+    #[inline(always)]
+    pub(crate) fn stream(&self) -> [u32; 4] {
+        self.stream
+    }
+}
+
+impl<'a> Jobs<'a> {
+    /// The jobs `first..first + rays.len()` of a wavefront, `rays[i]` over `[0, t_max[i]]`.
+    fn rays(rays: &'a [Ray], t_max: &'a [f32], first: u64, seed: u64, level: Level) -> Jobs<'a> {
+        Jobs {
+            source: Source::Rays {
+                rays,
+                t_max,
+                seed_key: seed_key(seed),
+            },
+            first,
+            len: rays.len().min(t_max.len()),
+            level,
+        }
+    }
+
+    /// Samples `first..first + len` of one segment.
+    fn samples(ray: Ray, t_max: f32, first: u64, len: usize, seed: u64, level: Level) -> Jobs<'a> {
+        Jobs {
+            source: Source::Samples {
+                ray,
+                t_max,
+                ray_key: ray_key(seed_key(seed), 0),
+            },
+            first,
+            len,
+            level,
+        }
+    }
+
+    /// The number of jobs.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// `true` when there is no job.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The SIMD level the batch runs at.
+    pub fn level(&self) -> Level {
+        self.level
+    }
+
+    /// The one segment every job estimates, when they all estimate the same
+    /// ([`estimate_stats`]'s jobs).
+    pub fn common_segment(&self) -> Option<(Ray, f32)> {
+        match self.source {
+            Source::Samples { ray, t_max, .. } => Some((ray, t_max)),
+            Source::Rays { .. } => None,
+        }
+    }
+
+    /// Job `i`.
+    ///
+    /// # Panics
+    ///
+    /// When `i >= self.len()`.
+    #[inline(always)]
+    pub fn get(&self, i: usize) -> Job {
+        assert!(i < self.len, "job {i} of a batch of {}", self.len);
+        let index = self.first + i as u64;
+        match self.source {
+            Source::Rays {
+                rays,
+                t_max,
+                seed_key,
+            } => Job {
+                ray: rays[i],
+                t_max: t_max[i],
+                stream: stream_state(ray_key(seed_key, index), 0),
+            },
+            Source::Samples {
+                ray,
+                t_max,
+                ray_key,
+            } => Job {
+                ray,
+                t_max,
+                stream: stream_state(ray_key, index),
+            },
+        }
+    }
+}
+
+/// The scalar engine: one [`estimate`](TransmittanceEstimator::estimate) per job, with the
+/// job's own stream, into `out` (as long as `jobs`). The default of
+/// [`TransmittanceEstimator::estimate_jobs`].
+pub fn scalar_jobs<E: TransmittanceEstimator + ?Sized, M: Medium + ?Sized>(
+    estimator: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [Estimate],
+) {
+    for (i, o) in out.iter_mut().enumerate().take(jobs.len()) {
+        let job = jobs.get(i);
+        *o = estimator.estimate(medium, &job.ray, job.t_max, &mut job.rng());
+    }
+}
+
+#[inline]
+fn run_jobs<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [Estimate],
+) {
+    match engine {
+        Engine::Lanes(_) => estimator.estimate_jobs(medium, jobs, out),
+        Engine::Scalar => scalar_jobs(estimator, medium, jobs, out),
+    }
+}
+
+fn level_of(engine: Engine) -> Level {
+    match engine {
+        Engine::Lanes(level) => level,
+        Engine::Scalar => Level::baseline(),
+    }
+}
+
+/// One estimate per ray: `rays[i]` over `[0, t_max[i]]`, with the stream
+/// `EstimateRng::new(seed, i, 0)`, on SIMD lanes in rayon tasks (see the
+/// [module](self)). A `t_max` that is NaN or negative gives that estimate
+/// `Status::InvalidInput`, as [`estimate`](TransmittanceEstimator::estimate) does.
+///
+/// Errors with [`BatchError::LengthMismatch`] when `t_max` is not as long as `rays`.
+///
+/// ```
+/// use nulltrack::{batch, DeltaTracking, Homogeneous, Ray, Vec3};
+/// let fog = Homogeneous::new(0.5).unwrap();
+/// let rays: Vec<Ray> = (0..1000)
+///     .map(|i| Ray::new(Vec3::ZERO, Vec3::new(1.0, i as f32 / 1000.0, 0.0)).unwrap())
+///     .collect();
+/// let t_max = vec![2.0; rays.len()];
+/// let shadow = batch::estimate_batch(&DeltaTracking::default(), &fog, &rays, &t_max, 3).unwrap();
+/// assert_eq!(shadow.len(), 1000);
+/// assert!(shadow.iter().all(|e| e.value == 0.0 || e.value == 1.0));
+/// assert!(batch::estimate_batch(&DeltaTracking::default(), &fog, &rays, &[1.0], 3).is_err());
+/// ```
+pub fn estimate_batch<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<Estimate>, BatchError> {
+    estimate_batch_with(Engine::lanes(), estimator, medium, rays, t_max, seed)
+}
+
+/// [`estimate_batch`] on the scalar path: the same batches and the same random streams,
+/// one scalar [`estimate`](TransmittanceEstimator::estimate) per ray.
+pub fn estimate_batch_scalar<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<Estimate>, BatchError> {
+    estimate_batch_with(Engine::Scalar, estimator, medium, rays, t_max, seed)
+}
+
+/// [`estimate_batch`] with a chosen [`Engine`] (a SIMD level, or the scalar path).
+pub fn estimate_batch_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<Estimate>, BatchError> {
+    if rays.len() != t_max.len() {
+        return Err(BatchError::LengthMismatch {
+            rays: rays.len(),
+            t_max: t_max.len(),
+        });
+    }
+    let level = level_of(engine);
+    let mut out = vec![Estimate::empty(); rays.len()];
+    out.par_chunks_mut(BATCH)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let lo = b * BATCH;
+            let hi = lo + chunk.len();
+            let jobs = Jobs::rays(&rays[lo..hi], &t_max[lo..hi], lo as u64, seed, level);
+            run_jobs(engine, estimator, medium, &jobs, chunk);
+        });
+    Ok(out)
+}
+
+/// `n` estimates over `[0, t_max]` of `ray`, sample `j` with the stream
+/// `EstimateRng::new(seed, 0, j)`, on SIMD lanes in rayon tasks, reduced to [`Stats`]
+/// (see the [module](self)).
+///
+/// Errors with [`BatchError::NoSamples`] when `n == 0` and [`BatchError::Input`] when
+/// `t_max` is NaN or negative.
+pub fn estimate_stats<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<Stats, BatchError> {
+    estimate_stats_with(Engine::lanes(), estimator, medium, ray, t_max, n, seed)
+}
+
+/// [`estimate_stats`] on the scalar path: the same batches, streams and reduction, one
+/// scalar [`estimate`](TransmittanceEstimator::estimate) per sample.
+pub fn estimate_stats_scalar<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<Stats, BatchError> {
+    estimate_stats_with(Engine::Scalar, estimator, medium, ray, t_max, n, seed)
+}
+
+/// [`estimate_stats`] with a chosen [`Engine`] (a SIMD level, or the scalar path).
+pub fn estimate_stats_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<Stats, BatchError> {
+    if n == 0 {
+        return Err(BatchError::NoSamples);
+    }
+    if !(t_max >= 0.0) {
+        return Err(BatchError::Input(InputError::InvalidTMax));
+    }
+    let level = level_of(engine);
+    let batches = n.div_ceil(BATCH as u64);
+    let mut total = Accumulator::default();
+    let mut start = 0;
+    while start < batches {
+        let end = (start + BATCHES_PER_ROUND).min(batches);
+        let parts: Vec<Accumulator> = (start..end)
+            .into_par_iter()
+            .map_init(
+                || vec![Estimate::empty(); BATCH],
+                |buffer, b| {
+                    let first = b * BATCH as u64;
+                    let len = (n - first).min(BATCH as u64) as usize;
+                    let jobs = Jobs::samples(*ray, t_max, first, len, seed, level);
+                    let out = &mut buffer[..len];
+                    run_jobs(engine, estimator, medium, &jobs, out);
+                    Accumulator::of(out)
+                },
+            )
+            .collect();
+        for part in &parts {
+            total.merge(part);
+        }
+        start = end;
+    }
+    Ok(total.stats())
+}
+
+/// Statistics of a sample of estimates: the moments of the value, of its square and of the
+/// cost, and how many estimates were not clean samples.
+///
+/// The moments are over all `n` estimates as they came: an estimate whose status is
+/// `Overflow` has a non-finite value, so it makes `mean` non-finite too (see `overflow`).
+/// Variances are the unbiased sample variances (`n - 1` in the denominator; 0 for `n = 1`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stats {
+    /// The number of estimates.
+    pub n: u64,
+    /// The sample mean of the value `X`.
+    pub mean: f64,
+    /// The sample variance of `X`.
+    pub variance: f64,
+    /// The standard error of `mean`, `sqrt(variance / n)`.
+    pub std_error: f64,
+    /// The sample mean of `X^2`, an estimate of the second moment `E[X^2]`.
+    pub second_moment: f64,
+    /// The sample variance of `X^2` (for the standard error of `second_moment`).
+    pub second_moment_variance: f64,
+    /// The mean number of density lookups per estimate.
+    pub mean_lookups: f64,
+    /// The sample variance of the lookups.
+    pub lookups_variance: f64,
+    /// The mean number of tentative collisions per estimate.
+    pub mean_collisions: f64,
+    /// The sample variance of the collisions.
+    pub collisions_variance: f64,
+    /// The total number of tentative collisions.
+    pub collisions: u64,
+    /// Estimates with at least one majorant violation (a density above the bound the
+    /// estimator relies on; the delta-tracking family is biased on them).
+    pub with_violations: u64,
+    /// Lookups, over all estimates, that found a majorant violation.
+    pub majorant_violations: u64,
+    /// Estimates that met at least one invalid (NaN, infinite or negative) density.
+    pub with_invalid_densities: u64,
+    /// Invalid densities over all estimates (each taken as 0).
+    pub invalid_densities: u64,
+    /// Estimates that ran out of their collision budget (`Status::BudgetExhausted`).
+    pub budget_exhausted: u64,
+    /// Estimates whose value overflowed (`Status::Overflow`).
+    pub overflow: u64,
+    /// Estimates rejected for their input (`Status::InvalidInput`).
+    pub invalid_input: u64,
+    /// Estimates stopped by an invalid majorant segment (`Status::InvalidMedium`).
+    pub invalid_medium: u64,
+    /// Estimates that were not [`Estimate::is_clean`] (a status other than `Complete`, or
+    /// an invalid density).
+    pub not_clean: u64,
+    /// The status of the first estimate, in index order, that was not clean.
+    pub first_bad_status: Option<Status>,
+}
+
+impl Stats {
+    /// The statistics of `estimates`, reduced in order as the batch API does; `None` when
+    /// there is no estimate.
+    ///
+    /// ```
+    /// use nulltrack::batch::Stats;
+    /// use nulltrack::{batch, DeltaTracking, Homogeneous, Ray, Vec3};
+    /// let fog = Homogeneous::new(1.0).unwrap();
+    /// let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+    /// let all = batch::estimate_batch(&DeltaTracking::default(), &fog, &[ray; 500], &[1.0; 500], 1)
+    ///     .unwrap();
+    /// let s = Stats::of(&all).unwrap();
+    /// assert_eq!(s.n, 500);
+    /// assert!(s.mean > 0.2 && s.mean < 0.55);
+    /// ```
+    pub fn of(estimates: &[Estimate]) -> Option<Stats> {
+        let mut total = Accumulator::default();
+        for chunk in estimates.chunks(BATCH) {
+            total.merge(&Accumulator::of(chunk));
+        }
+        (total.n > 0).then(|| total.stats())
+    }
+
+    /// The number of estimates with status `Complete`.
+    pub fn complete(&self) -> u64 {
+        self.n - self.budget_exhausted - self.overflow - self.invalid_input - self.invalid_medium
+    }
+}
+
+/// A mean and a sum of squared deviations (Welford's `M2`).
+#[derive(Clone, Copy, Debug, Default)]
+struct Moment {
+    mean: f64,
+    m2: f64,
+}
+
+impl Moment {
+    /// Chan, Golub and LeVeque's pairwise update, `self` holding `na` values, `b` `nb`.
+    fn merge(&mut self, na: u64, b: &Moment, nb: u64) {
+        let n = (na + nb) as f64;
+        let (fa, fb) = (na as f64, nb as f64);
+        let delta = b.mean - self.mean;
+        self.mean += delta * (fb / n);
+        self.m2 += b.m2 + delta * delta * (fa * fb / n);
+    }
+
+    fn variance(&self, n: u64) -> f64 {
+        if n > 1 { self.m2 / (n - 1) as f64 } else { 0.0 }
+    }
+}
+
+/// Partial [`Stats`] of a run of estimates.
+#[derive(Clone, Copy, Debug, Default)]
+struct Accumulator {
+    n: u64,
+    value: Moment,
+    square: Moment,
+    lookups: Moment,
+    collisions: Moment,
+    total_collisions: u64,
+    with_violations: u64,
+    violations: u64,
+    with_invalid: u64,
+    invalid: u64,
+    budget: u64,
+    overflow: u64,
+    invalid_input: u64,
+    invalid_medium: u64,
+    not_clean: u64,
+    first_bad: Option<Status>,
+}
+
+impl Accumulator {
+    /// The partial statistics of one batch, in index order: two passes, the sums and
+    /// counts, then the squared deviations from the means.
+    fn of(est: &[Estimate]) -> Accumulator {
+        let n = est.len();
+        if n == 0 {
+            return Accumulator::default();
+        }
+        let mut acc = Accumulator {
+            n: n as u64,
+            ..Accumulator::default()
+        };
+        let (mut sx, mut sxx, mut sl) = (0.0f64, 0.0f64, 0u64);
+        for e in est {
+            let x = e.value as f64;
+            sx += x;
+            sxx += x * x;
+            sl += e.lookups as u64;
+            acc.total_collisions += e.collisions as u64;
+            acc.with_violations += (e.majorant_violations > 0) as u64;
+            acc.violations += e.majorant_violations as u64;
+            acc.with_invalid += (e.invalid_densities > 0) as u64;
+            acc.invalid += e.invalid_densities as u64;
+            match e.status {
+                Status::Complete => {}
+                Status::BudgetExhausted => acc.budget += 1,
+                Status::Overflow => acc.overflow += 1,
+                Status::InvalidInput(_) => acc.invalid_input += 1,
+                Status::InvalidMedium => acc.invalid_medium += 1,
+            }
+            if !e.is_clean() {
+                acc.not_clean += 1;
+                acc.first_bad.get_or_insert(e.status);
+            }
+        }
+        let nf = n as f64;
+        let (mx, mxx) = (sx / nf, sxx / nf);
+        let (ml, mc) = (sl as f64 / nf, acc.total_collisions as f64 / nf);
+        let (mut dx, mut dxx, mut dl, mut dc) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for e in est {
+            let x = e.value as f64;
+            dx += (x - mx) * (x - mx);
+            dxx += (x * x - mxx) * (x * x - mxx);
+            dl += (e.lookups as f64 - ml) * (e.lookups as f64 - ml);
+            dc += (e.collisions as f64 - mc) * (e.collisions as f64 - mc);
+        }
+        acc.value = Moment { mean: mx, m2: dx };
+        acc.square = Moment { mean: mxx, m2: dxx };
+        acc.lookups = Moment { mean: ml, m2: dl };
+        acc.collisions = Moment { mean: mc, m2: dc };
+        acc
+    }
+
+    /// Append `b`, which follows `self` in index order.
+    fn merge(&mut self, b: &Accumulator) {
+        if b.n == 0 {
+            return;
+        }
+        if self.n == 0 {
+            *self = *b;
+            return;
+        }
+        let (na, nb) = (self.n, b.n);
+        self.value.merge(na, &b.value, nb);
+        self.square.merge(na, &b.square, nb);
+        self.lookups.merge(na, &b.lookups, nb);
+        self.collisions.merge(na, &b.collisions, nb);
+        self.n += b.n;
+        self.total_collisions += b.total_collisions;
+        self.with_violations += b.with_violations;
+        self.violations += b.violations;
+        self.with_invalid += b.with_invalid;
+        self.invalid += b.invalid;
+        self.budget += b.budget;
+        self.overflow += b.overflow;
+        self.invalid_input += b.invalid_input;
+        self.invalid_medium += b.invalid_medium;
+        self.not_clean += b.not_clean;
+        self.first_bad = self.first_bad.or(b.first_bad);
+    }
+
+    /// The statistics (of at least one estimate).
+    fn stats(&self) -> Stats {
+        let n = self.n;
+        let variance = self.value.variance(n);
+        Stats {
+            n,
+            mean: self.value.mean,
+            variance,
+            std_error: (variance / n as f64).sqrt(),
+            second_moment: self.square.mean,
+            second_moment_variance: self.square.variance(n),
+            mean_lookups: self.lookups.mean,
+            lookups_variance: self.lookups.variance(n),
+            mean_collisions: self.collisions.mean,
+            collisions_variance: self.collisions.variance(n),
+            collisions: self.total_collisions,
+            with_violations: self.with_violations,
+            majorant_violations: self.violations,
+            with_invalid_densities: self.with_invalid,
+            invalid_densities: self.invalid,
+            budget_exhausted: self.budget,
+            overflow: self.overflow,
+            invalid_input: self.invalid_input,
+            invalid_medium: self.invalid_medium,
+            not_clean: self.not_clean,
+            first_bad_status: self.first_bad,
+        }
+    }
+}

@@ -1,0 +1,491 @@
+//! Georgiev et al. 2019's power-series estimators of transmittance.
+
+use super::driver::uniform;
+use super::ray_marching::{ControlTable, decision, finish, prepare, ratio_at};
+use super::{DEFAULT_MAX_COLLISIONS, Estimate, Status, TransmittanceEstimator, check_budget};
+use crate::{Medium, ParamError, Ray};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg32;
+
+/// The standard normal quantile of [`PowerSeriesCmf::QUANTILE`], for the large-depth
+/// approximation.
+const Z_QUANTILE: f64 = 2.326_347_874_040_841;
+
+/// Control depths up to which the Poisson quantile is found by summing the distribution.
+const EXACT_QUANTILE_DEPTH: f64 = 200.0;
+
+/// A power series `e^(scale) (1 + f_1 + f_1 f_2 + ...)` kept in `f64` with an exponent
+/// offset, so that the terms `tau_c^k / k!` of a thick medium (up to `e^tau_c`) and the
+/// prefactor `e^-tau_c` never overflow or underflow on their own.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Series {
+    term: f64,
+    sum: f64,
+    scale: f64,
+}
+
+impl Series {
+    /// The largest magnitude kept before rescaling.
+    const LIMIT: f64 = 1e200;
+    /// The rescaling factor `1e-200` and its logarithm.
+    const SHRINK: f64 = 1e-200;
+    const LN_GROW: f64 = 200.0 * std::f64::consts::LN_10;
+
+    /// The series `1` (the zeroth term).
+    #[inline(always)]
+    pub(crate) fn one() -> Series {
+        Series {
+            term: 1.0,
+            sum: 1.0,
+            scale: 0.0,
+        }
+    }
+
+    /// `|current term * w|`, the magnitude the next term would have with factor `w`.
+    #[inline(always)]
+    pub(crate) fn next_magnitude(&self, w: f64) -> f64 {
+        let m = (self.term * w).abs();
+        if self.scale == 0.0 {
+            m
+        } else {
+            (m.ln() + self.scale).exp()
+        }
+    }
+
+    /// Append the term `current term * factor`.
+    #[inline(always)]
+    pub(crate) fn push(&mut self, factor: f64) {
+        self.term *= factor;
+        self.sum += self.term;
+        if !(self.sum.abs() < Self::LIMIT && self.term.abs() < Self::LIMIT) {
+            self.term *= Self::SHRINK;
+            self.sum *= Self::SHRINK;
+            self.scale += Self::LN_GROW;
+        }
+    }
+
+    /// `e^-tau * sum`.
+    #[inline(always)]
+    pub(crate) fn value(&self, tau: f64) -> f64 {
+        self.sum * (self.scale - tau).exp()
+    }
+}
+
+/// The factor `X = tau_c (1 - mu / mubar)` of a sample drawn with density `mubar / tau_c`,
+/// an unbiased estimate of `tau_c - tau` = `integral (mubar - mu)`.
+#[inline(always)]
+pub(crate) fn sample_factor(tau_c: f64, ratio: f64) -> f64 {
+    tau_c * (1.0 - ratio)
+}
+
+/// Draw one sample proportionally to the majorant and return its `X`.
+#[inline(always)]
+fn draw<M: Medium + ?Sized, R: Rng + ?Sized>(
+    table: &ControlTable,
+    medium: &M,
+    ray: &Ray,
+    rng: &mut R,
+    est: &mut Estimate,
+) -> f64 {
+    let tau_c = table.depth();
+    let (t, c) = table.locate(uniform(rng) as f64 * tau_c);
+    sample_factor(tau_c, ratio_at(medium, ray, c, t, est))
+}
+
+/// The shared shape of both estimators' calls.
+///
+/// Each call draws one `u64` from the caller's generator and runs the series on a `Pcg32`
+/// seeded with it. A curve runs the same series afresh over `[0, d]` for every distance `d`
+/// from that same seed: each `out[i]` is then exactly the estimator over `[0, d]` (unbiased,
+/// with that estimator's own variance), the distances share their random numbers (so the
+/// curve is smooth in `d`), and the value at `t_max` is the estimate itself, bitwise equal to
+/// what [`TransmittanceEstimator::estimate`] gives from the same generator state. Reusing the
+/// samples over `[0, t_max]` for a shorter `d` instead would also be unbiased, but each
+/// masked factor's second moment then grows with `tau_c(t_max) tau_c(d)` instead of
+/// `tau_c(d)^2`: under a loose control the variance explodes (seen as a z of -13 on the
+/// curves example's sin2 medium at k = 16).
+fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    rng: &mut R,
+    curve: Option<(&[f32], &mut [f32])>,
+    series: impl Fn(&ControlTable, &mut Pcg32, &mut Estimate) -> f64,
+) -> Estimate {
+    let check = curve.as_ref().map(|(d, o)| (*d, o.len()));
+    if let Err(e) = prepare(medium, ray, t_max, check, false) {
+        return e;
+    }
+    let seed = rng.next_u64();
+    let one = |d: f32, est: &mut Estimate| -> f64 {
+        match prepare(medium, ray, d, None, false) {
+            Ok(table) if table.depth() > 0.0 => {
+                series(&table, &mut Pcg32::seed_from_u64(seed), est)
+            }
+            Ok(_) => 1.0,
+            Err(e) => {
+                est.status = e.status;
+                0.0
+            }
+        }
+    };
+    let mut est = Estimate::empty();
+    let value = one(t_max, &mut est);
+    finish(&mut est, value);
+    if let Some((distances, out)) = curve {
+        for (&d, o) in distances.iter().zip(out.iter_mut()) {
+            if d >= t_max {
+                *o = est.value;
+                continue;
+            }
+            let mut part = Estimate::empty();
+            *o = one(d, &mut part) as f32;
+            est.lookups = est.lookups.saturating_add(part.lookups);
+            est.invalid_densities = est.invalid_densities.saturating_add(part.invalid_densities);
+            if est.status == Status::Complete && part.status != Status::Complete {
+                est.status = part.status;
+            }
+        }
+    }
+    est
+}
+
+/// Georgiev et al.'s cumulative power-series estimator ("Integral formulations of
+/// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
+/// segments.
+///
+/// # The estimator
+///
+/// `T = exp(-tau_c) sum_k (tau_c - tau)^k / k!` for any control `mubar` with optical depth
+/// `tau_c`; here `mubar` is the segments' majorant (a control with a known integral: it
+/// **need not bound the density**). Samples `x_i` are drawn proportionally to `mubar`
+/// (uniform in the control coordinate `s = integral mubar`, so none falls in vacuum), and
+/// `X_i = (mubar - mu)(x_i) / pdf(x_i) = tau_c (1 - mu(x_i) / mubar(x_i))`
+/// (`sample_factor`), i.i.d. with mean `tau_c - tau`. The estimate is
+/// `exp(-tau_c) sum_{k<=N} W_k` with `W_0 = 1` and `W_k = W_{k-1} (X_k / k) / a_k`, where
+/// the term `k` is kept with probability `a_k = min(1, |W_{k-1} X_k / k|)`, decided after
+/// drawing `x_k` (the roulette of the authors' 1D harness, ZackMisso/TransmittanceEstimation):
+/// terms are taken surely while they grow past 1 in magnitude, then survive in proportion
+/// to their size. Unbiased whenever the density is 0 where no segment has a positive
+/// majorant; **estimates may leave `[0, 1]`** (negative when the control is below the
+/// density, above 1 after lucky survivals). No bound is relied on:
+/// [`majorant_violations`](Estimate::majorant_violations) is always 0.
+///
+/// # Cost
+///
+/// One lookup per sample, no collisions ([`Estimate::collisions`] is 0): with a bounding
+/// control, about the order where `tau_c^k / k!` falls below 1, some `e tau_c`. The number
+/// of samples is capped at `max_order` (default `2^24`, as the trackers' collision budget);
+/// a series that reaches it stops with [`Status::BudgetExhausted`].
+///
+/// # Curve
+///
+/// [`estimate_curve`](TransmittanceEstimator::estimate_curve) runs the series afresh over
+/// `[0, d]` for each distance `d`, from one seed drawn from the caller's generator (common
+/// random numbers): each `out[i]` is the estimator over `[0, d]`, the value at `t_max` is the
+/// estimate itself, and the returned `lookups` count every distance's samples.
+///
+/// # Input
+///
+/// As the trackers for `t_max` and the curve's distances; an infinite segment with a
+/// positive majorant (an unbounded medium with `t_max = f32::INFINITY`) has no uniform
+/// distribution and gives `Status::InvalidInput(InputError::InvalidTMax)` at no cost.
+///
+/// ```
+/// use nulltrack::{Aabb, PowerSeriesCumulative, Procedural, Ray, TransmittanceEstimator, Vec3};
+/// use rand::SeedableRng;
+/// let ramp = Procedural::ramp(0.0, Vec3::new(4.0, 0.0, 0.0), Aabb::unit()).unwrap();
+/// let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).unwrap();
+/// let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+/// let ps = PowerSeriesCumulative::default();
+/// let n = 40_000;
+/// let mean = (0..n)
+///     .map(|_| ps.estimate(&ramp, &ray, 1.0, &mut rng).value as f64)
+///     .sum::<f64>() / n as f64;
+/// assert!((mean - (-2.0f64).exp()).abs() < 0.01);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PowerSeriesCumulative {
+    max_order: u32,
+}
+
+impl PowerSeriesCumulative {
+    /// The estimator with at most `max_order` (at least 1) samples per estimate.
+    pub fn new(max_order: u32) -> Result<PowerSeriesCumulative, ParamError> {
+        Ok(PowerSeriesCumulative {
+            max_order: check_budget(max_order).map_err(|_| order_error(max_order))?,
+        })
+    }
+
+    /// The cap on the number of samples.
+    pub fn max_order(&self) -> u32 {
+        self.max_order
+    }
+
+    fn series<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        table: &ControlTable,
+        medium: &M,
+        ray: &Ray,
+        rng: &mut R,
+        est: &mut Estimate,
+    ) -> f64 {
+        let mut series = Series::one();
+        let mut k = 1u32;
+        loop {
+            if k > self.max_order {
+                est.status = Status::BudgetExhausted;
+                break;
+            }
+            let x = draw(table, medium, ray, rng, est);
+            let w = x / k as f64;
+            let a = series.next_magnitude(w).min(1.0);
+            if a < 1.0 && decision(rng) >= a {
+                break;
+            }
+            let factor = w / a;
+            series.push(factor);
+            k += 1;
+        }
+        series.value(table.depth())
+    }
+}
+
+impl Default for PowerSeriesCumulative {
+    fn default() -> Self {
+        PowerSeriesCumulative {
+            max_order: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+/// Georgiev et al.'s "p-series CMF" power-series estimator ("Integral formulations of
+/// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
+/// segments.
+///
+/// # The estimator
+///
+/// The same series as [`PowerSeriesCumulative`],
+/// `T = exp(-tau_c) sum_k (tau_c - tau)^k / k!`, with the same i.i.d. factors
+/// `X_i = tau_c (1 - mu(x_i) / mubar(x_i))`, `x_i` drawn proportionally to the majorant
+/// (which **need not bound the density**), but a roulette that ignores the samples: the
+/// terms `k = 0..=K` are taken deterministically, `K` the smallest order at which the
+/// `Poisson(tau_c)` CMF reaches [`QUANTILE`](Self::QUANTILE) = 0.99
+/// ([`deterministic_order`](Self::deterministic_order)), and each further order `k` with
+/// probability `min(1, tau_c / k)` (decided before drawing `x_k`). So
+/// `P(N >= k) = prod_{j=K+1..k} min(1, tau_c / j)` ([`order_survival`](Self::order_survival))
+/// and the estimate is `exp(-tau_c) sum_{k<=N} prod_{i<=k} X_i / (k! P(N >= k))`.
+///
+/// Unbiased whenever the density is 0 where no segment has a positive majorant; `K` only
+/// sets cost, so it may be approximate: above `tau_c = 200` it is the Cornish–Fisher
+/// approximation `ceil(tau_c + z sqrt(tau_c) + (z^2 - 1)/6)`, `z = 2.3263`. Because `N` is
+/// independent of the samples, the second moment is exact on any medium:
+/// `E[V^2] = exp(-2 tau_c) sum_n P(N = n) sum_{k,l<=n} w_k w_l m_2^min(k,l) m_1^|k-l|`, with
+/// `w_k = 1/(k! P(N >= k))`, `m_1 = tau_c - tau` and
+/// `m_2 = E[X^2] = tau_c integral (mubar - mu)^2 / mubar`. **Estimates may leave `[0, 1]`**
+/// (negative when the control is below the density). No bound is relied on:
+/// [`majorant_violations`](Estimate::majorant_violations) is always 0. A sample with
+/// `X = 0` (the density equal to the majorant) zeroes every later term, so the series stops
+/// there, exactly.
+///
+/// # Cost
+///
+/// One lookup per term past the zeroth, no collisions ([`Estimate::collisions`] is 0):
+/// about `tau_c + 2.33 sqrt(tau_c)` plus `O(1)` roulette terms. The number of samples is
+/// capped at `max_order` (default `2^24`); a series that reaches it stops with
+/// [`Status::BudgetExhausted`].
+///
+/// # Curve and input
+///
+/// As [`PowerSeriesCumulative`]: each distance runs the series afresh over `[0, d]` from one
+/// shared seed; an infinite segment with a positive majorant gives
+/// `Status::InvalidInput(InputError::InvalidTMax)`.
+///
+/// ```
+/// use nulltrack::{Aabb, PowerSeriesCmf, Procedural, Ray, TransmittanceEstimator, Vec3};
+/// use rand::SeedableRng;
+/// let ramp = Procedural::ramp(0.0, Vec3::new(4.0, 0.0, 0.0), Aabb::unit()).unwrap();
+/// let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).unwrap();
+/// let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+/// let ps = PowerSeriesCmf::default();
+/// assert_eq!(PowerSeriesCmf::deterministic_order(4.0), 9);
+/// let n = 40_000;
+/// let mean = (0..n)
+///     .map(|_| ps.estimate(&ramp, &ray, 1.0, &mut rng).value as f64)
+///     .sum::<f64>() / n as f64;
+/// assert!((mean - (-2.0f64).exp()).abs() < 0.01);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PowerSeriesCmf {
+    max_order: u32,
+}
+
+impl PowerSeriesCmf {
+    /// The quantile of `Poisson(tau_c)` up to which the terms are taken deterministically.
+    pub const QUANTILE: f64 = 0.99;
+
+    /// The estimator with at most `max_order` (at least 1) samples per estimate.
+    pub fn new(max_order: u32) -> Result<PowerSeriesCmf, ParamError> {
+        Ok(PowerSeriesCmf {
+            max_order: check_budget(max_order).map_err(|_| order_error(max_order))?,
+        })
+    }
+
+    /// The cap on the number of samples.
+    pub fn max_order(&self) -> u32 {
+        self.max_order
+    }
+
+    /// The order `K` up to which the terms are deterministic: the smallest `K` with
+    /// `P(Poisson(tau_c) <= K) >= 0.99` (approximated above `tau_c = 200`).
+    pub fn deterministic_order(tau_c: f64) -> u64 {
+        if !(tau_c > 0.0) {
+            return 0;
+        }
+        if tau_c > EXACT_QUANTILE_DEPTH {
+            let k =
+                (tau_c + Z_QUANTILE * tau_c.sqrt() + (Z_QUANTILE * Z_QUANTILE - 1.0) / 6.0).ceil();
+            return if k < u64::MAX as f64 {
+                k as u64
+            } else {
+                u64::MAX
+            };
+        }
+        let (mut k, mut p) = (0u64, (-tau_c).exp());
+        let mut cdf = p;
+        // The bound guards against rounding keeping the sum just below the quantile.
+        while cdf < Self::QUANTILE && k < 10_000 {
+            k += 1;
+            p *= tau_c / k as f64;
+            cdf += p;
+        }
+        k
+    }
+
+    /// `P(N >= k) = prod_{j=K+1..k} min(1, tau_c / j)` for control depth `tau_c`, without
+    /// the cap.
+    pub fn order_survival(tau_c: f64, k: u64) -> f64 {
+        let big_k = Self::deterministic_order(tau_c);
+        (big_k + 1..=k)
+            .map(|j| (tau_c / j as f64).min(1.0))
+            .product()
+    }
+
+    fn series<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        table: &ControlTable,
+        medium: &M,
+        ray: &Ray,
+        rng: &mut R,
+        est: &mut Estimate,
+    ) -> f64 {
+        let tau_c = table.depth();
+        let big_k = Self::deterministic_order(tau_c);
+        let mut series = Series::one();
+        let mut k = 1u64;
+        loop {
+            let p = if k <= big_k {
+                1.0
+            } else {
+                (tau_c / k as f64).min(1.0)
+            };
+            if p < 1.0 && decision(rng) >= p {
+                break;
+            }
+            if k > self.max_order as u64 {
+                est.status = Status::BudgetExhausted;
+                break;
+            }
+            let x = draw(table, medium, ray, rng, est);
+            let factor = x / (k as f64 * p);
+            series.push(factor);
+            if x == 0.0 {
+                break;
+            }
+            k += 1;
+        }
+        series.value(tau_c)
+    }
+}
+
+impl Default for PowerSeriesCmf {
+    fn default() -> Self {
+        PowerSeriesCmf {
+            max_order: DEFAULT_MAX_COLLISIONS,
+        }
+    }
+}
+
+fn order_error(max_order: u32) -> ParamError {
+    ParamError::OutOfRange {
+        name: "max_order",
+        value: max_order as f64,
+        range: "at least 1",
+    }
+}
+
+impl TransmittanceEstimator for PowerSeriesCumulative {
+    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut R,
+    ) -> Estimate {
+        run(medium, ray, t_max, rng, None, |table, g, est| {
+            self.series(table, medium, ray, g, est)
+        })
+    }
+
+    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        distances: &[f32],
+        out: &mut [f32],
+        rng: &mut R,
+    ) -> Estimate {
+        run(
+            medium,
+            ray,
+            t_max,
+            rng,
+            Some((distances, out)),
+            |table, g, est| self.series(table, medium, ray, g, est),
+        )
+    }
+}
+
+impl TransmittanceEstimator for PowerSeriesCmf {
+    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut R,
+    ) -> Estimate {
+        run(medium, ray, t_max, rng, None, |table, g, est| {
+            self.series(table, medium, ray, g, est)
+        })
+    }
+
+    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        distances: &[f32],
+        out: &mut [f32],
+        rng: &mut R,
+    ) -> Estimate {
+        run(
+            medium,
+            ray,
+            t_max,
+            rng,
+            Some((distances, out)),
+            |table, g, est| self.series(table, medium, ray, g, est),
+        )
+    }
+}

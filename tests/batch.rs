@@ -1,0 +1,1238 @@
+//! The batch API and its SIMD lanes: determinism across thread counts, the statistics of
+//! every estimator on the batched path, agreement with the scalar path, the vectorised
+//! `ln`/`exp`/`sin` error bounds, the random streams, the lane-wise densities, and the
+//! reporting of budgets, overflows and invalid input.
+//!
+//! Statistical checks are z-tests (sigma from the sample variance) and chi-square tests at
+//! a family-wise alpha of 1e-3 over the `TESTS` tests of this file, Sidak-corrected; every
+//! case has a fixed seed, so a failure replays.
+
+use nulltrack::batch::{self, Engine, Stats};
+use nulltrack::reference::{self, homogeneous as closed};
+use nulltrack::simd::fearless_simd::{
+    Level, Simd, SimdFrom, SimdMask, dispatch, f32x16, mask32x16,
+};
+use nulltrack::simd::{EstimateRng, Vec3x16, math};
+use nulltrack::*;
+use rand::Rng;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Family-wise false-alarm probability of this file.
+const ALPHA: f64 = 1e-3;
+/// The file's statistical tests: 30 unbiasedness z-tests, 9 second moments, 24
+/// agreement tests, 2 chi-square tests, 2 on a long list of segments.
+const TESTS: f64 = 67.0;
+
+/// Each test's level under Sidak's correction.
+fn per_test_alpha() -> f64 {
+    1.0 - (1.0 - ALPHA).powf(1.0 / TESTS)
+}
+
+/// The inverse standard normal CDF (Acklam's rational approximation, relative error below
+/// 1.2e-9), for thresholds.
+fn inverse_normal(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p <= 1.0 - 0.02425 {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    }
+}
+
+/// The two-sided z threshold of one test: 4.33 for 67 tests at 1e-3.
+fn z_max() -> f64 {
+    -inverse_normal(0.5 * per_test_alpha())
+}
+
+/// The upper critical value of a chi-square test with `dof` degrees of freedom at the
+/// per-test level (Wilson and Hilferty's approximation).
+fn chi2_max(dof: f64) -> f64 {
+    let z = -inverse_normal(per_test_alpha());
+    let h = 2.0 / (9.0 * dof);
+    dof * (1.0 - h + z * h.sqrt()).powi(3)
+}
+
+/// The relative rounding an `f32` walk carries, as a floor under standard errors (it only
+/// matters where an estimator is deterministic, as residual ratio tracking on a
+/// homogeneous medium with its exact control).
+const ROUNDING: f64 = 1e-5;
+
+fn z_of(mean: f64, se: f64, exact: f64) -> f64 {
+    let floor = ROUNDING * exact.abs().max(mean.abs());
+    let d = mean - exact;
+    if d == 0.0 {
+        0.0
+    } else {
+        d / (se * se + floor * floor).sqrt()
+    }
+}
+
+fn check_z(what: &str, z: f64) {
+    let max = z_max();
+    eprintln!("{what}: z = {z:+.2} (|z| < {max:.2})");
+    assert!(z.abs() < max, "{what}: |z| = {:.2} >= {max:.2}", z.abs());
+}
+
+/// A fixed seed per case, from its description.
+fn seed_of(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// The media of the statistical tests.
+
+fn x_ray() -> Ray {
+    Ray::new(Vec3::ZERO, Vec3::X).unwrap()
+}
+
+/// A medium without a lane-wise density: the batch path calls `density` lane by lane.
+/// `1 + 0.8 cos(3x + y)` under two majorant segments (2 then 1.9).
+struct Swirl;
+
+impl Medium for Swirl {
+    type Majorants<'a> = std::vec::IntoIter<MajorantSegment>;
+    fn density(&self, p: Vec3) -> f32 {
+        1.0 + 0.8 * (3.0 * p.x + p.y).cos()
+    }
+    fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        let mid = 0.5 * t_max;
+        vec![
+            MajorantSegment::new(0.0, mid, 2.0),
+            MajorantSegment::new(mid, t_max, 1.9),
+        ]
+        .into_iter()
+    }
+}
+
+fn sin2() -> Procedural<nulltrack::medium::Sin2> {
+    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
+}
+
+fn voxel() -> VoxelGrid {
+    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
+        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
+    })
+    .unwrap()
+    .with_majorant_resolution([4, 4, 4])
+    .unwrap()
+}
+
+fn voxel_ray() -> Ray {
+    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
+}
+
+/// Calls `$body` once per medium of the statistical tests, with `$m` the medium, `$ray` and
+/// `$t` the segment and `$name` its name.
+macro_rules! for_each_medium {
+    (|$name:ident, $m:ident, $ray:ident, $t:ident| $body:block) => {{
+        {
+            let ($name, $m, $ray, $t) = (
+                "homogeneous k=2",
+                Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap(),
+                x_ray(),
+                1.5f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = ("sin2", sin2(), x_ray(), 1.0f32);
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = (
+                "voxel 16^3, majorant grid 4^3",
+                voxel(),
+                voxel_ray(),
+                2.0f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = (
+                "split sin2 (control 1.5, residual 1.5)",
+                Split::new(sin2(), 1.5, 1.5).unwrap(),
+                x_ray(),
+                1.0f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, x_ray(), 1.2f32);
+            $body
+        }
+    }};
+}
+
+/// Calls `$body` once per null-collision tracker (default parameters).
+macro_rules! for_each_estimator {
+    (|$name:ident, $e:ident| $body:block) => {{
+        {
+            let ($name, $e) = ("delta", DeltaTracking::default());
+            $body
+        }
+        {
+            let ($name, $e) = ("ratio", RatioTracking::default());
+            $body
+        }
+        {
+            let ($name, $e) = ("ratio-delta", RatioDeltaTracking::default());
+            $body
+        }
+        {
+            let ($name, $e) = ("residual", ResidualRatioTracking::default());
+            $body
+        }
+        {
+            let ($name, $e) = ("next-flight delta", NextFlightDeltaTracking::default());
+            $body
+        }
+        {
+            let ($name, $e) = ("next-flight ratio", NextFlightRatioTracking::default());
+            $body
+        }
+    }};
+}
+
+// ---------------------------------------------------------------------------------------
+// (b) Unbiasedness on the batched path.
+
+#[test]
+fn every_estimator_is_unbiased_on_the_batched_path() {
+    let n = 100_000;
+    for_each_medium!(|mname, m, ray, t| {
+        let exact = reference::transmittance(&m, &ray, t, 1e-8).unwrap();
+        for_each_estimator!(|ename, e| {
+            let what = format!("{ename} on {mname}");
+            let s = batch::estimate_stats(&e, &m, &ray, t, n, seed_of(&what)).unwrap();
+            assert_eq!(s.not_clean, 0, "{what}: {:?}", s.first_bad_status);
+            assert_eq!(s.with_violations, 0, "{what}");
+            check_z(
+                &format!("{what}: mean {:.5} vs exact {exact:.5}", s.mean),
+                z_of(s.mean, s.std_error, exact),
+            );
+        });
+    });
+}
+
+// ---------------------------------------------------------------------------------------
+// (c) Second moments on the batched path.
+
+fn check_second_moment(what: &str, s: &Stats, exact: f64) {
+    let se = (s.second_moment_variance / s.n as f64).sqrt();
+    check_z(
+        &format!("{what}: E[X^2] {:.5} vs exact {exact:.5}", s.second_moment),
+        z_of(s.second_moment, se, exact),
+    );
+}
+
+#[test]
+fn second_moments_on_the_batched_path() {
+    let n = 200_000;
+    let ray = x_ray();
+    // mu = 1, mubar = 2, L = 1: the reference notes' closed forms.
+    let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
+    let stats = |e: &dyn Fn(u64) -> Stats, what: &str| e(seed_of(what));
+    let cases: [(&str, f64, Stats); 5] = [
+        (
+            "ratio",
+            closed::ratio_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &|s| {
+                    batch::estimate_stats(&RatioTracking::default(), &fog, &ray, 1.0, n, s).unwrap()
+                },
+                "m2 ratio",
+            ),
+        ),
+        (
+            "delta",
+            closed::delta_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &|s| {
+                    batch::estimate_stats(&DeltaTracking::default(), &fog, &ray, 1.0, n, s).unwrap()
+                },
+                "m2 delta",
+            ),
+        ),
+        (
+            "next-flight ratio",
+            closed::next_flight_ratio_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &|s| {
+                    batch::estimate_stats(
+                        &NextFlightRatioTracking::default(),
+                        &fog,
+                        &ray,
+                        1.0,
+                        n,
+                        s,
+                    )
+                    .unwrap()
+                },
+                "m2 nfr",
+            ),
+        ),
+        (
+            "next-flight delta",
+            closed::next_flight_delta_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &|s| {
+                    batch::estimate_stats(
+                        &NextFlightDeltaTracking::default(),
+                        &fog,
+                        &ray,
+                        1.0,
+                        n,
+                        s,
+                    )
+                    .unwrap()
+                },
+                "m2 nfd",
+            ),
+        ),
+        (
+            "ratio-delta (0.1)",
+            closed::ratio_delta_moment(1.0, 2.0, 1.0, 0.1, 2),
+            stats(
+                &|s| {
+                    batch::estimate_stats(&RatioDeltaTracking::default(), &fog, &ray, 1.0, n, s)
+                        .unwrap()
+                },
+                "m2 rd",
+            ),
+        ),
+    ];
+    for (name, exact, s) in &cases {
+        check_second_moment(&format!("{name}, homogeneous mu 1 mubar 2"), s, *exact);
+    }
+    // Residual ratio tracking with control 0.5 and residual majorant 1 (0.173774).
+    let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
+    let s = batch::estimate_stats(
+        &ResidualRatioTracking::default(),
+        &split,
+        &ray,
+        1.0,
+        n,
+        seed_of("m2 res"),
+    )
+    .unwrap();
+    check_second_moment(
+        "residual, control 0.5, residual majorant 1",
+        &s,
+        closed::residual_second_moment(1.0, 0.5, 1.0, 1.0),
+    );
+    // Ratio tracking's second moment on inhomogeneous media, by quadrature.
+    let m = Loosened::new(sin2(), 2.0).unwrap();
+    let s = batch::estimate_stats(
+        &RatioTracking::default(),
+        &m,
+        &ray,
+        1.0,
+        n,
+        seed_of("m2 sin2"),
+    )
+    .unwrap();
+    check_second_moment(
+        "ratio, sin2 k=2",
+        &s,
+        reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
+    );
+    let (v, vr) = (voxel(), voxel_ray());
+    let s = batch::estimate_stats(
+        &RatioTracking::default(),
+        &v,
+        &vr,
+        2.0,
+        n,
+        seed_of("m2 voxel"),
+    )
+    .unwrap();
+    check_second_moment(
+        "ratio, voxel",
+        &s,
+        reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
+    );
+    let sp = Split::new(sin2(), 1.5, 1.5).unwrap();
+    let s = batch::estimate_stats(
+        &ResidualRatioTracking::default(),
+        &sp,
+        &ray,
+        1.0,
+        n,
+        seed_of("m2 split"),
+    )
+    .unwrap();
+    check_second_moment(
+        "residual, split sin2",
+        &s,
+        reference::residual_second_moment(&sp, &ray, 1.0, 1e-8).unwrap(),
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// (d) The scalar path, the batched path and the instruction sets agree.
+
+fn check_equal(what: &str, a: (f64, f64), b: (f64, f64)) {
+    let floor = ROUNDING * a.0.abs().max(b.0.abs());
+    let d = a.0 - b.0;
+    let z = if d == 0.0 {
+        0.0
+    } else {
+        d / (a.1 * a.1 + b.1 * b.1 + floor * floor).sqrt()
+    };
+    check_z(&format!("{what}: {:.5} vs {:.5}", a.0, b.0), z);
+}
+
+#[test]
+fn scalar_and_batched_paths_agree() {
+    let n = 60_000;
+    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let (v, vr) = (voxel(), voxel_ray());
+    let sse2 = Engine::Lanes(Level::baseline());
+    for_each_estimator!(|ename, e| {
+        // Independent seeds, so that the two samples are independent.
+        let what = format!("{ename} on sin2 k=4");
+        let a = batch::estimate_stats_scalar(&e, &m, &x_ray(), 1.0, n, seed_of(&what)).unwrap();
+        let b = batch::estimate_stats(&e, &m, &x_ray(), 1.0, n, seed_of(&what) ^ 1).unwrap();
+        check_equal(
+            &format!("{what}: scalar vs batched mean"),
+            (a.mean, a.std_error),
+            (b.mean, b.std_error),
+        );
+        let se = |s: &Stats| (s.lookups_variance / s.n as f64).sqrt();
+        check_equal(
+            &format!("{what}: scalar vs batched lookups"),
+            (a.mean_lookups, se(&a)),
+            (b.mean_lookups, se(&b)),
+        );
+        let c =
+            batch::estimate_stats_with(sse2, &e, &m, &x_ray(), 1.0, n, seed_of(&what) ^ 2).unwrap();
+        check_equal(
+            &format!("{what}: SSE2 lanes vs best lanes mean"),
+            (c.mean, c.std_error),
+            (b.mean, b.std_error),
+        );
+
+        let what = format!("{ename} on voxel");
+        let a = batch::estimate_stats_scalar(&e, &v, &vr, 2.0, n, seed_of(&what)).unwrap();
+        let b = batch::estimate_stats(&e, &v, &vr, 2.0, n, seed_of(&what) ^ 1).unwrap();
+        check_equal(
+            &format!("{what}: scalar vs batched mean"),
+            (a.mean, a.std_error),
+            (b.mean, b.std_error),
+        );
+    });
+}
+
+/// The same streams give the same walks: with the same seed, the batched and scalar paths
+/// agree estimate by estimate, up to the rounding of the vectorised `ln` (a flight within
+/// an ulp of a boundary may land on the other side; none does in these fixed cases).
+#[test]
+fn same_seed_same_walks() {
+    let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();
+    let rays = vec![x_ray(); 3000];
+    let t = vec![1.0f32; rays.len()];
+    for_each_estimator!(|ename, e| {
+        let a = batch::estimate_batch_scalar(&e, &m, &rays, &t, 11).unwrap();
+        let b = batch::estimate_batch(&e, &m, &rays, &t, 11).unwrap();
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(
+                (x.collisions, x.lookups, x.status),
+                (y.collisions, y.lookups, y.status),
+                "{ename} #{i}"
+            );
+            let tol = 4e-6 * x.value.abs().max(1.0);
+            assert!(
+                (x.value - y.value).abs() <= tol,
+                "{ename} #{i}: {} vs {}",
+                x.value,
+                y.value
+            );
+        }
+    });
+}
+
+// ---------------------------------------------------------------------------------------
+// (a) Determinism.
+
+fn in_pool<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+fn stats_bits(s: &Stats) -> Vec<u64> {
+    let f = [
+        s.mean,
+        s.variance,
+        s.std_error,
+        s.second_moment,
+        s.second_moment_variance,
+        s.mean_lookups,
+        s.lookups_variance,
+        s.mean_collisions,
+        s.collisions_variance,
+    ];
+    let c = [
+        s.n,
+        s.collisions,
+        s.with_violations,
+        s.majorant_violations,
+        s.with_invalid_densities,
+        s.invalid_densities,
+        s.budget_exhausted,
+        s.overflow,
+        s.invalid_input,
+        s.invalid_medium,
+        s.not_clean,
+    ];
+    f.iter().map(|x| x.to_bits()).chain(c).collect()
+}
+
+fn estimate_bits(e: &[Estimate]) -> Vec<(u32, u32, u32, u32, u32, Status)> {
+    e.iter()
+        .map(|x| {
+            (
+                x.value.to_bits(),
+                x.lookups,
+                x.collisions,
+                x.majorant_violations,
+                x.invalid_densities,
+                x.status,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn bitwise_the_same_whatever_the_thread_count() {
+    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let (v, vr) = (voxel(), voxel_ray());
+    // Not a multiple of the batch size.
+    let n = 3 * batch::BATCH as u64 + 123;
+    for_each_estimator!(|ename, e| {
+        for scalar in [false, true] {
+            let run = || {
+                if scalar {
+                    batch::estimate_stats_scalar(&e, &m, &x_ray(), 1.0, n, 5).unwrap()
+                } else {
+                    batch::estimate_stats(&e, &m, &x_ray(), 1.0, n, 5).unwrap()
+                }
+            };
+            let (one, two) = (in_pool(1, run), in_pool(2, run));
+            assert_eq!(
+                stats_bits(&one),
+                stats_bits(&two),
+                "{ename} stats, scalar = {scalar}"
+            );
+        }
+        let rays: Vec<Ray> = (0..2 * batch::BATCH + 77)
+            .map(|i| {
+                Ray::new(
+                    vr.origin(),
+                    vr.dir() + Vec3::new(0.0, 0.0, (i % 97) as f32 * 1e-3),
+                )
+                .unwrap()
+            })
+            .collect();
+        let t = vec![2.0f32; rays.len()];
+        let one = in_pool(1, || batch::estimate_batch(&e, &v, &rays, &t, 9).unwrap());
+        let two = in_pool(2, || batch::estimate_batch(&e, &v, &rays, &t, 9).unwrap());
+        assert_eq!(estimate_bits(&one), estimate_bits(&two), "{ename} batch");
+    });
+    // More batches than one round of partial statistics holds (256 batches).
+    let fog = Homogeneous::new(0.5).unwrap();
+    let n = 300 * batch::BATCH as u64 + 1;
+    let run =
+        || batch::estimate_stats(&DeltaTracking::default(), &fog, &x_ray(), 1.0, n, 3).unwrap();
+    let (one, two) = (in_pool(1, run), in_pool(2, run));
+    assert_eq!(stats_bits(&one), stats_bits(&two));
+    assert_eq!(one.n, n);
+}
+
+/// An estimate depends on its own stream only: changing one ray of a wavefront leaves
+/// every other estimate bitwise unchanged, and the scalar twin's estimate `i` is the scalar
+/// estimator's with `EstimateRng::new(seed, i, 0)`.
+#[test]
+fn estimates_depend_on_their_own_stream_only() {
+    let (v, vr) = (voxel(), voxel_ray());
+    let mut rays = vec![vr; 200];
+    let t = vec![2.0f32; rays.len()];
+    let e = NextFlightRatioTracking::default();
+    let before = batch::estimate_batch(&e, &v, &rays, &t, 21).unwrap();
+    rays[17] = Ray::new(Vec3::new(0.5, -1.0, 0.5), Vec3::Y).unwrap();
+    let after = batch::estimate_batch(&e, &v, &rays, &t, 21).unwrap();
+    for i in 0..rays.len() {
+        if i != 17 {
+            assert_eq!(
+                estimate_bits(&before[i..=i]),
+                estimate_bits(&after[i..=i]),
+                "#{i}"
+            );
+        }
+    }
+    let scalar = batch::estimate_batch_scalar(&e, &v, &rays, &t, 21).unwrap();
+    for (i, s) in scalar.iter().enumerate() {
+        let replay = e.estimate(&v, &rays[i], t[i], &mut EstimateRng::new(21, i as u64, 0));
+        assert_eq!(estimate_bits(&[*s]), estimate_bits(&[replay]), "#{i}");
+    }
+    let s = batch::estimate_stats_scalar(&e, &v, &vr, 2.0, 10, 4).unwrap();
+    let replayed: Vec<Estimate> = (0..10)
+        .map(|j| e.estimate(&v, &vr, 2.0, &mut EstimateRng::new(4, 0, j)))
+        .collect();
+    assert_eq!(stats_bits(&s), stats_bits(&Stats::of(&replayed).unwrap()));
+}
+
+// ---------------------------------------------------------------------------------------
+// (e) The vectorised ln, exp and sin, and the random streams.
+
+/// The SIMD levels this CPU runs: the best, AVX2 where it is not the best, and SSE2 (no
+/// fused multiply-add).
+fn levels() -> Vec<Level> {
+    let mut v = vec![Level::new()];
+    if Level::new().as_avx512().is_some() {
+        if let Some(t) = Level::new().as_avx2() {
+            v.push(Level::Avx2(t));
+        }
+    }
+    v.push(Level::baseline());
+    v
+}
+
+/// `f` on 16 lanes of `x` at a time.
+fn map_lanes<S: Simd>(simd: S, x: &[f32], f: fn(f32x16<S>) -> f32x16<S>) -> Vec<f32> {
+    let mut out = Vec::with_capacity(x.len());
+    for chunk in x.chunks(16) {
+        let mut a = [1.0f32; 16];
+        a[..chunk.len()].copy_from_slice(chunk);
+        let y: [f32; 16] = f(f32x16::simd_from(simd, a)).into();
+        out.extend_from_slice(&y[..chunk.len()]);
+    }
+    out
+}
+
+/// The error of `got` in ulps of the exact value (rounded to `f32`); subnormal results
+/// count in units of the subnormal spacing.
+fn ulps(got: f32, exact: f64) -> f64 {
+    let e = exact as f32;
+    let ulp = if e.abs() < f32::MIN_POSITIVE {
+        f32::from_bits(1) as f64
+    } else {
+        (f32::from_bits(e.abs().to_bits() + 1) - e.abs()) as f64
+    };
+    (got as f64 - exact).abs() / ulp
+}
+
+fn max_ulps(x: &[f32], got: &[f32], exact: impl Fn(f64) -> f64) -> (f64, f32) {
+    x.iter()
+        .zip(got)
+        .map(|(&x, &g)| (ulps(g, exact(x as f64)), x))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+/// The bounds of `nulltrack::simd::math`'s documentation: the exhaustive maxima over every
+/// `f32` of each range, rounded up.
+const LN_ULPS: f64 = 0.9;
+const EXP_ULPS: f64 = 1.02;
+const SIN_ULPS: f64 = 2.1;
+const SIN_ABS: f64 = 1.4e-7;
+
+#[test]
+fn ln_exp_sin_error_bounds() {
+    // Every 1 - u the walk takes a logarithm of: u = k 2^-24.
+    let unit: Vec<f32> = (0..1u32 << 24)
+        .map(|k| 1.0 - k as f32 * (1.0 / 16_777_216.0))
+        .collect();
+    // Positive floats, normal and subnormal, by bit pattern.
+    let positive: Vec<f32> = (1..1u32 << 20)
+        .map(|i| f32::from_bits(i * 2039 % 0x7f80_0000))
+        .filter(|x| *x > 0.0)
+        .collect();
+    let exp_in: Vec<f32> = (0..1u32 << 21)
+        .map(|i| -103.9 + 192.6 * i as f32 / (1u32 << 21) as f32)
+        .collect();
+    let sin_small: Vec<f32> = (0..1u32 << 20)
+        .map(|i| -1.5707963 + 3.1415926 * i as f32 / (1u32 << 20) as f32)
+        .collect();
+    let sin_wide: Vec<f32> = (0..1u32 << 21)
+        .map(|i| -12860.0 + 25720.0 * i as f32 / (1u32 << 21) as f32)
+        .collect();
+    for level in levels() {
+        let (ln_unit, ln_pos, ex, s_small, s_wide) = dispatch!(level, simd => (
+            map_lanes(simd, &unit, math::ln),
+            map_lanes(simd, &positive, math::ln),
+            map_lanes(simd, &exp_in, math::exp),
+            map_lanes(simd, &sin_small, math::sin),
+            map_lanes(simd, &sin_wide, math::sin),
+        ));
+        let (u, at) = max_ulps(&unit, &ln_unit, f64::ln);
+        eprintln!("{level:?}: ln on the walk's 2^24 inputs: {u:.3} ulp (at {at:e})");
+        assert!(u <= LN_ULPS, "ln: {u} ulp at {at}");
+        let (u, at) = max_ulps(&positive, &ln_pos, f64::ln);
+        eprintln!("{level:?}: ln on positive floats: {u:.3} ulp (at {at:e})");
+        assert!(u <= LN_ULPS, "ln: {u} ulp at {at}");
+        let (u, at) = max_ulps(&exp_in, &ex, f64::exp);
+        eprintln!("{level:?}: exp on [-103.9, 88.7]: {u:.3} ulp (at {at})");
+        assert!(u <= EXP_ULPS, "exp: {u} ulp at {at}");
+        let (u, at) = max_ulps(&sin_small, &s_small, f64::sin);
+        eprintln!("{level:?}: sin on [-pi/2, pi/2]: {u:.3} ulp (at {at})");
+        assert!(u <= SIN_ULPS, "sin: {u} ulp at {at}");
+        let abs = sin_wide
+            .iter()
+            .zip(&s_wide)
+            .map(|(&x, &y)| (y as f64 - (x as f64).sin()).abs())
+            .fold(0.0, f64::max);
+        eprintln!("{level:?}: sin on |x| <= 12860: absolute {abs:.3e}");
+        assert!(abs <= SIN_ABS, "sin: absolute error {abs}");
+        // Special values.
+        let special = [
+            0.0,
+            -0.0,
+            -1.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            89.0,
+            -104.0,
+            1e30,
+            -1e30,
+        ];
+        let (l, e, s) = dispatch!(level, simd => (
+            map_lanes(simd, &special, math::ln),
+            map_lanes(simd, &special, math::exp),
+            map_lanes(simd, &special, math::sin),
+        ));
+        for (i, &x) in special.iter().enumerate() {
+            let same = |a: f32, b: f32| (a.is_nan() && b.is_nan()) || a == b;
+            assert!(same(l[i], x.ln()), "ln({x}) = {} not {}", l[i], x.ln());
+            assert!(same(e[i], x.exp()), "exp({x}) = {} not {}", e[i], x.exp());
+            // Beyond the reduction's range sin is f32::sin itself.
+            if !(x.abs() <= 12860.0) {
+                assert!(same(s[i], x.sin()), "sin({x}) = {} not {}", s[i], x.sin());
+            }
+        }
+    }
+}
+
+#[test]
+fn random_streams_are_uniform() {
+    // Words from many streams: 4096 streams of 256 words, top 8 bits in 256 bins.
+    let mut bins = [0u64; 256];
+    for j in 0..4096u64 {
+        let mut r = EstimateRng::new(99, 3, j);
+        for _ in 0..256 {
+            bins[(r.next_u32() >> 24) as usize] += 1;
+        }
+    }
+    let chi2 = |bins: &[u64]| {
+        let n: u64 = bins.iter().sum();
+        let e = n as f64 / bins.len() as f64;
+        bins.iter()
+            .map(|&b| (b as f64 - e).powi(2) / e)
+            .sum::<f64>()
+    };
+    let (c, max) = (chi2(&bins), chi2_max(255.0));
+    eprintln!("stream words: chi2 = {c:.1} (< {max:.1}, 255 dof)");
+    assert!(c < max);
+    // The first word of consecutive keys, which tests the seeding hash: 2^16 keys, 64 bins.
+    let mut bins = [0u64; 64];
+    for i in 0..1u64 << 16 {
+        bins[(EstimateRng::new(1, i, i / 3).next_u32() >> 26) as usize] += 1;
+    }
+    let (c, max) = (chi2(&bins), chi2_max(63.0));
+    eprintln!("first words of consecutive keys: chi2 = {c:.1} (< {max:.1}, 63 dof)");
+    assert!(c < max);
+}
+
+// ---------------------------------------------------------------------------------------
+// (f) Lane-wise densities against the scalar `density`.
+
+fn density_lanes_at<S: Simd, M: Medium>(simd: S, m: &M, pts: &[Vec3]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(pts.len());
+    for chunk in pts.chunks(16) {
+        let p = Vec3x16::from_fn(simd, |l| chunk.get(l).copied().unwrap_or(Vec3::ZERO));
+        let all = mask32x16::from_bitmask(simd, (1 << chunk.len()) - 1);
+        let d: [f32; 16] = m.density_lanes(&p, all).into();
+        out.extend_from_slice(&d[..chunk.len()]);
+    }
+    out
+}
+
+/// Points in and around the unit cube, on voxel centres and boundaries, and NaN.
+fn probe_points() -> Vec<Vec3> {
+    let mut r = EstimateRng::new(5, 5, 5);
+    let mut u = move || r.next_u32() as f32 / 4_294_967_296.0;
+    let mut pts: Vec<Vec3> = (0..20_000)
+        .map(|_| Vec3::new(3.0 * u() - 1.0, 3.0 * u() - 1.0, 3.0 * u() - 1.0))
+        .collect();
+    pts.extend((0..20_000).map(|_| Vec3::new(u(), u(), u())));
+    for i in 0..=32 {
+        let x = i as f32 / 32.0;
+        pts.extend([
+            Vec3::new(x, 0.5, 0.5),
+            Vec3::new(0.0, x, 1.0),
+            Vec3::new(1.0, 1.0, x),
+        ]);
+    }
+    pts.extend([
+        Vec3::NAN,
+        Vec3::new(f32::NAN, 0.5, 0.5),
+        Vec3::INFINITY,
+        Vec3::new(1e30, 0.5, 0.5),
+    ]);
+    pts
+}
+
+fn lanes_match<M: Medium>(name: &str, m: &M, max_ulps: u32) {
+    let pts = probe_points();
+    for level in levels() {
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, m, &pts));
+        let mut worst = 0u32;
+        for (p, &d) in pts.iter().zip(&lanes) {
+            let s = m.density(*p);
+            let diff = if s == d || (s.is_nan() && d.is_nan()) {
+                0
+            } else {
+                (s.to_bits() as i64 - d.to_bits() as i64).unsigned_abs() as u32
+            };
+            assert!(
+                diff <= max_ulps,
+                "{name} at {level:?}, {p}: lanes {d} scalar {s}"
+            );
+            worst = worst.max(diff);
+        }
+        eprintln!("{name} at {level:?}: lane density within {worst} ulp of density");
+    }
+}
+
+#[test]
+fn lane_densities_match_the_scalar_density() {
+    lanes_match("homogeneous", &Homogeneous::new(0.7).unwrap(), 0);
+    lanes_match("voxel", &voxel(), 0);
+    let g = VoxelGrid::from_fn(
+        [5, 3, 7],
+        Aabb::new(Vec3::splat(-0.2), Vec3::new(1.1, 0.9, 1.3)).unwrap(),
+        |p| (p.x * 3.0 + p.y * p.z).abs(),
+    )
+    .unwrap();
+    lanes_match("voxel 5x3x7, offset box", &g, 0);
+    lanes_match(
+        "ramp in a box",
+        &Procedural::ramp(0.2, Vec3::new(1.5, -0.5, 0.25), Aabb::unit()).unwrap(),
+        0,
+    );
+    lanes_match("step", &Procedural::step(0.25, 0.5, 2.0, 0.5).unwrap(), 0);
+    lanes_match(
+        "split of a voxel grid",
+        &Split::new(voxel(), 1.0, 2.0).unwrap(),
+        0,
+    );
+    lanes_match(
+        "loosened voxel grid",
+        &Loosened::new(voxel(), 3.0).unwrap(),
+        0,
+    );
+    lanes_match(
+        "closure in a box",
+        &Procedural::new(2.0, |p: Vec3| p.x * p.y)
+            .unwrap()
+            .within(Aabb::unit()),
+        0,
+    );
+    // Through math::sin and math::exp: a few ulps of f32::sin and f32::exp.
+    lanes_match("sin2", &sin2(), 4);
+    lanes_match(
+        "gaussian",
+        &Procedural::gaussian(Vec3::splat(0.5), 0.3, 2.0).unwrap(),
+        4,
+    );
+}
+
+/// The default lane-wise density calls `density` for the active lanes only.
+#[test]
+fn default_lane_density_calls_active_lanes_only() {
+    struct Counting(AtomicU64);
+    impl Medium for Counting {
+        type Majorants<'a> = std::option::IntoIter<MajorantSegment>;
+        fn density(&self, p: Vec3) -> f32 {
+            self.0.fetch_add(1, Ordering::Relaxed);
+            p.x
+        }
+        fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+            Some(MajorantSegment::new(0.0, t_max, 1.0)).into_iter()
+        }
+    }
+    let m = Counting(AtomicU64::new(0));
+    let d: [f32; 16] = dispatch!(Level::new(), simd => {
+        let p = Vec3x16::from_fn(simd, |l| Vec3::splat(l as f32));
+        m.density_lanes(&p, mask32x16::from_bitmask(simd, 0b1010_0000_0000_0110)).into()
+    });
+    assert_eq!(m.0.load(Ordering::Relaxed), 4);
+    assert_eq!((d[1], d[2], d[13], d[15]), (1.0, 2.0, 13.0, 15.0));
+    // And a walk counts exactly one call per lookup.
+    let m = Counting(AtomicU64::new(0));
+    let s = batch::estimate_stats(&RatioTracking::default(), &m, &x_ray(), 0.5, 1000, 1).unwrap();
+    assert_eq!(
+        m.0.load(Ordering::Relaxed),
+        (s.mean_lookups * 1000.0).round() as u64
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// (g) Budgets, overflows, invalid densities and invalid input on the batched path.
+
+#[test]
+fn budgets_overflows_and_invalid_values_are_reported_as_on_the_scalar_path() {
+    let rays = vec![x_ray(); 1000];
+    let t = vec![10.0f32; rays.len()];
+    let same = |a: &[Estimate], b: &[Estimate], what: &str| {
+        assert_eq!(estimate_bits(a), estimate_bits(b), "{what}");
+    };
+    // A majorant depth of 2000: every walk runs out of a budget of 5, with w = 0.5^5.
+    let thick = Loosened::new(Homogeneous::new(100.0).unwrap(), 2.0).unwrap();
+    let e = RatioTracking::new(5).unwrap();
+    let b = batch::estimate_batch(&e, &thick, &rays, &t, 1).unwrap();
+    same(
+        &b,
+        &batch::estimate_batch_scalar(&e, &thick, &rays, &t, 1).unwrap(),
+        "ratio budget",
+    );
+    assert!(b.iter().all(|x| x.status == Status::BudgetExhausted
+        && x.collisions == 5
+        && x.lookups == 5
+        && x.value == 0.03125));
+    // Vacuum under a majorant of 10: delta tracking never stops before its budget.
+    let vacuum = Procedural::new(10.0, |_: Vec3| 0.0).unwrap();
+    let e = NextFlightDeltaTracking::new(3).unwrap();
+    let b = batch::estimate_batch(&e, &vacuum, &rays, &t, 2).unwrap();
+    assert!(
+        b.iter()
+            .all(|x| x.status == Status::BudgetExhausted && x.collisions == 3)
+    );
+    let s = batch::estimate_stats(&e, &vacuum, &x_ray(), 10.0, 5000, 2).unwrap();
+    assert_eq!(
+        (s.budget_exhausted, s.not_clean, s.first_bad_status),
+        (5000, 5000, Some(Status::BudgetExhausted))
+    );
+    // A majorant 100 times below the density: factors of -99, |w| overflows at the 20th.
+    let under = Loosened::new(Homogeneous::new(10.0).unwrap(), 0.01).unwrap();
+    let long = vec![1000.0f32; rays.len()];
+    for_each_estimator!(|ename, e| {
+        let b = batch::estimate_batch(&e, &under, &rays, &long, 3).unwrap();
+        let a = batch::estimate_batch_scalar(&e, &under, &rays, &long, 3).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(
+                (x.status, x.majorant_violations > 0),
+                (y.status, y.majorant_violations > 0),
+                "{ename}"
+            );
+        }
+        if ename == "ratio" {
+            assert!(
+                b.iter()
+                    .all(|x| x.status == Status::Overflow && x.collisions == 20)
+            );
+        }
+    });
+    // NaN density everywhere: every lookup is invalid and counts as 0.
+    let nan = Procedural::new(1.0, |_: Vec3| f32::NAN).unwrap();
+    let s = batch::estimate_stats(&RatioTracking::default(), &nan, &x_ray(), 2.0, 5000, 4).unwrap();
+    assert_eq!(s.invalid_densities as f64, s.mean_lookups * 5000.0);
+    assert_eq!((s.mean, s.variance), (1.0, 0.0));
+    assert_eq!(s.with_invalid_densities, s.not_clean);
+    assert_eq!(s.first_bad_status, Some(Status::Complete));
+    // An invalid segment: every walk ends with InvalidMedium, as on the scalar path.
+    struct Broken;
+    impl Medium for Broken {
+        type Majorants<'a> = std::vec::IntoIter<MajorantSegment>;
+        /// Vacuum, so that no walk stops before the invalid segment.
+        fn density(&self, _p: Vec3) -> f32 {
+            0.0
+        }
+        fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+            vec![
+                MajorantSegment::new(0.0, 0.5, 1.0),
+                MajorantSegment::new(0.25, t_max, 1.0),
+            ]
+            .into_iter()
+        }
+    }
+    for_each_estimator!(|ename, e| {
+        let s = batch::estimate_stats(&e, &Broken, &x_ray(), 1.0, 2000, 5).unwrap();
+        let c = batch::estimate_stats_scalar(&e, &Broken, &x_ray(), 1.0, 2000, 5).unwrap();
+        assert_eq!(
+            (s.invalid_medium, c.invalid_medium),
+            (2000, 2000),
+            "{ename}"
+        );
+    });
+    // Invalid t_max per ray: those estimates only, as `estimate` reports them.
+    let mut t_bad = vec![1.0f32; 40];
+    t_bad[3] = f32::NAN;
+    t_bad[30] = -1.0;
+    let e = RatioDeltaTracking::default();
+    let fog = Homogeneous::new(1.0).unwrap();
+    let b = batch::estimate_batch(&e, &fog, &rays[..40], &t_bad, 6).unwrap();
+    same(
+        &b,
+        &batch::estimate_batch_scalar(&e, &fog, &rays[..40], &t_bad, 6).unwrap(),
+        "t_max",
+    );
+    for (i, x) in b.iter().enumerate() {
+        let bad = i == 3 || i == 30;
+        assert_eq!(
+            x.status == Status::InvalidInput(InputError::InvalidTMax),
+            bad,
+            "#{i}"
+        );
+    }
+    // Refused calls.
+    assert_eq!(
+        batch::estimate_batch(&e, &fog, &rays[..3], &t_bad, 6),
+        Err(batch::BatchError::LengthMismatch { rays: 3, t_max: 40 })
+    );
+    assert_eq!(
+        batch::estimate_stats(&e, &fog, &x_ray(), 1.0, 0, 6),
+        Err(batch::BatchError::NoSamples)
+    );
+    assert_eq!(
+        batch::estimate_stats(&e, &fog, &x_ray(), f32::NAN, 10, 6),
+        Err(batch::BatchError::Input(InputError::InvalidTMax))
+    );
+    assert_eq!(batch::estimate_batch(&e, &fog, &[], &[], 6), Ok(vec![]));
+    // Infinite t_max through an unbounded medium: a finite walk for ratio tracking on
+    // vacuum, as on the scalar path.
+    let inf = vec![f32::INFINITY; 16];
+    let z = Procedural::new(0.0, |_: Vec3| 0.0).unwrap();
+    let b = batch::estimate_batch(&RatioTracking::default(), &z, &rays[..16], &inf, 7).unwrap();
+    same(
+        &b,
+        &batch::estimate_batch_scalar(&RatioTracking::default(), &z, &rays[..16], &inf, 7).unwrap(),
+        "inf",
+    );
+}
+
+/// `estimate_stats` walks the shared segment list once per batch and, past its first 4096
+/// segments, lets each lane walk on its own: a medium of 10000 segments (density 0.5 under
+/// majorant 1 on `[0, 10]`) is estimated without bias at the majorant's cost, and the same
+/// whatever the thread count.
+#[test]
+fn long_lists_of_segments() {
+    struct Slices;
+    impl Medium for Slices {
+        type Majorants<'a> = std::iter::Map<std::ops::Range<u32>, fn(u32) -> MajorantSegment>;
+        fn density(&self, _p: Vec3) -> f32 {
+            0.5
+        }
+        fn majorants(&self, _ray: &Ray, _t_max: f32) -> Self::Majorants<'_> {
+            (0..10_000).map(|i| MajorantSegment::new(i as f32 * 1e-3, (i + 1) as f32 * 1e-3, 1.0))
+        }
+    }
+    let e = RatioTracking::default();
+    let n = 2000;
+    let s = batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, seed_of("slices")).unwrap();
+    assert_eq!(s.not_clean, 0, "{:?}", s.first_bad_status);
+    let exact = (-5.0f64).exp();
+    check_z(
+        &format!("ratio on 10000 segments: mean {:.5} vs {exact:.5}", s.mean),
+        z_of(s.mean, s.std_error, exact),
+    );
+    let lookups_se = (s.lookups_variance / n as f64).sqrt();
+    check_z(
+        &format!(
+            "ratio on 10000 segments: lookups {:.3} vs 10",
+            s.mean_lookups
+        ),
+        z_of(s.mean_lookups, lookups_se, 10.0),
+    );
+    let two = in_pool(2, || {
+        batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, seed_of("slices")).unwrap()
+    });
+    assert_eq!(stats_bits(&s), stats_bits(&two));
+}
+
+// ---------------------------------------------------------------------------------------
+// Estimators without lanes, and the reduction.
+
+/// A user's estimator that does not override `estimate_jobs`: the batch API runs it one
+/// scalar estimate per job, on the same streams, so both engines agree bitwise.
+#[test]
+fn estimators_without_lanes_run_on_the_scalar_fallback() {
+    /// Ray marching with one jittered sample per unit length, `exp(-tau_hat)` (biased; the
+    /// point is only the plumbing).
+    struct March;
+    impl TransmittanceEstimator for March {
+        fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
+            &self,
+            m: &M,
+            ray: &Ray,
+            t_max: f32,
+            rng: &mut R,
+        ) -> Estimate {
+            let n = t_max.ceil().max(1.0) as u32;
+            let h = t_max / n as f32;
+            let u = (rng.next_u32() >> 8) as f32 / 16_777_216.0;
+            let tau: f32 = (0..n)
+                .map(|i| m.density(ray.at((i as f32 + u) * h)) * h)
+                .sum();
+            Estimate {
+                value: (-tau).exp(),
+                lookups: n,
+                collisions: 0,
+                majorant_violations: 0,
+                invalid_densities: 0,
+                status: Status::Complete,
+            }
+        }
+        fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+            &self,
+            m: &M,
+            ray: &Ray,
+            t_max: f32,
+            _d: &[f32],
+            _o: &mut [f32],
+            rng: &mut R,
+        ) -> Estimate {
+            self.estimate(m, ray, t_max, rng)
+        }
+    }
+    let m = sin2();
+    let a = batch::estimate_stats(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
+    let b = batch::estimate_stats_scalar(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
+    assert_eq!(stats_bits(&a), stats_bits(&b));
+    assert_eq!(a.mean_lookups, 3.0);
+    let two = in_pool(2, || {
+        batch::estimate_stats(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap()
+    });
+    assert_eq!(stats_bits(&a), stats_bits(&two));
+}
+
+#[test]
+fn stats_match_a_direct_computation() {
+    let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 3.0).unwrap();
+    let n = 2 * batch::BATCH + 500;
+    let rays = vec![x_ray(); n];
+    let t = vec![1.0f32; n];
+    let est = batch::estimate_batch(&RatioTracking::default(), &fog, &rays, &t, 12).unwrap();
+    let s = Stats::of(&est).unwrap();
+    let x: Vec<f64> = est.iter().map(|e| e.value as f64).collect();
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let m2 = x.iter().map(|v| v * v).sum::<f64>() / n as f64;
+    let lookups = est.iter().map(|e| e.lookups as f64).sum::<f64>() / n as f64;
+    // Sums of n terms in another order differ by at most about n ulps.
+    let close = |a: f64, b: f64| (a - b).abs() <= n as f64 * f64::EPSILON * b.abs();
+    assert!(close(s.mean, mean), "{} {mean}", s.mean);
+    assert!(close(s.variance, var), "{} {var}", s.variance);
+    assert!(close(s.second_moment, m2), "{} {m2}", s.second_moment);
+    assert!(
+        close(s.mean_lookups, lookups),
+        "{} {lookups}",
+        s.mean_lookups
+    );
+    assert_eq!(
+        s.collisions,
+        est.iter().map(|e| e.collisions as u64).sum::<u64>()
+    );
+    assert_eq!(s.complete(), n as u64);
+    assert!(Stats::of(&[]).is_none());
+}
+
+/// The exhaustive scan behind the documented bounds: every `f32` of each range, at every
+/// level (about three minutes; `cargo test --release --test batch -- --ignored`).
+#[test]
+#[ignore]
+fn exhaustive_math_bounds() {
+    fn scan<S: Simd>(
+        simd: S,
+        lo: f32,
+        hi: f32,
+        f: fn(f32x16<S>) -> f32x16<S>,
+        g: fn(f64) -> f64,
+    ) -> (f64, f64) {
+        let (mut worst_ulp, mut worst_abs) = (0.0f64, 0.0f64);
+        let next = |x: f32| {
+            if x < 0.0 {
+                if x.to_bits() == 0x8000_0001 {
+                    0.0
+                } else {
+                    f32::from_bits(x.to_bits() - 1)
+                }
+            } else if x == 0.0 {
+                f32::from_bits(1)
+            } else {
+                f32::from_bits(x.to_bits() + 1)
+            }
+        };
+        let mut x = lo;
+        let mut buf = Vec::with_capacity(1 << 16);
+        while x <= hi {
+            buf.push(x);
+            x = next(x);
+            if buf.len() == 1 << 16 || x > hi {
+                for (&x, &y) in buf.iter().zip(&map_lanes(simd, &buf, f)) {
+                    let e = g(x as f64);
+                    worst_ulp = worst_ulp.max(ulps(y, e));
+                    if e.is_finite() {
+                        worst_abs = worst_abs.max((y as f64 - e).abs());
+                    }
+                }
+                buf.clear();
+            }
+        }
+        (worst_ulp, worst_abs)
+    }
+    for level in levels() {
+        let (ln, _) =
+            dispatch!(level, simd => scan(simd, f32::from_bits(1), f32::MAX, math::ln, f64::ln));
+        let (exp, _) = dispatch!(level, simd => scan(simd, -104.0, 89.0, math::exp, f64::exp));
+        let (sin, _) =
+            dispatch!(level, simd => scan(simd, -1.570_796_4, 1.570_796_4, math::sin, f64::sin));
+        let (_, abs) =
+            dispatch!(level, simd => scan(simd, 1.570_796_4, 12860.0, math::sin, f64::sin));
+        eprintln!(
+            "{level:?}: ln {ln:.3} ulp, exp {exp:.3} ulp, sin {sin:.3} ulp, sin absolute {abs:.3e}"
+        );
+        assert!(ln <= LN_ULPS && exp <= EXP_ULPS && sin <= SIN_ULPS && abs <= SIN_ABS);
+    }
+}
