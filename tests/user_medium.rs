@@ -16,7 +16,7 @@ const RAYS: usize = 6;
 const CURVE_RAYS: usize = 4;
 const DISTANCES: usize = 7;
 const Z_UNBIASED: usize = RAYS * Estimator::COUNT * Path::ALL.len();
-const Z_CURVES: usize = CURVE_RAYS * Estimator::COUNT * DISTANCES * Path::ALL.len();
+const Z_CURVES: usize = CURVE_RAYS * Estimator::COUNT * DISTANCES * Path::CURVES.len();
 /// Every z-test of this file.
 const Z_FILE: usize = Z_UNBIASED + Z_CURVES;
 /// Estimates per z-test.
@@ -231,7 +231,7 @@ fn every_curve_is_unbiased_and_ends_at_the_estimate() {
         distances.push(t_max);
         assert_eq!(distances.len(), DISTANCES);
         let exact: Vec<f64> = distances.iter().map(|&d| exact_t(&m, &ray, d)).collect();
-        for path in Path::ALL {
+        for path in Path::CURVES {
             for est in Estimator::all() {
                 let label = format!(
                     "ray {r} {ray:?} t_max {t_max} {} {}",

@@ -184,16 +184,22 @@ impl Accumulator {
 pub enum Path {
     /// One `TransmittanceEstimator::estimate` call per estimate.
     Scalar,
+    /// `batch::estimate_batch`: SIMD lanes (run-time dispatched) inside rayon tasks.
+    Batched,
 }
 
 impl Path {
     /// Every path; the planned number of z-tests of each file is a multiple of its length.
-    pub const ALL: [Path; 1] = [Path::Scalar];
+    pub const ALL: [Path; 2] = [Path::Scalar, Path::Batched];
+
+    /// The paths that draw curves: only the scalar one has `estimate_curve`.
+    pub const CURVES: [Path; 1] = [Path::Scalar];
 
     /// A short name, part of each case's description (and so of its seed).
     pub fn name(self) -> &'static str {
         match self {
             Path::Scalar => "scalar",
+            Path::Batched => "batched",
         }
     }
 }
@@ -283,7 +289,27 @@ pub fn sample<M: Medium + ?Sized>(
 ) -> Summary {
     match path {
         Path::Scalar => with_estimator!(estimator, e => scalar(&e, medium, ray, t_max, n, seed)),
+        Path::Batched => with_estimator!(estimator, e => batched(&e, medium, ray, t_max, n, seed)),
     }
+}
+
+fn batched<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    e: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: usize,
+    seed: u64,
+) -> Summary {
+    let rays = vec![*ray; n];
+    let t_maxes = vec![t_max; n];
+    let estimates = nulltrack::batch::estimate_batch(e, medium, &rays, &t_maxes, seed)
+        .expect("rays and t_max have the same length");
+    let mut acc = Accumulator::default();
+    for x in &estimates {
+        acc.push(x);
+    }
+    acc.summary()
 }
 
 fn scalar<E: TransmittanceEstimator, M: Medium + ?Sized>(
@@ -334,6 +360,7 @@ pub fn sample_curve<M: Medium + ?Sized>(
         Path::Scalar => with_estimator!(estimator, e => {
             scalar_curve(&e, medium, ray, t_max, distances, n, seed)
         }),
+        Path::Batched => unreachable!("curves have no batched path: loop over Path::CURVES"),
     }
 }
 
