@@ -2,20 +2,21 @@
 //! "what happens when" table has a test here.
 //!
 //! Statistical checks are two-sided z-tests at family-wise alpha = 1e-3, Sidak-corrected
-//! over the `Z_TESTS` z-tests of this file, with sigma from the sample variance and a fixed
-//! seed per case.
+//! over the `Z_TESTS` z-tests of this file (|z| < 3.93), with sigma from the sample variance
+//! and a fixed seed per case.
 
 use nulltrack::reference::{self, integrate_segments};
 use nulltrack::*;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
-/// Number of z-tests in this file (for the Sidak correction).
-const Z_TESTS: f64 = 16.0;
+mod common;
 
-/// The two-sided Sidak threshold for `Z_TESTS` tests at family-wise alpha = 1e-3:
-/// alpha_1 = 1 - (1 - 1e-3)^(1/16) = 6.25e-5, z = Phi^-1(1 - alpha_1 / 2) = 4.00.
-const Z_MAX: f64 = 4.00;
+/// Number of z-tests in this file (for the Sidak correction).
+const Z_TESTS: usize = 12;
+
+/// The family-wise alpha of this file's z-tests.
+const ALPHA: f64 = 1e-3;
 
 fn x_ray() -> Ray {
     Ray::new(Vec3::ZERO, Vec3::X).unwrap()
@@ -57,8 +58,9 @@ fn assert_mean(s: &Sample, exact: f64, what: &str) {
     } else {
         f64::INFINITY
     };
+    let z_max = common::sidak_threshold(ALPHA, Z_TESTS);
     eprintln!("{what}: mean {:.6} exact {exact:.6} se {:.2e} z {z:.2}", s.mean, s.se);
-    assert!(z.abs() < Z_MAX, "{what}: mean {} vs exact {exact}, z = {z}", s.mean);
+    assert!(z.abs() < z_max, "{what}: mean {} vs exact {exact}, z = {z} (|z| < {z_max:.2})", s.mean);
 }
 
 // ---- A majorant that does not bound the density ----
