@@ -15,9 +15,9 @@
 //! (`estimate_stats`, as the other two) and as a wavefront of 32768 rays in all directions
 //! through its centre (`estimate_batch`, each ray its own majorant walk).
 //!
-//! Each figure is the best of several windows of about 0.2 s (over a second per
-//! configuration), so that other work on a shared machine disturbs it as little as
-//! possible. Two rates are printed for one thread: per
+//! Each figure is the best of five windows of about 0.2 s, the configurations of a row
+//! taking their windows in turn, so that other work on a shared machine disturbs them as
+//! little and as evenly as possible. Two rates are printed for one thread: per
 //! second of wall-clock time, and per second of the thread's CPU time (from
 //! `/proc/thread-self/schedstat`, Linux), which is what one core delivers. "batch/scalar"
 //! and "2t/1t" are ratios of wall-clock rates measured in this run.
@@ -52,16 +52,50 @@ enum Work {
     Wave(Vec<Ray>, Vec<f32>),
 }
 
-/// One configuration's best rates over the runs: collisions per wall second, collisions per
-/// CPU second, estimates per wall second.
-fn measure<M: Medium>(m: &M, work: &Work, scalar: bool, threads: usize) -> (f64, f64, f64) {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let e = RatioTracking::default();
-    let run = |seed: u64| -> (u64, u64) {
-        match work {
+/// The best rates of one configuration: collisions per wall second, collisions per CPU
+/// second, estimates per wall second.
+#[derive(Clone, Copy, Default)]
+struct Rates {
+    wall: f64,
+    cpu: f64,
+    estimates: f64,
+}
+
+/// A configuration being measured: the scalar or the batched path on a pool.
+struct Config<'a, M> {
+    medium: &'a M,
+    work: &'a Work,
+    scalar: bool,
+    pool: rayon::ThreadPool,
+    seed: u64,
+    best: Rates,
+}
+
+impl<'a, M: Medium> Config<'a, M> {
+    fn new(medium: &'a M, work: &'a Work, scalar: bool, threads: usize) -> Self {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut c = Config {
+            medium,
+            work,
+            scalar,
+            pool,
+            seed: 0,
+            best: Rates::default(),
+        };
+        c.run();
+        c
+    }
+
+    /// One call: its collisions and estimates.
+    fn run(&mut self) -> (u64, u64) {
+        let e = RatioTracking::default();
+        let (m, seed, scalar) = (self.medium, self.seed, self.scalar);
+        self.seed += 1;
+        let work = self.work;
+        self.pool.install(|| match work {
             Work::Stats(ray, t, n) => {
                 let n = if scalar { *n / 4 } else { *n };
                 let s = if scalar {
@@ -84,29 +118,46 @@ fn measure<M: Medium>(m: &M, work: &Work, scalar: bool, threads: usize) -> (f64,
                     out.len() as u64,
                 )
             }
-        }
-    };
-    pool.install(|| run(0));
-    let mut best = (0.0f64, 0.0f64, 0.0f64);
-    let start = Instant::now();
-    let mut seed = 1;
-    while seed < 4 || start.elapsed().as_secs_f64() < 1.0 {
-        let (t0, c0) = (Instant::now(), pool_cpu_seconds(&pool));
+        })
+    }
+
+    /// Calls for about 0.2 s; keep the best rates.
+    fn window(&mut self) {
+        let (t0, c0) = (Instant::now(), pool_cpu_seconds(&self.pool));
         let (mut coll, mut est) = (0u64, 0u64);
         while t0.elapsed().as_secs_f64() < 0.2 {
-            let (c, n) = pool.install(|| run(seed));
+            let (c, n) = self.run();
             coll += c;
             est += n;
-            seed += 1;
         }
         let wall = t0.elapsed().as_secs_f64();
-        let cpu = pool_cpu_seconds(&pool) - c0;
-        best.0 = best.0.max(coll as f64 / wall);
-        best.1 = best.1.max(coll as f64 / cpu);
-        best.2 = best.2.max(est as f64 / wall);
+        // The CPU time of all the pool's threads: collisions per CPU second is per core.
+        let cpu = pool_cpu_seconds(&self.pool) - c0;
+        let b = &mut self.best;
+        b.wall = b.wall.max(coll as f64 / wall);
+        b.cpu = b.cpu.max(coll as f64 / cpu);
+        b.estimates = b.estimates.max(est as f64 / wall);
     }
-    best
 }
+
+/// The scalar path on one thread and the batched path on one and two, their windows taken
+/// in turn so that a burst of other work on the machine does not fall on one of them only.
+fn measure<M: Medium>(m: &M, work: &Work) -> [Rates; 3] {
+    let mut configs = [
+        Config::new(m, work, true, 1),
+        Config::new(m, work, false, 1),
+        Config::new(m, work, false, 2),
+    ];
+    for _ in 0..ROUNDS {
+        for c in configs.iter_mut() {
+            c.window();
+        }
+    }
+    configs.map(|c| c.best)
+}
+
+/// Windows per configuration.
+const ROUNDS: usize = 5;
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
@@ -163,48 +214,46 @@ fn main() {
         .collect();
     let wave_t = vec![1.8f32; wave.len()];
 
-    type Row = Box<dyn Fn(bool, usize) -> (f64, f64, f64)>;
+    type Row = Box<dyn Fn() -> [Rates; 3]>;
     for &k in ks {
         let n = (4_000_000.0 / k) as u64;
         let rows: Vec<(&str, Row)> = vec![
             ("homogeneous", {
                 let m = Loosened::new(Homogeneous::new(1.0).unwrap(), k).unwrap();
                 let w = Work::Stats(x_ray, 3.0, n);
-                Box::new(move |s, t| measure(&m, &w, s, t))
+                Box::new(move || measure(&m, &w))
             }),
             ("sin2", {
                 let m = Loosened::new(Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap(), k).unwrap();
                 let w = Work::Stats(x_ray, 1.0, n);
-                Box::new(move |s, t| measure(&m, &w, s, t))
+                Box::new(move || measure(&m, &w))
             }),
             ("voxel 64^3", {
                 let m = Loosened::new(grid.clone(), k).unwrap();
                 let w = Work::Stats(grid_ray, 2.0, n);
-                Box::new(move |s, t| measure(&m, &w, s, t))
+                Box::new(move || measure(&m, &w))
             }),
             ("voxel, wave", {
                 let m = Loosened::new(grid.clone(), k).unwrap();
                 let w = Work::Wave(wave.clone(), wave_t.clone());
-                Box::new(move |s, t| measure(&m, &w, s, t))
+                Box::new(move || measure(&m, &w))
             }),
         ];
         for (name, f) in rows {
-            let (scalar, _, scalar_est) = f(true, 1);
-            let (b1, b1_cpu, b1_est) = f(false, 1);
-            let (b2, b2_cpu, _) = f(false, 2);
+            let [s1, b1, b2] = f();
             println!(
                 "{:<13} {:>3} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>7.1}x {:>5.2}x {:>9.2} {:>9.2}",
                 name,
                 k,
-                scalar * 1e-6,
-                b1 * 1e-6,
-                b2 * 1e-6,
-                b1_cpu * 1e-6,
-                b2_cpu * 1e-6,
-                b1 / scalar,
-                b2 / b1,
-                scalar_est * 1e-6,
-                b1_est * 1e-6
+                s1.wall * 1e-6,
+                b1.wall * 1e-6,
+                b2.wall * 1e-6,
+                b1.cpu * 1e-6,
+                b2.cpu * 1e-6,
+                b1.wall / s1.wall,
+                b2.wall / b1.wall,
+                s1.estimates * 1e-6,
+                b1.estimates * 1e-6
             );
         }
     }

@@ -16,7 +16,18 @@
 //! [`estimate_jobs`](crate::TransmittanceEstimator::estimate_jobs) computes the batch: for
 //! the null-collision trackers, on 16 SIMD lanes (structure of arrays, AVX-512, AVX2 or
 //! SSE2 chosen at run time by `fearless_simd`, each lane an estimate, a finished lane
-//! refilled with the next); for every other estimator, one scalar call per estimate.
+//! refilled with the next); for every other estimator, one scalar call per estimate. The
+//! lanes look densities up with [`Medium::density_lanes`] (the built-in media are
+//! vectorised; any other medium is called lane by lane) and walk the majorant segments lane
+//! by lane; for [`estimate_stats`], whose estimates all share one segment, the segments are
+//! walked once per batch and read by every lane (the [`Medium`] contract makes them the same
+//! every time).
+//!
+//! Walks of a handful of collisions (a majorant that bounds a homogeneous medium exactly,
+//! say, where ratio tracking stops at its first collision) are dominated by the per-estimate
+//! work of seeding, refilling and reducing, and run no faster than the scalar path; the
+//! lanes pay off from a few tentative collisions per estimate on (`benches/throughput.rs`,
+//! `examples/throughput.rs`).
 //!
 //! # Determinism
 //!
@@ -93,8 +104,11 @@ impl std::error::Error for BatchError {}
 #[derive(Clone, Copy, Debug)]
 pub enum Engine {
     /// The estimator's [`estimate_jobs`](TransmittanceEstimator::estimate_jobs): SIMD lanes
-    /// at this level for the null-collision trackers (a level the CPU does not have falls
-    /// back to the best it has below), one scalar call per estimate for the others.
+    /// at this level for the null-collision trackers, one scalar call per estimate for the
+    /// others. A `Level` is itself the proof that the CPU has it: `Level::new()` is the best
+    /// one, `Level::baseline()` SSE2 on x86-64 (for comparisons across instruction sets);
+    /// on x86-64 the walk is compiled for AVX-512, AVX2 and SSE2, and SSE4.2 runs the SSE2
+    /// walk.
     Lanes(Level),
     /// One scalar [`estimate`](TransmittanceEstimator::estimate) per estimate, on the same
     /// random streams.
@@ -551,8 +565,9 @@ struct Accumulator {
 }
 
 impl Accumulator {
-    /// The partial statistics of one batch, in index order: two passes, the sums and
-    /// counts, then the squared deviations from the means.
+    /// The partial statistics of one batch, in index order: for the value and its square
+    /// two passes (the sums and counts, then the squared deviations from the means); the
+    /// integer counts' sums of squares are exact, so theirs take one.
     fn of(est: &[Estimate]) -> Accumulator {
         let n = est.len();
         if n == 0 {
@@ -563,11 +578,14 @@ impl Accumulator {
             ..Accumulator::default()
         };
         let (mut sx, mut sxx, mut sl) = (0.0f64, 0.0f64, 0u64);
+        let (mut sll, mut scc) = (0u128, 0u128);
         for e in est {
             let x = e.value as f64;
             sx += x;
             sxx += x * x;
             sl += e.lookups as u64;
+            sll += (e.lookups as u64 * e.lookups as u64) as u128;
+            scc += (e.collisions as u64 * e.collisions as u64) as u128;
             acc.total_collisions += e.collisions as u64;
             acc.with_violations += (e.majorant_violations > 0) as u64;
             acc.violations += e.majorant_violations as u64;
@@ -587,19 +605,21 @@ impl Accumulator {
         }
         let nf = n as f64;
         let (mx, mxx) = (sx / nf, sxx / nf);
-        let (ml, mc) = (sl as f64 / nf, acc.total_collisions as f64 / nf);
-        let (mut dx, mut dxx, mut dl, mut dc) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut dx, mut dxx) = (0.0f64, 0.0f64);
         for e in est {
             let x = e.value as f64;
             dx += (x - mx) * (x - mx);
             dxx += (x * x - mxx) * (x * x - mxx);
-            dl += (e.lookups as f64 - ml) * (e.lookups as f64 - ml);
-            dc += (e.collisions as f64 - mc) * (e.collisions as f64 - mc);
         }
+        // sum (c - mean)^2 = (n sum c^2 - (sum c)^2) / n, with an exact numerator.
+        let count = |sum: u64, squares: u128| Moment {
+            mean: sum as f64 / nf,
+            m2: (n as u128 * squares - sum as u128 * sum as u128) as f64 / nf,
+        };
         acc.value = Moment { mean: mx, m2: dx };
         acc.square = Moment { mean: mxx, m2: dxx };
-        acc.lookups = Moment { mean: ml, m2: dl };
-        acc.collisions = Moment { mean: mc, m2: dc };
+        acc.lookups = count(sl, sll);
+        acc.collisions = count(acc.total_collisions, scc);
         acc
     }
 

@@ -225,7 +225,11 @@ pub fn ratio_second_moment<M: Medium + ?Sized>(
     tol: f64,
 ) -> Result<f64, ReferenceError> {
     integrate_segments(medium, ray, t_max, tol, |mu, s| {
-        if s.majorant > 0.0 { 2.0 * mu - mu * mu / s.majorant as f64 } else { 0.0 }
+        if s.majorant > 0.0 {
+            2.0 * mu - mu * mu / s.majorant as f64
+        } else {
+            0.0
+        }
     })
     .map(|x| (-x).exp())
 }
@@ -262,7 +266,11 @@ pub mod homogeneous {
 
     /// Delta tracking's expected lookups: `(mubar/mu)(1 - exp(-mu l))` (`mubar l` in vacuum).
     pub fn delta_lookups(mu: f64, mubar: f64, l: f64) -> f64 {
-        if mu == 0.0 { mubar * l } else { mubar / mu * (1.0 - (-mu * l).exp()) }
+        if mu == 0.0 {
+            mubar * l
+        } else {
+            mubar / mu * (1.0 - (-mu * l).exp())
+        }
     }
 
     /// Residual ratio tracking with control `mu_c` and residual majorant `mubar_r`:
@@ -319,7 +327,11 @@ pub mod homogeneous {
     /// `expm(s Q) v` by scaling and squaring with a Taylor series (small dense matrices).
     fn expm_times(q: &[Vec<f64>], s: f64, v: &[f64]) -> Vec<f64> {
         let n = v.len();
-        let norm = q.iter().map(|row| row.iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max) * s;
+        let norm = q
+            .iter()
+            .map(|row| row.iter().map(|x| x.abs()).sum::<f64>())
+            .fold(0.0, f64::max)
+            * s;
         let squarings = (norm.max(1.0).log2().ceil() as i32 + 4).max(0);
         let h = s / 2f64.powi(squarings);
         let matmul = |a: &[Vec<f64>], b: &[Vec<f64>]| {
@@ -333,8 +345,13 @@ pub mod homogeneous {
             }
             c
         };
-        let hq: Vec<Vec<f64>> = q.iter().map(|row| row.iter().map(|x| x * h).collect()).collect();
-        let mut e: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| (i == j) as u8 as f64).collect()).collect();
+        let hq: Vec<Vec<f64>> = q
+            .iter()
+            .map(|row| row.iter().map(|x| x * h).collect())
+            .collect();
+        let mut e: Vec<Vec<f64>> = (0..n)
+            .map(|i| (0..n).map(|j| (i == j) as u8 as f64).collect())
+            .collect();
         let mut term = e.clone();
         for k in 1..30 {
             term = matmul(&term, &hq);
@@ -352,6 +369,8 @@ pub mod homogeneous {
         for _ in 0..squarings {
             e = matmul(&e, &e);
         }
-        (0..n).map(|i| (0..n).map(|j| e[i][j] * v[j]).sum()).collect()
+        (0..n)
+            .map(|i| (0..n).map(|j| e[i][j] * v[j]).sum())
+            .collect()
     }
 }

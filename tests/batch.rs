@@ -19,9 +19,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Family-wise false-alarm probability of this file.
 const ALPHA: f64 = 1e-3;
-/// The file's statistical tests: 30 unbiasedness z-tests, 9 second moments, 24
+/// The file's statistical tests: 32 unbiasedness z-tests, 9 second moments, 24
 /// agreement tests, 2 chi-square tests, 2 on a long list of segments.
-const TESTS: f64 = 67.0;
+const TESTS: f64 = 69.0;
 
 /// Each test's level under Sidak's correction.
 fn per_test_alpha() -> f64 {
@@ -76,7 +76,7 @@ fn inverse_normal(p: f64) -> f64 {
     }
 }
 
-/// The two-sided z threshold of one test: 4.33 for 67 tests at 1e-3.
+/// The two-sided z threshold of one test: 4.34 for 69 tests at 1e-3.
 fn z_max() -> f64 {
     -inverse_normal(0.5 * per_test_alpha())
 }
@@ -251,6 +251,43 @@ fn every_estimator_is_unbiased_on_the_batched_path() {
             );
         });
     });
+}
+
+/// `estimate_batch` walks each ray's segments in its own lane (the voxel grid's DDA through
+/// its majorant grid), and is unbiased too.
+#[test]
+fn wavefronts_are_unbiased() {
+    let (v, vr) = (voxel(), voxel_ray());
+    let exact = reference::transmittance(&v, &vr, 2.0, 1e-8).unwrap();
+    let rays = vec![vr; 100_000];
+    let t = vec![2.0f32; rays.len()];
+    let d = batch::estimate_batch(
+        &DeltaTracking::default(),
+        &v,
+        &rays,
+        &t,
+        seed_of("wave delta"),
+    )
+    .unwrap();
+    let r = batch::estimate_batch(
+        &RatioTracking::default(),
+        &v,
+        &rays,
+        &t,
+        seed_of("wave ratio"),
+    )
+    .unwrap();
+    for (name, est) in [("delta", d), ("ratio", r)] {
+        let s = Stats::of(&est).unwrap();
+        assert_eq!(s.not_clean, 0);
+        check_z(
+            &format!(
+                "{name} wavefront through the voxel grid: {:.5} vs {exact:.5}",
+                s.mean
+            ),
+            z_of(s.mean, s.std_error, exact),
+        );
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -458,6 +495,36 @@ fn scalar_and_batched_paths_agree() {
             &format!("{what}: scalar vs batched mean"),
             (a.mean, a.std_error),
             (b.mean, b.std_error),
+        );
+    });
+}
+
+/// AVX2 and AVX-512 both fuse their multiply-adds and round every other operation the IEEE
+/// way, so their lanes compute the same walks bit for bit.
+#[test]
+fn avx2_and_avx512_lanes_agree_bitwise() {
+    let (Some(avx2), Some(_)) = (Level::new().as_avx2(), Level::new().as_avx512()) else {
+        eprintln!("this CPU lacks AVX2 or AVX-512: nothing to compare");
+        return;
+    };
+    let (avx2, best) = (
+        Engine::Lanes(Level::Avx2(avx2)),
+        Engine::Lanes(Level::new()),
+    );
+    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let (v, vr) = (voxel(), voxel_ray());
+    let rays = vec![vr; 3000];
+    let t = vec![2.0f32; rays.len()];
+    for_each_estimator!(|ename, e| {
+        let a = batch::estimate_stats_with(avx2, &e, &m, &x_ray(), 1.0, 20_000, 3).unwrap();
+        let b = batch::estimate_stats_with(best, &e, &m, &x_ray(), 1.0, 20_000, 3).unwrap();
+        assert_eq!(stats_bits(&a), stats_bits(&b), "{ename} on sin2");
+        let a = batch::estimate_batch_with(avx2, &e, &v, &rays, &t, 4).unwrap();
+        let b = batch::estimate_batch_with(best, &e, &v, &rays, &t, 4).unwrap();
+        assert_eq!(
+            estimate_bits(&a),
+            estimate_bits(&b),
+            "{ename} on the voxel grid"
         );
     });
 }
@@ -692,7 +759,9 @@ fn ln_exp_sin_error_bounds() {
         .map(|i| -103.9 + 192.6 * i as f32 / (1u32 << 21) as f32)
         .collect();
     let sin_small: Vec<f32> = (0..1u32 << 20)
-        .map(|i| -1.5707963 + 3.1415926 * i as f32 / (1u32 << 20) as f32)
+        .map(|i| {
+            -std::f32::consts::FRAC_PI_2 + std::f32::consts::PI * i as f32 / (1u32 << 20) as f32
+        })
         .collect();
     let sin_wide: Vec<f32> = (0..1u32 << 21)
         .map(|i| -12860.0 + 25720.0 * i as f32 / (1u32 << 21) as f32)

@@ -16,7 +16,10 @@ const FUZZ_CASES: u32 = 20_000;
 const BUDGET: u32 = 20_000;
 
 fn cases() -> u32 {
-    std::env::var("NULLTRACK_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(FUZZ_CASES)
+    std::env::var("NULLTRACK_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(FUZZ_CASES)
 }
 
 /// A float that is sometimes extreme.
@@ -44,10 +47,16 @@ enum MediumCase {
 fn medium_case() -> impl Strategy<Value = MediumCase> {
     prop_oneof![
         wild(0.0, 1e3).prop_map(MediumCase::Homogeneous),
-        (wild(0.0, 10.0), wild(-5.0, 10.0), wild(0.0, 50.0), wild(0.0, 40.0))
+        (
+            wild(0.0, 10.0),
+            wild(-5.0, 10.0),
+            wild(0.0, 50.0),
+            wild(0.0, 40.0)
+        )
             .prop_map(|(a, b, c, m)| MediumCase::Sin2(a, b, c, m)),
         (wild(0.01, 5.0), wild(0.0, 100.0)).prop_map(|(s, p)| MediumCase::Gaussian(s, p)),
-        (wild(-2.0, 2.0), wild(0.0, 50.0), wild(0.0, 50.0)).prop_map(|(x, i, o)| MediumCase::Step(x, i, o)),
+        (wild(-2.0, 2.0), wild(0.0, 50.0), wild(0.0, 50.0))
+            .prop_map(|(x, i, o)| MediumCase::Step(x, i, o)),
         (wild(-5.0, 5.0), wild(-20.0, 20.0)).prop_map(|(b, g)| MediumCase::Ramp(b, g)),
         (wild(0.0, 20.0), any::<u8>()).prop_map(|(m, k)| MediumCase::Hostile(m, k)),
         (any::<u64>(), 1usize..12, 1usize..5).prop_map(|(s, n, m)| MediumCase::Voxel(s, n, m)),
@@ -93,12 +102,56 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
         }
         Ok(())
     }
-    one("delta", &DeltaTracking::new(BUDGET).unwrap(), m, ray, t_max, seed)?;
-    one("ratio", &RatioTracking::new(BUDGET).unwrap(), m, ray, t_max, seed)?;
-    one("ratio-delta", &RatioDeltaTracking::default().with_max_collisions(BUDGET).unwrap(), m, ray, t_max, seed)?;
-    one("residual", &ResidualRatioTracking::new(BUDGET).unwrap(), m, ray, t_max, seed)?;
-    one("nf-delta", &NextFlightDeltaTracking::new(BUDGET).unwrap(), m, ray, t_max, seed)?;
-    one("nf-ratio", &NextFlightRatioTracking::new(BUDGET).unwrap(), m, ray, t_max, seed)?;
+    one(
+        "delta",
+        &DeltaTracking::new(BUDGET).unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
+    one(
+        "ratio",
+        &RatioTracking::new(BUDGET).unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
+    one(
+        "ratio-delta",
+        &RatioDeltaTracking::default()
+            .with_max_collisions(BUDGET)
+            .unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
+    one(
+        "residual",
+        &ResidualRatioTracking::new(BUDGET).unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
+    one(
+        "nf-delta",
+        &NextFlightDeltaTracking::new(BUDGET).unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
+    one(
+        "nf-ratio",
+        &NextFlightRatioTracking::new(BUDGET).unwrap(),
+        m,
+        ray,
+        t_max,
+        seed,
+    )?;
     Ok(())
 }
 
@@ -120,7 +173,8 @@ fn no_estimator_panics_returns_nan_or_hangs() {
         rng_algorithm: RngAlgorithm::ChaCha,
         ..Config::default()
     };
-    let mut runner = TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]));
+    let mut runner =
+        TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]));
     let origin = (wild(-10.0, 10.0), wild(-10.0, 10.0), wild(-10.0, 10.0));
     let dir = (wild(-1.0, 1.0), wild(-1.0, 1.0), wild(-1.0, 1.0));
     let t_max = prop_oneof![4 => 0.0f32..10.0, 1 => wild(0.0, 1e3)];
@@ -190,5 +244,9 @@ fn no_estimator_panics_returns_nan_or_hangs() {
             Ok(())
         })
         .unwrap();
-    eprintln!("fuzz: {} cases in {:.1} s", cases(), start.elapsed().as_secs_f64());
+    eprintln!(
+        "fuzz: {} cases in {:.1} s",
+        cases(),
+        start.elapsed().as_secs_f64()
+    );
 }

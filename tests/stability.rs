@@ -38,9 +38,15 @@ fn sample<E: TransmittanceEstimator, M: Medium>(
     seed: u64,
 ) -> Sample {
     let mut rng = Pcg64::seed_from_u64(seed);
-    let estimates: Vec<Estimate> = (0..n).map(|_| e.estimate(m, ray, t_max, &mut rng)).collect();
+    let estimates: Vec<Estimate> = (0..n)
+        .map(|_| e.estimate(m, ray, t_max, &mut rng))
+        .collect();
     let mean = estimates.iter().map(|x| x.value as f64).sum::<f64>() / n as f64;
-    let var = estimates.iter().map(|x| (x.value as f64 - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let var = estimates
+        .iter()
+        .map(|x| (x.value as f64 - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1) as f64;
     let lookups = estimates.iter().map(|x| x.lookups as f64).sum::<f64>() / n as f64;
     Sample {
         mean,
@@ -59,8 +65,15 @@ fn assert_mean(s: &Sample, exact: f64, what: &str) {
         f64::INFINITY
     };
     let z_max = common::sidak_threshold(ALPHA, Z_TESTS);
-    eprintln!("{what}: mean {:.6} exact {exact:.6} se {:.2e} z {z:.2}", s.mean, s.se);
-    assert!(z.abs() < z_max, "{what}: mean {} vs exact {exact}, z = {z} (|z| < {z_max:.2})", s.mean);
+    eprintln!(
+        "{what}: mean {:.6} exact {exact:.6} se {:.2e} z {z:.2}",
+        s.mean, s.se
+    );
+    assert!(
+        z.abs() < z_max,
+        "{what}: mean {} vs exact {exact}, z = {z} (|z| < {z_max:.2})",
+        s.mean
+    );
 }
 
 // ---- A majorant that does not bound the density ----
@@ -77,17 +90,33 @@ fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
 
     let delta = sample(&DeltaTracking::default(), &m, &ray, 1.0, n, 1);
     assert_mean(&delta, biased, "delta, k = 0.5");
-    assert!(delta.estimates.iter().all(|e| e.majorant_violations == e.lookups));
+    assert!(
+        delta
+            .estimates
+            .iter()
+            .all(|e| e.majorant_violations == e.lookups)
+    );
     assert!(delta.estimates.iter().any(|e| e.majorant_violations > 0));
 
     // Next-flight delta: every collision is real, so X = Tbar(0, 1) = exp(-0.5) exactly.
     let nfd = sample(&NextFlightDeltaTracking::default(), &m, &ray, 1.0, 1000, 2);
-    assert!(nfd.estimates.iter().all(|e| (e.value as f64 - biased).abs() < 1e-6));
+    assert!(
+        nfd.estimates
+            .iter()
+            .all(|e| (e.value as f64 - biased).abs() < 1e-6)
+    );
 
     let ratio = sample(&RatioTracking::default(), &m, &ray, 1.0, n, 3);
     assert_mean(&ratio, exact, "ratio, k = 0.5");
-    assert!(ratio.estimates.iter().any(|e| e.value < 0.0), "negative weights expected");
-    let violations: u64 = ratio.estimates.iter().map(|e| e.majorant_violations as u64).sum();
+    assert!(
+        ratio.estimates.iter().any(|e| e.value < 0.0),
+        "negative weights expected"
+    );
+    let violations: u64 = ratio
+        .estimates
+        .iter()
+        .map(|e| e.majorant_violations as u64)
+        .sum();
     let lookups: u64 = ratio.estimates.iter().map(|e| e.lookups as u64).sum();
     assert_eq!(violations, lookups);
 
@@ -104,14 +133,19 @@ fn partly_violated_majorant_gives_the_closed_form_bias() {
     // sin2 with a = 0.5, b = 2.5 peaks at 3; a majorant of 2 is violated on part of the ray.
     let m = Procedural::new(2.0, |p: Vec3| 0.5 + 2.5 * (5.0 * p.x).sin().powi(2)).unwrap();
     let ray = x_ray();
-    let min_depth = integrate_segments(&m, &ray, 1.0, 1e-10, |mu, s| mu.min(s.majorant as f64)).unwrap();
+    let min_depth =
+        integrate_segments(&m, &ray, 1.0, 1e-10, |mu, s| mu.min(s.majorant as f64)).unwrap();
     let delta = sample(&DeltaTracking::default(), &m, &ray, 1.0, 200_000, 6);
     assert_mean(&delta, (-min_depth).exp(), "delta, sin2 under majorant 2");
     let exact = reference::transmittance(&m, &ray, 1.0, 1e-10).unwrap();
     let ratio = sample(&RatioTracking::default(), &m, &ray, 1.0, 200_000, 7);
     assert_mean(&ratio, exact, "ratio, sin2 under majorant 2");
     let clamped = sample(&RatioTracking::clamped(), &m, &ray, 1.0, 200_000, 8);
-    assert_mean(&clamped, (-min_depth).exp(), "clamped ratio, sin2 under majorant 2");
+    assert_mean(
+        &clamped,
+        (-min_depth).exp(),
+        "clamped ratio, sin2 under majorant 2",
+    );
 }
 
 // ---- Degenerate densities and majorants ----
@@ -121,7 +155,10 @@ fn density_equal_to_majorant_makes_ratio_tracking_binary() {
     let m = Homogeneous::new(1.0).unwrap();
     let s = sample(&RatioTracking::default(), &m, &x_ray(), 1.0, 200_000, 9);
     assert!(s.estimates.iter().all(|e| e.value == 0.0 || e.value == 1.0));
-    assert!(s.estimates.iter().all(|e| e.lookups <= 1), "the walk ends at w = 0");
+    assert!(
+        s.estimates.iter().all(|e| e.lookups <= 1),
+        "the walk ends at w = 0"
+    );
     assert_mean(&s, (-1.0f64).exp(), "ratio, density = majorant");
 }
 
@@ -137,9 +174,23 @@ fn zero_density_is_transparent_for_every_estimator() {
             assert_eq!(e.value, 1.0, "{name}");
         }
     });
-    let nfd = sample(&NextFlightDeltaTracking::default(), &m, &ray, 2.0, 100_000, 17);
+    let nfd = sample(
+        &NextFlightDeltaTracking::default(),
+        &m,
+        &ray,
+        2.0,
+        100_000,
+        17,
+    );
     assert_mean(&nfd, 1.0, "next-flight delta in vacuum");
-    let nfr = sample(&NextFlightRatioTracking::default(), &m, &ray, 2.0, 100_000, 18);
+    let nfr = sample(
+        &NextFlightRatioTracking::default(),
+        &m,
+        &ray,
+        2.0,
+        100_000,
+        18,
+    );
     assert_mean(&nfr, 1.0, "next-flight ratio in vacuum");
 }
 
@@ -150,7 +201,11 @@ fn zero_majorant_segment_is_vacuum_with_no_lookup() {
     for_each_estimator(|name, run| {
         for t_max in [1.0, 1e30, f32::INFINITY] {
             let e = run(&m, &ray, t_max, 11);
-            assert_eq!((e.value, e.lookups, e.collisions), (1.0, 0, 0), "{name} {t_max}");
+            assert_eq!(
+                (e.value, e.lookups, e.collisions),
+                (1.0, 0, 0),
+                "{name} {t_max}"
+            );
         }
     });
 }
@@ -165,8 +220,14 @@ fn for_each_estimator<M: Medium>(mut f: impl FnMut(&str, &dyn Fn(&M, &Ray, f32, 
     f("ratio", &run(RatioTracking::default()));
     f("ratio-delta", &run(RatioDeltaTracking::default()));
     f("residual ratio", &run(ResidualRatioTracking::default()));
-    f("next-flight delta", &run(NextFlightDeltaTracking::default()));
-    f("next-flight ratio", &run(NextFlightRatioTracking::default()));
+    f(
+        "next-flight delta",
+        &run(NextFlightDeltaTracking::default()),
+    );
+    f(
+        "next-flight ratio",
+        &run(NextFlightRatioTracking::default()),
+    );
 }
 
 // ---- Very thick media ----
@@ -193,12 +254,19 @@ fn thick_media_give_finite_values_and_bounded_cost_where_expected() {
         // Delta tracking stops at the first real collision: 2 lookups on average at k = 2.
         assert!(get("delta") < 2.5, "delta {}", get("delta"));
         // Ratio-then-delta: 4 ratio steps (0.5^4 < 0.1), then 2 delta steps on average.
-        assert!(get("ratio-delta") < 7.0, "ratio-delta {}", get("ratio-delta"));
+        assert!(
+            get("ratio-delta") < 7.0,
+            "ratio-delta {}",
+            get("ratio-delta")
+        );
         // Ratio tracking pays the majorant's optical depth (2 tau) until its weight 0.5^n
         // falls below f32::MIN_POSITIVE = 2^-126 at n = 127 and the walk ends.
         let ratio = get("ratio");
         let expected = (2.0 * tau as f64).min(127.0);
-        assert!((ratio - expected).abs() < 5.0, "ratio {ratio}, expected about {expected}");
+        assert!(
+            (ratio - expected).abs() < 5.0,
+            "ratio {ratio}, expected about {expected}"
+        );
     }
 }
 
@@ -207,7 +275,9 @@ fn thick_media_give_finite_values_and_bounded_cost_where_expected() {
 #[test]
 fn infinite_t_max_is_clipped_to_the_medium_bounds() {
     let bounds = Aabb::new(Vec3::new(1.0, -1.0, -1.0), Vec3::new(3.0, 1.0, 1.0)).unwrap();
-    let m = Procedural::new(2.0, |p: Vec3| 0.5 + 0.25 * p.x).unwrap().within(bounds);
+    let m = Procedural::new(2.0, |p: Vec3| 0.5 + 0.25 * p.x)
+        .unwrap()
+        .within(bounds);
     let ray = x_ray();
     for_each_estimator(|name, run| {
         for seed in 0..200 {
@@ -217,7 +287,14 @@ fn infinite_t_max_is_clipped_to_the_medium_bounds() {
         }
     });
     let exact = reference::transmittance(&m, &ray, f32::INFINITY, 1e-10).unwrap();
-    let s = sample(&RatioTracking::default(), &m, &ray, f32::INFINITY, 100_000, 12);
+    let s = sample(
+        &RatioTracking::default(),
+        &m,
+        &ray,
+        f32::INFINITY,
+        100_000,
+        12,
+    );
     assert_mean(&s, exact, "ratio, t_max = inf through a box");
 }
 
@@ -235,7 +312,9 @@ fn unbounded_homogeneous_medium_gives_zero_in_finite_time() {
         });
     }
     let vacuum = Homogeneous::new(0.0).unwrap();
-    for_each_estimator(|name, run| assert_eq!(run(&vacuum, &ray, f32::INFINITY, 0).value, 1.0, "{name}"));
+    for_each_estimator(|name, run| {
+        assert_eq!(run(&vacuum, &ray, f32::INFINITY, 0).value, 1.0, "{name}")
+    });
 }
 
 // ---- Long rays in f32 ----
@@ -245,8 +324,19 @@ fn a_segment_far_along_the_ray_is_walked_at_its_own_resolution() {
     // The box starts at t = 1e7, where the spacing of f32 is 1: t += dt would round away
     // every step of a dense medium; the driver measures distances from the segment's start.
     let bounds = Aabb::new(Vec3::new(1e7, -1.0, -1.0), Vec3::new(1e7 + 1.0, 1.0, 1.0)).unwrap();
-    let m = Loosened::new(Procedural::new(3.0, |_: Vec3| 3.0).unwrap().within(bounds), 4.0).unwrap();
-    let s = sample(&RatioTracking::default(), &m, &x_ray(), f32::INFINITY, 100_000, 13);
+    let m = Loosened::new(
+        Procedural::new(3.0, |_: Vec3| 3.0).unwrap().within(bounds),
+        4.0,
+    )
+    .unwrap();
+    let s = sample(
+        &RatioTracking::default(),
+        &m,
+        &x_ray(),
+        f32::INFINITY,
+        100_000,
+        13,
+    );
     assert_mean(&s, (-3.0f64).exp(), "ratio through a box at t = 1e7");
     assert!((s.lookups - 12.0).abs() < 0.1, "lookups {}", s.lookups);
 }
@@ -256,11 +346,21 @@ fn a_walk_that_cannot_finish_reports_its_budget() {
     // 1e9 expected collisions over a segment whose f32 distances stall near 1e6: the walk
     // would never end; it stops at its budget and says so.
     let m = Procedural::new(1e3, |_: Vec3| 0.0).unwrap();
-    let e = DeltaTracking::new(100_000).unwrap().estimate(&m, &x_ray(), 1e6, &mut Pcg64::seed_from_u64(14));
+    let e = DeltaTracking::new(100_000).unwrap().estimate(
+        &m,
+        &x_ray(),
+        1e6,
+        &mut Pcg64::seed_from_u64(14),
+    );
     assert_eq!(e.status, Status::BudgetExhausted);
     assert_eq!(e.collisions, 100_000);
     assert!(!e.is_clean());
-    let e = NextFlightRatioTracking::new(1000).unwrap().estimate(&m, &x_ray(), 1e6, &mut Pcg64::seed_from_u64(15));
+    let e = NextFlightRatioTracking::new(1000).unwrap().estimate(
+        &m,
+        &x_ray(),
+        1e6,
+        &mut Pcg64::seed_from_u64(15),
+    );
     assert_eq!(e.status, Status::BudgetExhausted);
 }
 
@@ -270,20 +370,43 @@ fn exploding_ratio_weights_report_overflow() {
     // overflows f32. Reported as Overflow, never as a silent infinity.
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 0.01).unwrap();
     let mut rng = Pcg64::seed_from_u64(16);
-    let statuses: Vec<Status> =
-        (0..50).map(|_| RatioTracking::default().estimate(&m, &x_ray(), 1e4, &mut rng).status).collect();
-    assert!(statuses.iter().all(|s| *s == Status::Overflow), "{statuses:?}");
+    let statuses: Vec<Status> = (0..50)
+        .map(|_| {
+            RatioTracking::default()
+                .estimate(&m, &x_ray(), 1e4, &mut rng)
+                .status
+        })
+        .collect();
+    assert!(
+        statuses.iter().all(|s| *s == Status::Overflow),
+        "{statuses:?}"
+    );
 }
 
 // ---- Bad input ----
 
 #[test]
 fn bad_rays_are_typed_errors() {
-    assert_eq!(Ray::new(Vec3::NAN, Vec3::X), Err(InputError::NonFiniteOrigin));
-    assert_eq!(Ray::new(Vec3::new(f32::INFINITY, 0.0, 0.0), Vec3::X), Err(InputError::NonFiniteOrigin));
-    assert_eq!(Ray::new(Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)), Err(InputError::NonFiniteDirection));
-    assert_eq!(Ray::new(Vec3::ZERO, Vec3::new(0.0, 0.0, f32::NEG_INFINITY)), Err(InputError::NonFiniteDirection));
-    assert_eq!(Ray::new(Vec3::ZERO, Vec3::ZERO), Err(InputError::ZeroDirection));
+    assert_eq!(
+        Ray::new(Vec3::NAN, Vec3::X),
+        Err(InputError::NonFiniteOrigin)
+    );
+    assert_eq!(
+        Ray::new(Vec3::new(f32::INFINITY, 0.0, 0.0), Vec3::X),
+        Err(InputError::NonFiniteOrigin)
+    );
+    assert_eq!(
+        Ray::new(Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)),
+        Err(InputError::NonFiniteDirection)
+    );
+    assert_eq!(
+        Ray::new(Vec3::ZERO, Vec3::new(0.0, 0.0, f32::NEG_INFINITY)),
+        Err(InputError::NonFiniteDirection)
+    );
+    assert_eq!(
+        Ray::new(Vec3::ZERO, Vec3::ZERO),
+        Err(InputError::ZeroDirection)
+    );
     let tiny = Ray::new(Vec3::ZERO, Vec3::new(1e-40, 0.0, 0.0)).unwrap();
     assert_eq!(tiny.dir(), Vec3::X);
     // Not normalised: accepted and normalised, so t stays a distance.
@@ -301,16 +424,29 @@ fn bad_t_max_and_curve_distances_are_reported_not_walked() {
     for_each_estimator(|name, run| {
         for t in [f32::NAN, -1.0, f32::NEG_INFINITY] {
             let e = run(&m, &ray, t, 0);
-            assert_eq!(e.status, Status::InvalidInput(InputError::InvalidTMax), "{name}");
+            assert_eq!(
+                e.status,
+                Status::InvalidInput(InputError::InvalidTMax),
+                "{name}"
+            );
             assert_eq!((e.value, e.lookups), (0.0, 0), "{name}");
         }
     });
     let mut out = [0.0f32; 3];
     let mut rng = Pcg64::seed_from_u64(0);
-    let bad: [&[f32]; 4] = [&[0.5, 0.2, 0.9], &[0.1, f32::NAN, 0.9], &[0.1, 0.2, 1.5], &[0.1, 0.2]];
+    let bad: [&[f32]; 4] = [
+        &[0.5, 0.2, 0.9],
+        &[0.1, f32::NAN, 0.9],
+        &[0.1, 0.2, 1.5],
+        &[0.1, 0.2],
+    ];
     for d in bad {
         let e = RatioTracking::default().estimate_curve(&m, &ray, 1.0, d, &mut out[..3], &mut rng);
-        assert_eq!(e.status, Status::InvalidInput(InputError::InvalidCurveDistances), "{d:?}");
+        assert_eq!(
+            e.status,
+            Status::InvalidInput(InputError::InvalidCurveDistances),
+            "{d:?}"
+        );
     }
 }
 
@@ -319,17 +455,35 @@ fn constructors_reject_bad_parameters() {
     for x in [f32::NAN, f32::INFINITY, -1.0] {
         assert!(Homogeneous::new(x).is_err(), "{x}");
         assert!(Procedural::new(x, |_: Vec3| 0.0).is_err(), "{x}");
-        assert!(Procedural::new(1.0, |_: Vec3| 0.0).unwrap().with_control(x).is_err(), "{x}");
-        assert!(Split::new(Homogeneous::new(1.0).unwrap(), x, 1.0).is_err(), "{x}");
-        assert!(Split::new(Homogeneous::new(1.0).unwrap(), 1.0, x).is_err(), "{x}");
-        assert!(Loosened::new(Homogeneous::new(1.0).unwrap(), x).is_err(), "{x}");
+        assert!(
+            Procedural::new(1.0, |_: Vec3| 0.0)
+                .unwrap()
+                .with_control(x)
+                .is_err(),
+            "{x}"
+        );
+        assert!(
+            Split::new(Homogeneous::new(1.0).unwrap(), x, 1.0).is_err(),
+            "{x}"
+        );
+        assert!(
+            Split::new(Homogeneous::new(1.0).unwrap(), 1.0, x).is_err(),
+            "{x}"
+        );
+        assert!(
+            Loosened::new(Homogeneous::new(1.0).unwrap(), x).is_err(),
+            "{x}"
+        );
         assert!(Procedural::gaussian(Vec3::ZERO, x, 1.0).is_err(), "{x}");
         assert!(Procedural::gaussian(Vec3::ZERO, 1.0, x).is_err(), "{x}");
         assert!(Procedural::step(0.0, 1.0, x, 1.0).is_err(), "{x}");
         assert!(RatioDeltaTracking::new(x).is_err(), "{x}");
     }
     assert!(Loosened::new(Homogeneous::new(1.0).unwrap(), 0.0).is_err());
-    assert!(Procedural::sin2(-1.0, 0.5, 1.0, 10.0).is_err(), "negative density");
+    assert!(
+        Procedural::sin2(-1.0, 0.5, 1.0, 10.0).is_err(),
+        "negative density"
+    );
     assert!(Procedural::sin2(1.0, -2.0, 1.0, 10.0).is_err(), "a + b < 0");
     assert!(matches!(
         Procedural::sin2(0.5, 2.5, 5.0, 2.0),
@@ -342,14 +496,22 @@ fn constructors_reject_bad_parameters() {
     assert!(RatioDeltaTracking::new(1.5).is_err());
     assert!(DeltaTracking::new(0).is_err());
     assert!(RatioTracking::new(0).is_err());
-    assert!(RatioDeltaTracking::default().with_max_collisions(0).is_err());
+    assert!(
+        RatioDeltaTracking::default()
+            .with_max_collisions(0)
+            .is_err()
+    );
     for (lo, hi) in [
         (Vec3::ONE, Vec3::ZERO),
         (Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0)),
         (Vec3::NAN, Vec3::ONE),
         (Vec3::ZERO, Vec3::splat(f32::INFINITY)),
     ] {
-        assert_eq!(Aabb::new(lo, hi), Err(ParamError::InvalidBounds), "{lo} {hi}");
+        assert_eq!(
+            Aabb::new(lo, hi),
+            Err(ParamError::InvalidBounds),
+            "{lo} {hi}"
+        );
     }
 }
 

@@ -203,14 +203,24 @@ impl DensityField for Ramp {
             return Some(constant_depth(alpha.max(0.0), t0, t1));
         }
         if !t1.is_finite() {
-            return Some(if beta > 0.0 { f64::INFINITY } else {
+            return Some(if beta > 0.0 {
+                f64::INFINITY
+            } else {
                 let root = -alpha / beta;
-                if root <= t0 { 0.0 } else { prim(root) - prim(t0) }
+                if root <= t0 {
+                    0.0
+                } else {
+                    prim(root) - prim(t0)
+                }
             });
         }
         let root = -alpha / beta;
         // The interval where f > 0.
-        let (lo, hi) = if beta > 0.0 { (root.max(t0), t1) } else { (t0, root.min(t1)) };
+        let (lo, hi) = if beta > 0.0 {
+            (root.max(t0), t1)
+        } else {
+            (t0, root.min(t1))
+        };
         Some(if hi > lo { prim(hi) - prim(lo) } else { 0.0 })
     }
 }
@@ -320,7 +330,11 @@ pub struct Step {
 impl DensityField for Step {
     #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
-        if p.x >= self.x0 && p.x < self.x1 { self.inside } else { self.outside }
+        if p.x >= self.x0 && p.x < self.x1 {
+            self.inside
+        } else {
+            self.outside
+        }
     }
 
     /// Bitwise the scalar `density`.
@@ -328,14 +342,21 @@ impl DensityField for Step {
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
         let simd = p.x.simd;
         let slab = p.x.simd_ge(self.x0) & p.x.simd_lt(self.x1);
-        slab.select(f32x16::splat(simd, self.inside), f32x16::splat(simd, self.outside))
+        slab.select(
+            f32x16::splat(simd, self.inside),
+            f32x16::splat(simd, self.outside),
+        )
     }
 
     fn optical_depth(&self, ray: &Ray, t0: f64, t1: f64) -> Option<f64> {
         let (ox, dx) = (ray.origin().x as f64, ray.dir().x as f64);
         let (x0, x1) = (self.x0 as f64, self.x1 as f64);
         let (lo, hi) = if dx == 0.0 {
-            if ox >= x0 && ox < x1 { (t0, t1) } else { (t0, t0) }
+            if ox >= x0 && ox < x1 {
+                (t0, t1)
+            } else {
+                (t0, t0)
+            }
         } else {
             let (a, b) = ((x0 - ox) / dx, (x1 - ox) / dx);
             (a.min(b).max(t0), a.max(b).min(t1))
@@ -364,7 +385,11 @@ impl Procedural<Ramp> {
         for corner in 0..8 {
             let pick = |bit: u32, a: f32, b: f32| if corner & bit == 0 { a } else { b };
             let (min, max) = (bounds.min(), bounds.max());
-            let p = Vec3::new(pick(1, min.x, max.x), pick(2, min.y, max.y), pick(4, min.z, max.z));
+            let p = Vec3::new(
+                pick(1, min.x, max.x),
+                pick(2, min.y, max.y),
+                pick(4, min.z, max.z),
+            );
             hi = hi.max(field.density(p));
             lo = lo.min(field.density(p));
         }
@@ -395,7 +420,11 @@ impl Procedural<Sin2> {
 impl Procedural<Gaussian> {
     /// A Gaussian blob of density `peak` at `center` and width `sigma`, filling all space,
     /// with majorant `peak`.
-    pub fn gaussian(center: Vec3, sigma: f32, peak: f32) -> Result<Procedural<Gaussian>, ParamError> {
+    pub fn gaussian(
+        center: Vec3,
+        sigma: f32,
+        peak: f32,
+    ) -> Result<Procedural<Gaussian>, ParamError> {
         if !center.is_finite() {
             return Err(ParamError::NotFinite { name: "center" });
         }
@@ -411,7 +440,12 @@ impl Procedural<Gaussian> {
 impl Procedural<Step> {
     /// A slab `x0 <= p.x < x1` of density `inside` in density `outside`, with majorant
     /// `max(inside, outside)` and control `min(inside, outside)`.
-    pub fn step(x0: f32, x1: f32, inside: f32, outside: f32) -> Result<Procedural<Step>, ParamError> {
+    pub fn step(
+        x0: f32,
+        x1: f32,
+        inside: f32,
+        outside: f32,
+    ) -> Result<Procedural<Step>, ParamError> {
         let (x0, x1) = (finite("x0", x0)?, finite("x1", x1)?);
         if !(x0 < x1) {
             return Err(ParamError::OutOfRange {
@@ -522,7 +556,11 @@ mod tests {
         for (x, e, c) in table {
             assert!((erf(x) - e).abs() < 2e-15, "erf({x}) = {} vs {e}", erf(x));
             assert!((erf(-x) + e).abs() < 2e-15, "erf(-{x})");
-            assert!(((erfc(x) - c) / c).abs() < 1e-12, "erfc({x}) = {} vs {c}", erfc(x));
+            assert!(
+                ((erfc(x) - c) / c).abs() < 1e-12,
+                "erfc({x}) = {} vs {c}",
+                erfc(x)
+            );
         }
         assert_eq!(erf(f64::INFINITY), 1.0);
         assert_eq!(erf(f64::NEG_INFINITY), -1.0);

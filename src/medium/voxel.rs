@@ -383,7 +383,9 @@ impl Medium for VoxelGrid {
         let izero = i32x16::splat(simd, 0);
         let dx = (i + 1).simd_lt(nx).select(i32x16::splat(simd, 1), izero);
         let dy = (j + 1).simd_lt(ny).select(i32x16::splat(simd, nx), izero);
-        let dz = (k + 1).simd_lt(nz).select(i32x16::splat(simd, nx * ny), izero);
+        let dz = (k + 1)
+            .simd_lt(nz)
+            .select(i32x16::splat(simd, nx * ny), izero);
         // `(k ny + j) nx + i` with its two products side by side (shorter latency).
         let base = i + j * nx + k * (nx * ny);
         let d = &self.data[..];

@@ -202,11 +202,14 @@ mod tests {
         let keys: [[u32; 4]; 16] =
             core::array::from_fn(|l| stream_state(ray_key(seed_key(42), l as u64 % 3), l as u64));
         let mut lanes = LaneRng::from_states(simd, &keys);
-        let mut scalar: Vec<EstimateRng> = keys.iter().map(|k| EstimateRng::from_state(*k)).collect();
+        let mut scalar: Vec<EstimateRng> =
+            keys.iter().map(|k| EstimateRng::from_state(*k)).collect();
         for step in 0..200u64 {
             // Every third step only the odd lanes advance.
             let bits = if step % 3 == 0 { 0xaaaa } else { 0xffff };
-            let w: [u32; 16] = lanes.next_masked(mask32x16::from_bitmask(simd, bits)).into();
+            let w: [u32; 16] = lanes
+                .next_masked(mask32x16::from_bitmask(simd, bits))
+                .into();
             for (l, r) in scalar.iter_mut().enumerate() {
                 if bits >> l & 1 == 1 {
                     assert_eq!(w[l], r.next_word(), "lane {l}, step {step}");

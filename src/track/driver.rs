@@ -69,7 +69,12 @@ pub(crate) trait Tracker: Sync {
     fn start<V: Real>(&self, one: V) -> Self::State<V>;
 
     /// Process a collision in the `active` lanes; returns the lanes whose walk ends here.
-    fn collide<V: Real>(&self, s: &mut Self::State<V>, c: &Collision<V>, active: V::Mask) -> V::Mask;
+    fn collide<V: Real>(
+        &self,
+        s: &mut Self::State<V>,
+        c: &Collision<V>,
+        active: V::Mask,
+    ) -> V::Mask;
 
     /// The estimate of `T(t)` for a `t` past every collision so far, given the depths at `t`.
     fn value<V: Real>(&self, s: &Self::State<V>, at: Depths<V>) -> V;
@@ -125,7 +130,11 @@ pub(crate) fn depth_of(density: f32, len: f32) -> f32 {
 /// A density as the trackers use it: NaN, infinite or negative becomes 0, reported.
 #[inline(always)]
 pub(crate) fn sanitise(d: f32) -> (f32, bool) {
-    if d >= 0.0 && d < f32::INFINITY { (d, false) } else { (0.0, true) }
+    if (0.0..f32::INFINITY).contains(&d) {
+        (d, false)
+    } else {
+        (0.0, true)
+    }
 }
 
 /// Where a curve is written, and how far it has been.
@@ -140,6 +149,7 @@ impl Curve<'_> {
     /// the depths inside the segment that starts at `t0` with depths `base`. A `limit` of
     /// infinity takes every remaining distance, `t = inf` included (nothing lies beyond it).
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn emit<E: Tracker>(
         &mut self,
         e: &E,

@@ -7,28 +7,28 @@
 //! collision budget. Each rule is written once, generic over [`Real`](crate::simd::Real),
 //! so that the scalar path and the SIMD lanes share it.
 
+mod debiased_ray_marching;
 mod delta;
 pub(crate) mod driver;
 pub(crate) mod lanes;
 mod next_flight_delta;
 mod next_flight_ratio;
+mod power_series;
 mod ratio;
 mod ratio_delta;
-mod residual;
-mod power_series;
 mod ray_marching;
+mod residual;
 mod unbiased_ray_marching;
-mod debiased_ray_marching;
 
-pub use power_series::{PowerSeriesCmf, PowerSeriesCumulative};
-pub use unbiased_ray_marching::UnbiasedRayMarching;
 pub use debiased_ray_marching::DebiasedRayMarching;
 pub use delta::DeltaTracking;
 pub use next_flight_delta::NextFlightDeltaTracking;
 pub use next_flight_ratio::NextFlightRatioTracking;
+pub use power_series::{PowerSeriesCmf, PowerSeriesCumulative};
 pub use ratio::RatioTracking;
 pub use ratio_delta::RatioDeltaTracking;
 pub use residual::ResidualRatioTracking;
+pub use unbiased_ray_marching::UnbiasedRayMarching;
 
 use crate::error::InputError;
 use crate::{Medium, Ray};

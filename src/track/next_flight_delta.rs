@@ -50,7 +50,12 @@ impl Tracker for NextFlightDeltaTracking {
     }
 
     #[inline(always)]
-    fn collide<V: Real>(&self, s: &mut NextFlight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+    fn collide<V: Real>(
+        &self,
+        s: &mut NextFlight<V>,
+        c: &Collision<V>,
+        active: V::Mask,
+    ) -> V::Mask {
         let real = active & (c.u * c.majorant).lt(c.density);
         let null = active & !real;
         let a = s.a * (s.last - c.depth).exp() + c.density.splat_like(1.0);

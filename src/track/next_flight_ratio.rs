@@ -76,7 +76,12 @@ impl Tracker for NextFlightRatioTracking {
     }
 
     #[inline(always)]
-    fn collide<V: Real>(&self, s: &mut NextFlight<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+    fn collide<V: Real>(
+        &self,
+        s: &mut NextFlight<V>,
+        c: &Collision<V>,
+        active: V::Mask,
+    ) -> V::Mask {
         let (p, done) = settle(s.p * (c.density.splat_like(1.0) - c.density / c.majorant));
         let a = s.a * (s.last - c.depth).exp() + p;
         s.p = V::select(active, p, s.p);

@@ -39,7 +39,10 @@ impl RatioDeltaTracking {
     }
 
     /// The same estimator with a collision budget of `max_collisions` (at least 1) per walk.
-    pub fn with_max_collisions(self, max_collisions: u32) -> Result<RatioDeltaTracking, ParamError> {
+    pub fn with_max_collisions(
+        self,
+        max_collisions: u32,
+    ) -> Result<RatioDeltaTracking, ParamError> {
         Ok(RatioDeltaTracking {
             max_collisions: check_budget(max_collisions)?,
             ..self
@@ -88,7 +91,12 @@ impl Tracker for RatioDeltaTracking {
     }
 
     #[inline(always)]
-    fn collide<V: Real>(&self, s: &mut WeightPhase<V>, c: &Collision<V>, active: V::Mask) -> V::Mask {
+    fn collide<V: Real>(
+        &self,
+        s: &mut WeightPhase<V>,
+        c: &Collision<V>,
+        active: V::Mask,
+    ) -> V::Mask {
         let (zero, one) = (c.density.splat_like(0.0), c.density.splat_like(1.0));
         let in_delta = s.delta.eq(one);
         let ratio_step = active & !in_delta;
