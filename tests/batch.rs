@@ -530,8 +530,11 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
 }
 
 /// The same streams give the same walks: with the same seed, the batched and scalar paths
-/// agree estimate by estimate, up to the rounding of the vectorised `ln` (a flight within
-/// an ulp of a boundary may land on the other side; none does in these fixed cases).
+/// agree estimate by estimate, up to the rounding of the vectorised `ln`: a flight within an
+/// ulp of the segment's end could land on the other side. None does in these fixed cases
+/// with fused multiply-adds (AVX2 and AVX-512 compute the same walks, see
+/// `avx2_and_avx512_lanes_agree_bitwise`); on a CPU with SSE2 only the chance that one of
+/// the 18000 walks does is about 1e-3.
 #[test]
 fn same_seed_same_walks() {
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();

@@ -243,8 +243,9 @@ impl DensityField for Sin2 {
         self.a + self.b * s * s
     }
 
-    /// The scalar formula with [`math::sin`] for `f32::sin`: within a few ulps of
-    /// `density` (the bound is measured in `tests/batch.rs`).
+    /// The scalar formula with [`math::sin`] for `f32::sin`: within 4 ulps of `density` on
+    /// the probe points of `tests/batch.rs` (from `sin`'s 2.1 ulp, at most about 13 ulps
+    /// anywhere), and never above `a + b` (`math::sin` stays in `[-1, 1]`).
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
         let s = math::sin(p.x * self.c);
@@ -286,8 +287,9 @@ impl DensityField for Gaussian {
         self.peak * (-r2 / (2.0 * self.sigma * self.sigma)).exp()
     }
 
-    /// The scalar formula with [`math::exp`] for `f32::exp`: within a few ulps of
-    /// `density` (the bound is measured in `tests/batch.rs`).
+    /// The scalar formula with [`math::exp`] for `f32::exp`: within 1 ulp of `density` on
+    /// the probe points of `tests/batch.rs` (from `exp`'s 1.02 ulp, at most 3 ulps
+    /// anywhere).
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
         let c = self.center;
