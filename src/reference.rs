@@ -3,10 +3,14 @@
 //! [`optical_depth`] uses a medium's closed form where it has one
 //! ([`Medium::optical_depth`]) and otherwise integrates the density over the majorant
 //! segments by adaptive Gauss–Kronrod (7–15) quadrature, splitting until the error
-//! estimate is below the tolerance. The [`homogeneous`] module has the closed forms of
+//! estimate is below the tolerance. On a [`VoxelGrid`], [`voxel_optical_depth`],
+//! [`voxel_ratio_second_moment`] and [`voxel_residual_second_moment`] are exact instead, by
+//! Gauss–Legendre between the planes where the trilinear density has kinks, at a fixed cost
+//! of a few lookups per voxel crossed. The [`homogeneous`] module has the closed forms of
 //! the estimators' second moments in a homogeneous medium.
 
-use crate::{MajorantSegment, Medium, Ray};
+use crate::{MajorantSegment, Medium, Ray, VoxelGrid};
+use glam::DVec3;
 use std::fmt;
 
 /// Why an exact answer could not be computed.
@@ -80,20 +84,10 @@ pub fn integrate_segments<M: Medium + ?Sized>(
     if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
         return Err(ReferenceError::InvalidInput);
     }
-    let mut total = 0.0;
-    let mut covered = 0.0f32;
-    for seg in medium.majorants(ray, t_max) {
-        if !seg.is_valid() || seg.t_min < covered {
-            return Err(ReferenceError::InvalidMedium);
-        }
-        let (t0, t1) = (seg.t_min, seg.t_max.min(t_max));
-        if !(t1 > t0) {
-            continue;
-        }
-        covered = t1;
-        let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, &seg);
+    over_segments(medium, ray, t_max, |seg, t0, t1| {
+        let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, seg);
         let mut budget = MAX_EVALUATIONS;
-        total += if t1.is_finite() {
+        Ok(if t1.is_finite() {
             adaptive(&g, t0 as f64, t1 as f64, tol, 0, FINITE, &mut budget)?
         } else {
             // t = t0 + s / (1 - s) maps [0, 1) onto [t0, inf).
@@ -113,7 +107,32 @@ pub fn integrate_segments<M: Medium + ?Sized>(
                 Err(_) if g(t0 as f64 + 1e30) > 0.0 => f64::INFINITY,
                 Err(e) => return Err(e),
             }
-        };
+        })
+    })
+}
+
+/// The sum of `piece(segment, t0, t1)` over the non-empty parts `[t0, t1]` of `medium`'s
+/// majorant segments within `[0, t_max]`, in order; errors with
+/// [`ReferenceError::InvalidMedium`] on an invalid segment or one that starts before the
+/// last ended.
+fn over_segments<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    mut piece: impl FnMut(&MajorantSegment, f32, f32) -> Result<f64, ReferenceError>,
+) -> Result<f64, ReferenceError> {
+    let mut total = 0.0;
+    let mut covered = 0.0f32;
+    for seg in medium.majorants(ray, t_max) {
+        if !seg.is_valid() || seg.t_min < covered {
+            return Err(ReferenceError::InvalidMedium);
+        }
+        let (t0, t1) = (seg.t_min, seg.t_max.min(t_max));
+        if !(t1 > t0) {
+            continue;
+        }
+        covered = t1;
+        total += piece(&seg, t0, t1)?;
     }
     Ok(total)
 }
@@ -224,14 +243,24 @@ pub fn ratio_second_moment<M: Medium + ?Sized>(
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    integrate_segments(medium, ray, t_max, tol, |mu, s| {
-        if s.majorant > 0.0 {
-            2.0 * mu - mu * mu / s.majorant as f64
-        } else {
-            0.0
-        }
-    })
-    .map(|x| (-x).exp())
+    integrate_segments(medium, ray, t_max, tol, ratio_exponent).map(|x| (-x).exp())
+}
+
+/// Ratio tracking's exponent density, `2 mu - mu^2 / mubar` (0 where the majorant is 0:
+/// there is no collision, and no density, to weigh).
+fn ratio_exponent(mu: f64, s: &MajorantSegment) -> f64 {
+    if s.majorant > 0.0 {
+        2.0 * mu - mu * mu / s.majorant as f64
+    } else {
+        0.0
+    }
+}
+
+/// Residual ratio tracking's exponent density, `2 mu_c + 2 mu_r - mu_r^2 / mubar_r`.
+fn residual_exponent(mu: f64, s: &MajorantSegment) -> f64 {
+    let (c, r) = (s.control as f64, s.residual as f64);
+    let mr = mu - c;
+    2.0 * c + if r > 0.0 { 2.0 * mr - mr * mr / r } else { 0.0 }
 }
 
 /// Residual ratio tracking's exact second moment on any medium:
@@ -242,12 +271,231 @@ pub fn residual_second_moment<M: Medium + ?Sized>(
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    integrate_segments(medium, ray, t_max, tol, |mu, s| {
-        let (c, r) = (s.control as f64, s.residual as f64);
-        let mr = mu - c;
-        2.0 * c + if r > 0.0 { 2.0 * mr - mr * mr / r } else { 0.0 }
+    integrate_segments(medium, ray, t_max, tol, residual_exponent).map(|x| (-x).exp())
+}
+
+/// The optical depth of a [`VoxelGrid`] along `ray` over `[0, t_max]`, exact up to `f64`
+/// rounding, for a fixed cost of a few lookups per voxel crossed.
+///
+/// [`optical_depth`]'s adaptive quadrature converges slowly on a voxel grid, whose density
+/// along a ray has a kink wherever the ray crosses a plane through the sample centres (and
+/// jumps at the box's faces); at tight tolerances it costs thousands of lookups per voxel.
+/// This rule uses the grid's structure instead. Between two consecutive crossings of those
+/// planes (the planes `bounds.min + (i + 1/2) extent / res` on each axis, where the clamped
+/// continuous index is an integer) and of the box's faces, the eight samples interpolated
+/// are fixed and each of the three weights is linear in `t`, so the trilinear density is a
+/// cubic in `t`; Gauss–Legendre with 4 points per piece (exact to degree 7) integrates it
+/// exactly. The density is the grid's trilinear interpolant ([`VoxelGrid`]'s convention:
+/// cell-centred samples, clamped at the borders, 0 outside the box) evaluated in `f64` at
+/// the exact points `origin + t dir`; the `f32` [`density`](Medium::density) an estimator
+/// looks up differs from it by a few `f32` ulps, so an estimator's expectation does too.
+///
+/// `t_max` may be infinite (the box is bounded). Errors with
+/// [`ReferenceError::InvalidInput`] when `t_max` is NaN or negative.
+///
+/// ```
+/// use nulltrack::{reference, Aabb, Ray, Vec3, VoxelGrid};
+/// // 0 on the left voxel, 1 on the right: along x the density is 0 up to the left centre,
+/// // rises linearly to 1 at the right centre and stays there, so the depth is 1/4 + 1/4.
+/// let grid = VoxelGrid::new([2, 1, 1], Aabb::unit(), vec![0.0, 1.0]).unwrap();
+/// let ray = Ray::new(Vec3::new(-1.0, 0.5, 0.5), Vec3::X).unwrap();
+/// let tau = reference::voxel_optical_depth(&grid, &ray, f32::INFINITY).unwrap();
+/// assert!((tau - 0.5).abs() < 1e-15);
+/// ```
+pub fn voxel_optical_depth(grid: &VoxelGrid, ray: &Ray, t_max: f32) -> Result<f64, ReferenceError> {
+    if !(t_max >= 0.0) {
+        return Err(ReferenceError::InvalidInput);
+    }
+    Ok(VoxelPath::new(grid, ray).integrate(0.0, t_max as f64, |mu| mu))
+}
+
+/// Ratio tracking's exact second moment, as [`ratio_second_moment`], on a [`VoxelGrid`]:
+/// `E[X^2] = exp(-integral (2 mu - mu^2 / mubar))`, with the density `mu` of `grid` and the
+/// majorant segments of `medium`, exact up to `f64` rounding.
+///
+/// `medium` is the medium the estimator runs on: `grid` itself, or a wrapper with `grid`'s
+/// density and other majorants, such as a [`Loosened`](crate::Loosened) grid. The integral
+/// is cut at the segments' ends and at the crossings of [`voxel_optical_depth`]; on each
+/// piece the integrand is a polynomial of degree 6 in `t`, which 4-point Gauss–Legendre
+/// integrates exactly. Gaps between segments are vacuum and count 0.
+///
+/// Errors with [`ReferenceError::InvalidInput`] when `t_max` is NaN or negative, and
+/// [`ReferenceError::InvalidMedium`] when `medium` yields an invalid or out-of-order
+/// segment.
+///
+/// ```
+/// use nulltrack::{reference, Aabb, Loosened, Ray, Vec3, VoxelGrid};
+/// let grid = VoxelGrid::from_fn([4, 4, 4], Aabb::unit(), |p| 1.0 + p.x).unwrap();
+/// let ray = Ray::new(Vec3::new(0.0, 0.3, 0.6), Vec3::X).unwrap();
+/// let loose = Loosened::new(&grid, 2.0).unwrap();
+/// let exact = reference::voxel_ratio_second_moment(&grid, &loose, &ray, 1.0).unwrap();
+/// let adaptive = reference::ratio_second_moment(&loose, &ray, 1.0, 1e-10).unwrap();
+/// assert!((exact - adaptive).abs() < 1e-6 * exact);
+/// ```
+pub fn voxel_ratio_second_moment<M: Medium + ?Sized>(
+    grid: &VoxelGrid,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+) -> Result<f64, ReferenceError> {
+    voxel_integrate_segments(grid, medium, ray, t_max, ratio_exponent).map(|x| (-x).exp())
+}
+
+/// Residual ratio tracking's exact second moment, as [`residual_second_moment`], on a
+/// [`VoxelGrid`]: `E[X^2] = exp(-2 tau_c) exp(-integral (2 mu_r - mu_r^2 / mubar_r))`,
+/// `mu_r = mu - mu_c`, with the density of `grid` and the segments (control `mu_c`,
+/// residual majorant `mubar_r`) of `medium`, exact up to `f64` rounding; `medium` and the
+/// rule as in [`voxel_ratio_second_moment`], and the same errors.
+pub fn voxel_residual_second_moment<M: Medium + ?Sized>(
+    grid: &VoxelGrid,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+) -> Result<f64, ReferenceError> {
+    voxel_integrate_segments(grid, medium, ray, t_max, residual_exponent).map(|x| (-x).exp())
+}
+
+/// `integral f(mu(t), segment at t) dt` over `medium`'s segments of `[0, t_max]`, `mu` the
+/// density of `grid` in `f64`, by 4-point Gauss–Legendre between the crossings of
+/// [`VoxelPath`] and the segments' ends: exact when `f` is a polynomial of degree at most
+/// 2 in `mu` on each segment.
+fn voxel_integrate_segments<M: Medium + ?Sized>(
+    grid: &VoxelGrid,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    f: impl Fn(f64, &MajorantSegment) -> f64,
+) -> Result<f64, ReferenceError> {
+    if !(t_max >= 0.0) {
+        return Err(ReferenceError::InvalidInput);
+    }
+    let path = VoxelPath::new(grid, ray);
+    over_segments(medium, ray, t_max, |seg, t0, t1| {
+        Ok(path.integrate(t0 as f64, t1 as f64, |mu| f(mu, seg)))
     })
-    .map(|x| (-x).exp())
+}
+
+/// Nodes and weights of 4-point Gauss–Legendre on `[-1, 1]` (exact to degree 7), the
+/// positive half.
+const GL4: [(f64, f64); 2] = [
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+];
+
+/// A ray through a [`VoxelGrid`] in `f64`: its passage through the box and the distances
+/// at which it crosses a plane of sample centres, between which the density is a cubic.
+struct VoxelPath<'a> {
+    grid: &'a VoxelGrid,
+    origin: DVec3,
+    dir: DVec3,
+    lo: DVec3,
+    /// `res / extent`: world units to continuous index.
+    scale: DVec3,
+    /// `res - 1`, the upper clamp of the continuous index.
+    last: DVec3,
+    /// The passage through the box, `[enter, exit]` (empty when `enter >= exit`).
+    enter: f64,
+    exit: f64,
+    /// The crossings inside the passage, sorted.
+    crossings: Vec<f64>,
+}
+
+impl<'a> VoxelPath<'a> {
+    fn new(grid: &'a VoxelGrid, ray: &Ray) -> VoxelPath<'a> {
+        let (origin, dir) = (ray.origin().as_dvec3(), ray.dir().as_dvec3());
+        let (lo, hi) = (
+            grid.bounds().min().as_dvec3(),
+            grid.bounds().max().as_dvec3(),
+        );
+        let res = grid.resolution().map(|n| n as f64);
+        let scale = DVec3::from(res) / (hi - lo);
+        let (mut enter, mut exit) = (f64::NEG_INFINITY, f64::INFINITY);
+        for a in 0..3 {
+            if dir[a] == 0.0 {
+                // Parallel to this axis's faces: all inside the slab, or none of it.
+                if origin[a] < lo[a] || origin[a] > hi[a] {
+                    exit = f64::NEG_INFINITY;
+                }
+                continue;
+            }
+            let (near, far) = ((lo[a] - origin[a]) / dir[a], (hi[a] - origin[a]) / dir[a]);
+            enter = enter.max(near.min(far));
+            exit = exit.min(near.max(far));
+        }
+        let mut crossings = Vec::new();
+        if enter < exit {
+            for a in (0..3).filter(|&a| dir[a] != 0.0) {
+                for i in 0..grid.resolution()[a] {
+                    let plane = lo[a] + (i as f64 + 0.5) / scale[a];
+                    let t = (plane - origin[a]) / dir[a];
+                    if t > enter && t < exit {
+                        crossings.push(t);
+                    }
+                }
+            }
+            crossings.sort_by(f64::total_cmp);
+        }
+        VoxelPath {
+            grid,
+            origin,
+            dir,
+            lo,
+            scale,
+            last: DVec3::from(res) - DVec3::ONE,
+            enter,
+            exit,
+            crossings,
+        }
+    }
+
+    /// The trilinear density at `origin + t dir`, a point of the box.
+    fn density(&self, t: f64) -> f64 {
+        let p = self.origin + self.dir * t;
+        let u = ((p - self.lo) * self.scale - DVec3::splat(0.5)).clamp(DVec3::ZERO, self.last);
+        let base = u.floor();
+        let w = u - base;
+        let base = [base.x as usize, base.y as usize, base.z as usize];
+        let res = self.grid.resolution();
+        let mut sum = 0.0;
+        for corner in 0..8usize {
+            let mut weight = 1.0;
+            let mut index = base;
+            for a in 0..3 {
+                if corner >> a & 1 == 1 {
+                    weight *= w[a];
+                    index[a] = (index[a] + 1).min(res[a] - 1);
+                } else {
+                    weight *= 1.0 - w[a];
+                }
+            }
+            if weight != 0.0 {
+                sum += weight * self.grid.density_at_index(index[0], index[1], index[2]) as f64;
+            }
+        }
+        sum
+    }
+
+    /// `integral over [a, b] of g(density)`, by 4-point Gauss–Legendre on every piece of
+    /// the passage through the box between consecutive crossings (0 outside the box).
+    fn integrate(&self, a: f64, b: f64, g: impl Fn(f64) -> f64) -> f64 {
+        let (a, b) = (a.max(self.enter), b.min(self.exit));
+        if !(a < b) {
+            return 0.0;
+        }
+        let first = self.crossings.partition_point(|&t| t <= a);
+        let last = self.crossings.partition_point(|&t| t < b);
+        let inner = self.crossings[first..last].iter().copied();
+        let cuts: Vec<f64> = std::iter::once(a).chain(inner).chain([b]).collect();
+        cuts.windows(2)
+            .map(|w| {
+                let (c, h) = (0.5 * (w[0] + w[1]), 0.5 * (w[1] - w[0]));
+                h * GL4
+                    .iter()
+                    .map(|&(x, wt)| wt * (g(self.density(c - h * x)) + g(self.density(c + h * x))))
+                    .sum::<f64>()
+            })
+            .sum()
+    }
 }
 
 /// Closed forms of the estimators' moments in a homogeneous medium of density `mu` with a

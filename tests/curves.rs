@@ -29,6 +29,8 @@ use nulltrack::{Ray, Vec3, reference};
 use scene::MediumKind;
 use std::path::PathBuf;
 
+mod common;
+
 /// A fresh folder under the system's temporary folder, removed when dropped.
 struct TempDir(PathBuf);
 
@@ -67,42 +69,9 @@ fn figure(medium: MediumKind, k: f32, walks: usize, resolution: usize, seed: u64
 // ---------------------------------------------------------------------------------------
 // Statistics
 
-/// The complementary error function (Numerical Recipes' `erfcc`, fractional error below
-/// 1.2e-7 everywhere, enough for tail probabilities of a few in a million).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 { r } else { 2.0 - r }
-}
-
-/// The two-sided critical value: `P(|Z| > z) = alpha` for a standard normal `Z`, by bisection.
+/// The two-sided critical value: `P(|Z| > z) = alpha` for a standard normal `Z`.
 fn z_critical(alpha: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0f64, 40.0f64);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if erfc(mid / std::f64::consts::SQRT_2) > alpha {
-            lo = mid
-        } else {
-            hi = mid
-        }
-    }
-    0.5 * (lo + hi)
-}
-
-/// The per-test level that keeps the family-wise level at `alpha` over `m` tests (Sidak).
-fn sidak(alpha: f64, m: usize) -> f64 {
-    1.0 - (1.0 - alpha).powf(1.0 / m as f64)
+    -common::inverse_normal_cdf(0.5 * alpha)
 }
 
 #[test]
@@ -273,7 +242,7 @@ fn running_averages_converge_on_the_exact_curve() {
         .map(|&k| figure(MediumKind::Sin2, k, WALKS, RESOLUTION, 20_240_601))
         .collect();
     let m = ks.len() * ESTIMATORS.len() * RESOLUTION;
-    let z_max = z_critical(sidak(ALPHA, m));
+    let z_max = common::sidak_threshold(ALPHA, m);
     let mut worst = (0.0f64, String::new());
     for f in &figures {
         for e in &f.estimators {
@@ -351,9 +320,11 @@ fn outputs_do_not_depend_on_the_thread_count() {
 // ---------------------------------------------------------------------------------------
 // The image's exact transmittance and encoders
 
-/// The piecewise Gauss-Legendre optical depth through the trilinear cloud agrees with the
-/// crate's adaptive quadrature. Both integrate the same `f32` density, so they differ by the
-/// quadrature's tolerance and the density's rounding (a few ulps of `f32` per lookup).
+/// The exact optical depth the image's `exact` channel is made of
+/// (`reference::voxel_optical_depth`, piecewise Gauss-Legendre of the `f64` trilinear
+/// density) agrees through the cloud with the crate's adaptive quadrature of the `f32`
+/// density: they differ by the quadrature's tolerance and the density's rounding (a few ulps
+/// of `f32` per lookup).
 #[test]
 fn grid_optical_depth_matches_the_reference_quadrature() {
     let grid = cloud::procedural_cloud().unwrap();
@@ -361,7 +332,7 @@ fn grid_optical_depth_matches_the_reference_quadrature() {
     let mut checked = 0;
     for (x, y) in [(8, 6), (3, 5), (12, 7), (5, 9), (10, 3), (0, 0)] {
         let ray = camera.ray(x, y).unwrap();
-        let ours = cloud::grid_optical_depth(&grid, &ray, camera.far);
+        let ours = reference::voxel_optical_depth(&grid, &ray, camera.far).unwrap();
         let theirs = reference::optical_depth(&grid, &ray, camera.far, 1e-8).unwrap();
         let tol = 1e-8 + 1e-6 * theirs;
         assert!(
@@ -373,7 +344,7 @@ fn grid_optical_depth_matches_the_reference_quadrature() {
     assert!(checked >= 3, "the rays should cross the cloud");
     // Along an axis, where a direction component is 0 and planes are crossed on one axis only.
     let ray = Ray::new(Vec3::new(-2.0, 0.1, 0.05), Vec3::X).unwrap();
-    let ours = cloud::grid_optical_depth(&grid, &ray, 10.0);
+    let ours = reference::voxel_optical_depth(&grid, &ray, 10.0).unwrap();
     let theirs = reference::optical_depth(&grid, &ray, 10.0, 1e-8).unwrap();
     assert!(
         (ours - theirs).abs() <= 1e-8 + 1e-6 * theirs,

@@ -1,8 +1,11 @@
 //! The voxel grid: trilinear interpolation with Mitsuba 3's convention, the majorant grid and
 //! its DDA walk, and the `.vol` file format.
 
+use glam::DVec3;
+use nulltrack::reference::{self, ReferenceError};
 use nulltrack::{
-    Aabb, Homogeneous, MajorantSegment, Medium, ParamError, Ray, Vec3, VolError, VoxelGrid,
+    Aabb, Homogeneous, Loosened, MajorantSegment, Medium, ParamError, Ray, Vec3, VolError,
+    VoxelGrid,
 };
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
@@ -694,6 +697,205 @@ fn far_origins_and_fine_grids_terminate() {
         let segments: Vec<_> = grid.majorants(&ray, f32::INFINITY).collect();
         check_structure(&grid, &ray, f32::INFINITY, &segments);
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// Exact integrals along rays (reference::voxel_*)
+
+/// `voxel_optical_depth` is exact where the answer is known in closed form: a grid that
+/// varies along x only, whose density along any ray is `g(x(t))` with `g` linear between
+/// the sample centres and clamped to the edge samples beyond them, so that the depth is
+/// `(1 / |d_x|)` times trapezoids over the x range of the ray's passage through the box.
+/// The kinks at the centres and the clamped borders are where a rule that ignored the
+/// sample planes would be off.
+#[test]
+fn voxel_optical_depth_is_exact_on_piecewise_linear_profiles() {
+    let mut rng = Pcg64::seed_from_u64(0x7e57_0001);
+    for case in 0..200 {
+        let n = rng.random_range(1..=9usize);
+        let bounds = random_bounds(&mut rng);
+        let samples: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..5.0f32)).collect();
+        let data: Vec<f32> = (0..n * 4).map(|i| samples[i % n]).collect();
+        let grid = VoxelGrid::new([n, 2, 2], bounds, data).unwrap();
+        let ray = random_ray(&mut rng, &bounds);
+        let t_max = random_t_max(&mut rng, &bounds);
+        let ours = reference::voxel_optical_depth(&grid, &ray, t_max).unwrap();
+        // The passage through the box in f64, and the x range it covers.
+        let (o, d) = (ray.origin().as_dvec3(), ray.dir().as_dvec3());
+        let (lo, hi) = (bounds.min().as_dvec3(), bounds.max().as_dvec3());
+        let (mut t0, mut t1) = (0.0f64, t_max as f64);
+        for a in 0..3 {
+            if d[a] == 0.0 {
+                if o[a] < lo[a] || o[a] > hi[a] {
+                    t1 = -1.0;
+                }
+            } else {
+                let (p, q) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+                t0 = t0.max(p.min(q));
+                t1 = t1.min(p.max(q));
+            }
+        }
+        // The profile along x: linear between the centres, clamped beyond them.
+        let dx = (hi.x - lo.x) / n as f64;
+        let g = |x: f64| {
+            let u = ((x - lo.x) / dx - 0.5).clamp(0.0, (n - 1) as f64);
+            let i = (u.floor() as usize).min(n - 1);
+            let j = (i + 1).min(n - 1);
+            samples[i] as f64 + (u - i as f64) * (samples[j] as f64 - samples[i] as f64)
+        };
+        let exact = if t0 >= t1 {
+            0.0
+        } else if d.x == 0.0 {
+            // The ray stays at one x: a constant density.
+            g(o.x) * (t1 - t0)
+        } else {
+            let (x0, x1) = {
+                let (a, b) = (o.x + d.x * t0, o.x + d.x * t1);
+                (a.min(b), a.max(b))
+            };
+            let mut xs = vec![x0];
+            xs.extend(
+                (0..n)
+                    .map(|i| lo.x + (i as f64 + 0.5) * dx)
+                    .filter(|&c| c > x0 && c < x1),
+            );
+            xs.push(x1);
+            let integral: f64 = xs
+                .windows(2)
+                .map(|w| 0.5 * (w[1] - w[0]) * (g(w[0]) + g(w[1])))
+                .sum();
+            integral / d.x.abs()
+        };
+        assert!(
+            (ours - exact).abs() <= 1e-12 * exact.max(1.0),
+            "case {case}: {ours} vs {exact} (n = {n}, {ray:?}, t_max = {t_max}, {bounds:?})"
+        );
+    }
+}
+
+/// Inside the box's inner region (between the outermost sample centres) trilinear
+/// interpolation reproduces a trilinear polynomial exactly, so along a ray there the depth
+/// is the integral of a cubic, which Simpson's rule gives exactly: `voxel_optical_depth`
+/// agrees to `f64` rounding. The samples are small dyadic numbers, exact in `f32`.
+#[test]
+fn voxel_optical_depth_is_exact_on_trilinear_polynomials() {
+    let f = |p: DVec3| (1.0 + p.x) * (2.0 + p.y) * (1.0 + 2.0 * p.z);
+    let bounds = Aabb::new(Vec3::ZERO, Vec3::splat(4.0)).unwrap();
+    let grid = VoxelGrid::from_fn([4, 4, 4], bounds, |p| f(p.as_dvec3()) as f32).unwrap();
+    for (origin, dir, t_max) in [
+        (Vec3::new(0.6, 0.7, 0.9), Vec3::new(1.0, 0.8, 0.6), 3.0f32),
+        (Vec3::new(3.4, 0.5, 2.0), Vec3::new(-1.0, 0.9, 0.3), 2.5),
+        (Vec3::new(1.0, 3.0, 0.5), Vec3::new(0.0, -0.4, 1.0), 2.5),
+    ] {
+        let ray = Ray::new(origin, dir).unwrap();
+        let (o, d) = (ray.origin().as_dvec3(), ray.dir().as_dvec3());
+        let end = o + d * t_max as f64;
+        assert!(
+            end.cmpge(DVec3::splat(0.5)).all() && end.cmple(DVec3::splat(3.5)).all(),
+            "{end} leaves the inner region"
+        );
+        let l = t_max as f64;
+        let simpson = l / 6.0 * (f(o) + 4.0 * f(o + d * (0.5 * l)) + f(end));
+        let ours = reference::voxel_optical_depth(&grid, &ray, t_max).unwrap();
+        assert!(
+            (ours - simpson).abs() <= 1e-13 * simpson,
+            "{ours} vs {simpson} along {ray:?}"
+        );
+    }
+}
+
+/// On random small grids and rays the exact rules agree with the crate's adaptive
+/// quadrature of the `f32` density, within the quadrature's tolerance plus the chord length
+/// times the `f32` density's rounding ([`density_tolerance`]; the second moments' integrands
+/// move by at most twice the density, `|d/dmu (2 mu - mu^2 / mubar)| <= 2` where the
+/// majorant bounds the density, and likewise for the residual form).
+#[test]
+fn voxel_rules_match_adaptive_quadrature_on_random_grids() {
+    let mut rng = Pcg64::seed_from_u64(0x7e57_0002);
+    // Far below the f32 rounding term of `slack` (about 1e-6 of the depth), and cheap.
+    let tol = 1e-8;
+    let mut crossed = 0;
+    for case in 0..40 {
+        let grid = random_grid(&mut rng);
+        let grid = if rng.random_bool(0.3) {
+            grid.with_majorant_resolution([1, 1, 1]).unwrap()
+        } else {
+            grid
+        };
+        let bounds = grid.bounds();
+        let ray = random_ray(&mut rng, &bounds);
+        let t_max = random_t_max(&mut rng, &bounds);
+        let chord = bounds
+            .clip(&ray, t_max)
+            .map_or(0.0, |(a, b)| (b - a) as f64);
+        let slack = tol + chord * density_tolerance(&grid);
+        let ours = reference::voxel_optical_depth(&grid, &ray, t_max).unwrap();
+        let theirs = reference::optical_depth(&grid, &ray, t_max, tol).unwrap();
+        assert!(
+            (ours - theirs).abs() <= slack,
+            "case {case}: depth {ours} vs {theirs} ({grid:?}, {ray:?}, t_max = {t_max})"
+        );
+        crossed += (ours > 0.1) as usize;
+        let k = [1.0f32, 1.5, 4.0][case % 3];
+        let loose = Loosened::new(&grid, k).unwrap();
+        let pairs = [
+            (
+                reference::voxel_ratio_second_moment(&grid, &loose, &ray, t_max).unwrap(),
+                reference::ratio_second_moment(&loose, &ray, t_max, tol).unwrap(),
+            ),
+            (
+                reference::voxel_residual_second_moment(&grid, &loose, &ray, t_max).unwrap(),
+                reference::residual_second_moment(&loose, &ray, t_max, tol).unwrap(),
+            ),
+        ];
+        for (name, (ours, theirs)) in ["ratio", "residual"].into_iter().zip(pairs) {
+            // Compare the exponents, which the rounding moves additively.
+            let (x, y) = (-ours.ln(), -theirs.ln());
+            assert!(
+                (x - y).abs() <= 2.0 * slack,
+                "case {case}, {name} at k = {k}: exponent {x} vs {y} ({grid:?}, {ray:?})"
+            );
+        }
+    }
+    assert!(crossed >= 10, "only {crossed} rays crossed a dense part");
+}
+
+#[test]
+fn voxel_rules_reject_bad_t_max_and_see_nothing_outside_the_box() {
+    let grid = VoxelGrid::new([2, 1, 1], Aabb::unit(), vec![1.0, 3.0]).unwrap();
+    let ray = Ray::new(Vec3::new(-1.0, 0.5, 0.5), Vec3::X).unwrap();
+    for bad in [f32::NAN, -1.0] {
+        assert_eq!(
+            reference::voxel_optical_depth(&grid, &ray, bad),
+            Err(ReferenceError::InvalidInput)
+        );
+        assert_eq!(
+            reference::voxel_ratio_second_moment(&grid, &grid, &ray, bad),
+            Err(ReferenceError::InvalidInput)
+        );
+        assert_eq!(
+            reference::voxel_residual_second_moment(&grid, &grid, &ray, bad),
+            Err(ReferenceError::InvalidInput)
+        );
+    }
+    // Before the box, past it, along its outside, and a zero-length segment.
+    let past = Ray::new(Vec3::new(2.0, 0.5, 0.5), Vec3::X).unwrap();
+    let beside = Ray::new(Vec3::new(-1.0, 1.5, 0.5), Vec3::X).unwrap();
+    for (r, t_max) in [
+        (&ray, 1.0),
+        (&past, f32::INFINITY),
+        (&beside, 5.0),
+        (&ray, 0.0),
+    ] {
+        assert_eq!(reference::voxel_optical_depth(&grid, r, t_max), Ok(0.0));
+        assert_eq!(
+            reference::voxel_ratio_second_moment(&grid, &grid, r, t_max),
+            Ok(1.0)
+        );
+    }
+    // Through the box: 1 up to the left centre, a linear rise to 3, then 3: 1/4 + 1 + 3/4.
+    let tau = reference::voxel_optical_depth(&grid, &ray, f32::INFINITY).unwrap();
+    assert!((tau - 2.0).abs() < 1e-15, "{tau}");
 }
 
 // ---------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 //! The equal-time picture: the transmittance from a pinhole camera through a voxel cloud,
 //! one image per estimator, each given the same wall time.
 
-use nulltrack::{Aabb, Estimate, Medium, ParamError, Ray, Vec3, VoxelGrid};
+use nulltrack::{Aabb, Estimate, ParamError, Ray, Vec3, VoxelGrid, reference};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
@@ -179,57 +179,10 @@ impl Camera {
     }
 }
 
-/// The optical depth along `ray` over `[0, t_max]` through `grid`, exact up to rounding.
-///
-/// Between two consecutive crossings of the planes through the sample centres (where the
-/// clamped continuous index is an integer on some axis) the eight samples interpolated are
-/// fixed, so the trilinear density is a cubic in `t`; two-point Gauss-Legendre integrates a
-/// cubic exactly. Adaptive quadrature of the same kinked function converges slowly: this is
-/// about a thousand times faster at the same accuracy (tests/curves.rs checks it against
-/// `reference::optical_depth`).
-pub fn grid_optical_depth(grid: &VoxelGrid, ray: &Ray, t_max: f32) -> f64 {
-    let bounds = grid.bounds();
-    let Some((t0, t1)) = bounds.clip(ray, t_max) else {
-        return 0.0;
-    };
-    let (t0, t1) = (t0 as f64, t1 as f64);
-    let res = grid.resolution();
-    let (lo, extent) = (
-        bounds.min().as_dvec3(),
-        (bounds.max() - bounds.min()).as_dvec3(),
-    );
-    let (o, d) = (ray.origin().as_dvec3(), ray.dir().as_dvec3());
-    let mut cuts = vec![t0, t1];
-    for axis in 0..3 {
-        if d[axis] == 0.0 {
-            continue;
-        }
-        let n = res[axis];
-        for m in 0..n {
-            let x = lo[axis] + (m as f64 + 0.5) * extent[axis] / n as f64;
-            let t = (x - o[axis]) / d[axis];
-            if t > t0 && t < t1 {
-                cuts.push(t);
-            }
-        }
-    }
-    cuts.sort_by(f64::total_cmp);
-    let node = 0.5 / 3f64.sqrt();
-    let f = |t: f64| grid.density(ray.at(t as f32)) as f64;
-    cuts.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let (mid, h) = (0.5 * (a + b), b - a);
-            if h > 0.0 {
-                0.5 * h * (f(mid - node * h) + f(mid + node * h))
-            } else {
-                0.0
-            }
-        })
-        .sum()
-}
-
-/// The exact transmittance through every pixel ([`grid_optical_depth`]).
+/// The exact transmittance through every pixel, from the optical depth of
+/// [`reference::voxel_optical_depth`] (Gauss–Legendre between the planes where the trilinear
+/// density has kinks: exact, and about a thousand times faster than adaptive quadrature at
+/// the same accuracy).
 pub fn exact_image(
     grid: &VoxelGrid,
     camera: &Camera,
@@ -240,7 +193,9 @@ pub fn exact_image(
     out.par_chunks_mut(w).enumerate().try_for_each(|(y, row)| {
         for (x, px) in row.iter_mut().enumerate() {
             let ray = camera.ray(x, y).map_err(|e| e.to_string())?;
-            *px = (-grid_optical_depth(grid, &ray, camera.far)).exp() as f32;
+            let tau = reference::voxel_optical_depth(grid, &ray, camera.far)
+                .map_err(|e| format!("exact optical depth of pixel ({x}, {y}): {e}"))?;
+            *px = (-tau).exp() as f32;
         }
         progress(1);
         Ok::<(), String>(())

@@ -487,7 +487,7 @@ fn image(
         Value::Text(
             "pixel (x, y), y down from the top: channel e is the mean of e.spp estimates by \
              estimator e of the transmittance along the camera ray through the pixel centre; \
-             channel exact is that transmittance, exp(-optical depth) integrated exactly piece by piece of the trilinear density (cloud::grid_optical_depth)"
+             channel exact is that transmittance, exp(-optical depth) integrated exactly piece by piece of the trilinear density (nulltrack::reference::voxel_optical_depth)"
                 .into(),
         ),
     );

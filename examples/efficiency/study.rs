@@ -8,7 +8,7 @@
 pub use nulltrack::batch::Engine;
 use nulltrack::batch::{self, BatchError};
 use nulltrack::medium::{Ramp, Sin2};
-use nulltrack::reference::ReferenceError;
+use nulltrack::reference::{self, ReferenceError};
 use nulltrack::{
     Aabb, DebiasedRayMarching, DeltaTracking, InputError, Loosened, MajorantSegment, Medium,
     NextFlightDeltaTracking, NextFlightRatioTracking, ParamError, PowerSeriesCmf,
@@ -167,23 +167,18 @@ pub struct Case {
     pub exact: f64,
     /// The majorant's optical depth at `k = 1`.
     pub majorant_depth: f64,
-    /// Where the density along the study ray has kinks (see [`breakpoints`]).
-    pub breaks: Vec<f64>,
 }
 
 impl Case {
     /// `what` describes the density; the title adds the exact optical depth.
     fn new(name: &'static str, what: String, field: Field, ray: &Ray) -> Result<Case, StudyError> {
-        let breaks = breakpoints(&field, ray);
         let (tau, majorant_depth) = with_loosened!(&field, 1.0, |m| {
-            let tau = match m.optical_depth(ray, T_MAX) {
-                Some(tau) => tau,
-                None => integrate(&m, ray, T_MAX, &breaks, |mu, _| mu)?,
+            let tau = match (m.optical_depth(ray, T_MAX), &field) {
+                (Some(tau), _) => tau,
+                (None, Field::Grid(grid)) => reference::voxel_optical_depth(grid, ray, T_MAX)?,
+                (None, _) => integrate(&m, ray, T_MAX, |mu, _| mu)?,
             };
-            (
-                tau,
-                integrate(&m, ray, T_MAX, &[], |_, s| s.majorant as f64)?,
-            )
+            (tau, integrate(&m, ray, T_MAX, |_, s| s.majorant as f64)?)
         });
         Ok(Case {
             name,
@@ -192,40 +187,8 @@ impl Case {
             tau,
             exact: (-tau).exp(),
             majorant_depth,
-            breaks,
         })
     }
-}
-
-/// The distances along `ray` within `[0, T_MAX]` where the density may have a kink: for a
-/// voxel grid, the planes of the sample centres (between them trilinear interpolation is
-/// a polynomial along any ray; past the outermost ones it is clamped). Smooth fields have
-/// none.
-pub fn breakpoints(field: &Field, ray: &Ray) -> Vec<f64> {
-    let Field::Grid(grid) = field else {
-        return Vec::new();
-    };
-    let (o, d) = (ray.origin().as_dvec3(), ray.dir().as_dvec3());
-    let (lo, hi) = (
-        grid.bounds().min().as_dvec3(),
-        grid.bounds().max().as_dvec3(),
-    );
-    let mut out = Vec::new();
-    for axis in 0..3 {
-        if d[axis] == 0.0 {
-            continue;
-        }
-        let n = grid.resolution()[axis];
-        for i in 0..n {
-            let plane = lo[axis] + (i as f64 + 0.5) * (hi[axis] - lo[axis]) / n as f64;
-            let t = (plane - o[axis]) / d[axis];
-            if t > 0.0 && t < T_MAX as f64 {
-                out.push(t);
-            }
-        }
-    }
-    out.sort_by(f64::total_cmp);
-    out
 }
 
 /// Nodes and weights of 8-point Gauss–Legendre on `[-1, 1]` (exact for polynomials of
@@ -238,21 +201,22 @@ const GL8: [(f64, f64); 4] = [
 ];
 
 /// `integral over [0, t_max] of f(density, segment)` along `ray`, by 8-point Gauss–Legendre
-/// on every piece between the majorant segments' ends, `breaks` and a uniform grid of
-/// [`PANELS_PER_UNIT`] panels per unit length.
+/// on every piece between the majorant segments' ends and a uniform grid of
+/// [`PANELS_PER_UNIT`] panels per unit length, for the study's smooth media (the voxel
+/// grids have the crate's exact rules, [`reference::voxel_optical_depth`] and its
+/// second-moment twins).
 ///
-/// The study's densities are polynomials between those points (the ramp, the voxel grid
-/// along its breakpoints) or smooth with a period far above the panel width (`sin^2`), so
-/// the rule is exact up to the `f32` rounding of the densities, at a fixed cost of about
-/// a thousand lookups. [`reference::integrate_segments`](nulltrack::reference::integrate_segments)
-/// is adaptive with an absolute tolerance instead, which the `f32` rounding of densities
-/// such as `mu^2 / mubar` at `tau = 8` keeps it from reaching below about `1e-7`; the test
-/// checks that the two agree.
+/// The smooth densities are polynomials between those points (the ramp) or smooth with a
+/// period far above the panel width (`sin^2`), so the rule is exact up to the `f32`
+/// rounding of the densities, at a fixed cost of about a thousand lookups; so are integrals
+/// of the piecewise-constant majorant. [`reference::integrate_segments`] is adaptive with an
+/// absolute tolerance instead, which the `f32` rounding of densities such as
+/// `mu^2 / mubar` at `tau = 8` keeps it from reaching below about `1e-7`; the test checks
+/// that the two agree.
 pub fn integrate<M: Medium + ?Sized>(
     m: &M,
     ray: &Ray,
     t_max: f32,
-    breaks: &[f64],
     f: impl Fn(f64, &MajorantSegment) -> f64,
 ) -> Result<f64, StudyError> {
     if !(t_max >= 0.0 && t_max.is_finite()) {
@@ -272,9 +236,7 @@ pub fn integrate<M: Medium + ?Sized>(
         let mut cuts = vec![a];
         let panels = ((b - a) * PANELS_PER_UNIT).ceil().max(1.0) as usize;
         cuts.extend((1..panels).map(|i| a + (b - a) * i as f64 / panels as f64));
-        cuts.extend(breaks.iter().copied().filter(|&t| t > a && t < b));
         cuts.push(b);
-        cuts.sort_by(f64::total_cmp);
         for w in cuts.windows(2) {
             let (c, h) = (0.5 * (w[0] + w[1]), 0.5 * (w[1] - w[0]));
             let g = |t: f64| f(m.density(ray.at(t as f32)) as f64, &seg);
@@ -497,36 +459,34 @@ pub fn closed_variance(
 /// Ratio tracking's second moment on `case` loosened by `k` (Campbell's theorem):
 /// `E[X^2] = exp(-integral (2 mu - mu^2 / mubar))`.
 pub fn ratio_second_moment(case: &Case, k: f32, ray: &Ray) -> Result<f64, StudyError> {
-    let x = with_loosened!(&case.field, k, |m| integrate(
-        &m,
-        ray,
-        T_MAX,
-        &case.breaks,
-        |mu, s| {
-            if s.majorant > 0.0 {
-                2.0 * mu - mu * mu / s.majorant as f64
-            } else {
-                0.0
-            }
+    if let Field::Grid(grid) = &case.field {
+        let m = Loosened::new(grid, k)?;
+        return Ok(reference::voxel_ratio_second_moment(grid, &m, ray, T_MAX)?);
+    }
+    let x = with_loosened!(&case.field, k, |m| integrate(&m, ray, T_MAX, |mu, s| {
+        if s.majorant > 0.0 {
+            2.0 * mu - mu * mu / s.majorant as f64
+        } else {
+            0.0
         }
-    )?);
+    })?);
     Ok((-x).exp())
 }
 
 /// Residual ratio tracking's second moment on `case` loosened by `k`:
 /// `E[X^2] = exp(-2 tau_c) exp(-integral (2 mu_r - mu_r^2 / mubar_r))`, `mu_r = mu - mu_c`.
 pub fn residual_second_moment(case: &Case, k: f32, ray: &Ray) -> Result<f64, StudyError> {
-    let x = with_loosened!(&case.field, k, |m| integrate(
-        &m,
-        ray,
-        T_MAX,
-        &case.breaks,
-        |mu, s| {
-            let (c, r) = (s.control as f64, s.residual as f64);
-            let mr = mu - c;
-            2.0 * c + if r > 0.0 { 2.0 * mr - mr * mr / r } else { 0.0 }
-        }
-    )?);
+    if let Field::Grid(grid) = &case.field {
+        let m = Loosened::new(grid, k)?;
+        return Ok(reference::voxel_residual_second_moment(
+            grid, &m, ray, T_MAX,
+        )?);
+    }
+    let x = with_loosened!(&case.field, k, |m| integrate(&m, ray, T_MAX, |mu, s| {
+        let (c, r) = (s.control as f64, s.residual as f64);
+        let mr = mu - c;
+        2.0 * c + if r > 0.0 { 2.0 * mr - mr * mr / r } else { 0.0 }
+    })?);
     Ok((-x).exp())
 }
 
