@@ -17,85 +17,38 @@ use nulltrack::*;
 use rand::Rng;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+mod common;
+
 /// Family-wise false-alarm probability of this file.
 const ALPHA: f64 = 1e-3;
 /// The file's statistical tests: 32 unbiasedness z-tests, 9 second moments, 24
 /// agreement tests, 2 chi-square tests, 2 on a long list of segments.
-const TESTS: f64 = 69.0;
+const TESTS: usize = 69;
 
 /// Each test's level under Sidak's correction.
 fn per_test_alpha() -> f64 {
-    1.0 - (1.0 - ALPHA).powf(1.0 / TESTS)
-}
-
-/// The inverse standard normal CDF (Acklam's rational approximation, relative error below
-/// 1.2e-9), for thresholds.
-fn inverse_normal(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969_683_028_665_376e1,
-        2.209_460_984_245_205e2,
-        -2.759_285_104_469_687e2,
-        1.383_577_518_672_69e2,
-        -3.066_479_806_614_716e1,
-        2.506_628_277_459_239,
-    ];
-    const B: [f64; 5] = [
-        -5.447_609_879_822_406e1,
-        1.615_858_368_580_409e2,
-        -1.556_989_798_598_866e2,
-        6.680_131_188_771_972e1,
-        -1.328_068_155_288_572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784_894_002_430_293e-3,
-        -3.223_964_580_411_365e-1,
-        -2.400_758_277_161_838,
-        -2.549_732_539_343_734,
-        4.374_664_141_464_968,
-        2.938_163_982_698_783,
-    ];
-    const D: [f64; 4] = [
-        7.784_695_709_041_462e-3,
-        3.224_671_290_700_398e-1,
-        2.445_134_137_142_996,
-        3.754_408_661_907_416,
-    ];
-    let tail = |q: f64| {
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    };
-    if p < 0.02425 {
-        tail((-2.0 * p.ln()).sqrt())
-    } else if p <= 1.0 - 0.02425 {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    } else {
-        -tail((-2.0 * (1.0 - p).ln()).sqrt())
-    }
+    1.0 - (1.0 - ALPHA).powf(1.0 / TESTS as f64)
 }
 
 /// The two-sided z threshold of one test: 4.34 for 69 tests at 1e-3.
 fn z_max() -> f64 {
-    -inverse_normal(0.5 * per_test_alpha())
+    common::sidak_threshold(ALPHA, TESTS)
 }
 
 /// The upper critical value of a chi-square test with `dof` degrees of freedom at the
 /// per-test level (Wilson and Hilferty's approximation).
 fn chi2_max(dof: f64) -> f64 {
-    let z = -inverse_normal(per_test_alpha());
+    let z = -common::inverse_normal_cdf(per_test_alpha());
     let h = 2.0 / (9.0 * dof);
     dof * (1.0 - h + z * h.sqrt()).powi(3)
 }
 
-/// The relative rounding an `f32` walk carries, as a floor under standard errors (it only
-/// matters where an estimator is deterministic, as residual ratio tracking on a
+/// The z-score of `mean` against `exact`, with the standard error `se` and
+/// [`common::ROUNDING`] as a floor under it (the relative rounding an `f32` walk carries; it
+/// only matters where an estimator is deterministic, as residual ratio tracking on a
 /// homogeneous medium with its exact control).
-const ROUNDING: f64 = 1e-5;
-
 fn z_of(mean: f64, se: f64, exact: f64) -> f64 {
-    let floor = ROUNDING * exact.abs().max(mean.abs());
+    let floor = common::ROUNDING * exact.abs().max(mean.abs());
     let d = mean - exact;
     if d == 0.0 {
         0.0
@@ -303,47 +256,39 @@ fn check_second_moment(what: &str, s: &Stats, exact: f64) {
 
 #[test]
 fn second_moments_on_the_batched_path() {
-    let n = 200_000;
+    /// `N` estimates over `[0, t_max]` of `ray`, from the seed of the case `what`.
+    fn stats<E: TransmittanceEstimator, M: Medium + ?Sized>(
+        e: &E,
+        m: &M,
+        ray: &Ray,
+        t_max: f32,
+        what: &str,
+    ) -> Stats {
+        batch::estimate_stats(e, m, ray, t_max, N, seed_of(what)).unwrap()
+    }
+    const N: u64 = 200_000;
     let ray = x_ray();
     // mu = 1, mubar = 2, L = 1: the reference notes' closed forms.
     let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
-    let stats = |e: &dyn Fn(u64) -> Stats, what: &str| e(seed_of(what));
     let cases: [(&str, f64, Stats); 5] = [
         (
             "ratio",
             closed::ratio_second_moment(1.0, 2.0, 1.0),
-            stats(
-                &|s| {
-                    batch::estimate_stats(&RatioTracking::default(), &fog, &ray, 1.0, n, s).unwrap()
-                },
-                "m2 ratio",
-            ),
+            stats(&RatioTracking::default(), &fog, &ray, 1.0, "m2 ratio"),
         ),
         (
             "delta",
             closed::delta_second_moment(1.0, 2.0, 1.0),
-            stats(
-                &|s| {
-                    batch::estimate_stats(&DeltaTracking::default(), &fog, &ray, 1.0, n, s).unwrap()
-                },
-                "m2 delta",
-            ),
+            stats(&DeltaTracking::default(), &fog, &ray, 1.0, "m2 delta"),
         ),
         (
             "next-flight ratio",
             closed::next_flight_ratio_second_moment(1.0, 2.0, 1.0),
             stats(
-                &|s| {
-                    batch::estimate_stats(
-                        &NextFlightRatioTracking::default(),
-                        &fog,
-                        &ray,
-                        1.0,
-                        n,
-                        s,
-                    )
-                    .unwrap()
-                },
+                &NextFlightRatioTracking::default(),
+                &fog,
+                &ray,
+                1.0,
                 "m2 nfr",
             ),
         ),
@@ -351,30 +296,17 @@ fn second_moments_on_the_batched_path() {
             "next-flight delta",
             closed::next_flight_delta_second_moment(1.0, 2.0, 1.0),
             stats(
-                &|s| {
-                    batch::estimate_stats(
-                        &NextFlightDeltaTracking::default(),
-                        &fog,
-                        &ray,
-                        1.0,
-                        n,
-                        s,
-                    )
-                    .unwrap()
-                },
+                &NextFlightDeltaTracking::default(),
+                &fog,
+                &ray,
+                1.0,
                 "m2 nfd",
             ),
         ),
         (
             "ratio-delta (0.1)",
             closed::ratio_delta_moment(1.0, 2.0, 1.0, 0.1, 2),
-            stats(
-                &|s| {
-                    batch::estimate_stats(&RatioDeltaTracking::default(), &fog, &ray, 1.0, n, s)
-                        .unwrap()
-                },
-                "m2 rd",
-            ),
+            stats(&RatioDeltaTracking::default(), &fog, &ray, 1.0, "m2 rd"),
         ),
     ];
     for (name, exact, s) in &cases {
@@ -382,64 +314,40 @@ fn second_moments_on_the_batched_path() {
     }
     // Residual ratio tracking with control 0.5 and residual majorant 1 (0.173774).
     let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
-    let s = batch::estimate_stats(
-        &ResidualRatioTracking::default(),
-        &split,
-        &ray,
-        1.0,
-        n,
-        seed_of("m2 res"),
-    )
-    .unwrap();
     check_second_moment(
         "residual, control 0.5, residual majorant 1",
-        &s,
+        &stats(
+            &ResidualRatioTracking::default(),
+            &split,
+            &ray,
+            1.0,
+            "m2 res",
+        ),
         closed::residual_second_moment(1.0, 0.5, 1.0, 1.0),
     );
     // Ratio tracking's second moment on inhomogeneous media, by quadrature.
     let m = Loosened::new(sin2(), 2.0).unwrap();
-    let s = batch::estimate_stats(
-        &RatioTracking::default(),
-        &m,
-        &ray,
-        1.0,
-        n,
-        seed_of("m2 sin2"),
-    )
-    .unwrap();
     check_second_moment(
         "ratio, sin2 k=2",
-        &s,
+        &stats(&RatioTracking::default(), &m, &ray, 1.0, "m2 sin2"),
         reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
     );
     let (v, vr) = (voxel(), voxel_ray());
-    let s = batch::estimate_stats(
-        &RatioTracking::default(),
-        &v,
-        &vr,
-        2.0,
-        n,
-        seed_of("m2 voxel"),
-    )
-    .unwrap();
     check_second_moment(
         "ratio, voxel",
-        &s,
+        &stats(&RatioTracking::default(), &v, &vr, 2.0, "m2 voxel"),
         reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
     );
     let sp = Split::new(sin2(), 1.5, 1.5).unwrap();
-    let s = batch::estimate_stats(
-        &ResidualRatioTracking::default(),
-        &sp,
-        &ray,
-        1.0,
-        n,
-        seed_of("m2 split"),
-    )
-    .unwrap();
     check_second_moment(
         "residual, split sin2",
-        &s,
+        &stats(
+            &ResidualRatioTracking::default(),
+            &sp,
+            &ray,
+            1.0,
+            "m2 split",
+        ),
         reference::residual_second_moment(&sp, &ray, 1.0, 1e-8).unwrap(),
     );
 }
@@ -448,7 +356,7 @@ fn second_moments_on_the_batched_path() {
 // (d) The scalar path, the batched path and the instruction sets agree.
 
 fn check_equal(what: &str, a: (f64, f64), b: (f64, f64)) {
-    let floor = ROUNDING * a.0.abs().max(b.0.abs());
+    let floor = common::ROUNDING * a.0.abs().max(b.0.abs());
     let d = a.0 - b.0;
     let z = if d == 0.0 {
         0.0
@@ -700,10 +608,10 @@ fn estimates_depend_on_their_own_stream_only() {
 /// fused multiply-add).
 fn levels() -> Vec<Level> {
     let mut v = vec![Level::new()];
-    if Level::new().as_avx512().is_some() {
-        if let Some(t) = Level::new().as_avx2() {
-            v.push(Level::Avx2(t));
-        }
+    if Level::new().as_avx512().is_some()
+        && let Some(t) = Level::new().as_avx2()
+    {
+        v.push(Level::Avx2(t));
     }
     v.push(Level::baseline());
     v

@@ -94,6 +94,34 @@ fn check<M: Medium>(
     out
 }
 
+/// [`check`] on [`voxel_case`], whose exact second moment `second` gives by quadrature.
+fn check_voxel(
+    family: &Family,
+    failures: &mut Vec<String>,
+    est: Estimator,
+    second: fn(&VoxelGrid, &Ray, f32, f64) -> Result<f64, reference::ReferenceError>,
+) {
+    let (grid, ray, t_max) = voxel_case();
+    let tol = common::quadrature_tol(&grid, &ray, t_max);
+    let exact = Exact {
+        mean: (-common::exact_depth(&grid, &ray, t_max)).exp(),
+        second: second(&grid, &ray, t_max, tol).unwrap(),
+        lookups: None,
+    };
+    let n = N_HETEROGENEOUS;
+    check(
+        family,
+        failures,
+        "voxel grid",
+        est,
+        &grid,
+        &ray,
+        t_max,
+        n,
+        exact,
+    );
+}
+
 fn finish(family: &Family, failures: Vec<String>) {
     family.finish();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -314,24 +342,7 @@ fn ratio_tracking() {
         );
     }
     // A voxel grid: many majorant segments, vacuum cells.
-    let (grid, gray, t_max) = voxel_case();
-    let tol = common::quadrature_tol(&grid, &gray, t_max);
-    let exact = Exact {
-        mean: (-common::exact_depth(&grid, &gray, t_max)).exp(),
-        second: reference::ratio_second_moment(&grid, &gray, t_max, tol).unwrap(),
-        lookups: None,
-    };
-    check(
-        &family,
-        &mut failures,
-        "voxel grid",
-        est,
-        &grid,
-        &gray,
-        t_max,
-        N_HETEROGENEOUS,
-        exact,
-    );
+    check_voxel(&family, &mut failures, est, reference::ratio_second_moment);
     finish(&family, failures);
 }
 
@@ -463,23 +474,11 @@ fn residual_ratio_tracking() {
         N_HETEROGENEOUS,
         exact,
     );
-    let (grid, gray, t_max) = voxel_case();
-    let tol = common::quadrature_tol(&grid, &gray, t_max);
-    let exact = Exact {
-        mean: (-common::exact_depth(&grid, &gray, t_max)).exp(),
-        second: reference::residual_second_moment(&grid, &gray, t_max, tol).unwrap(),
-        lookups: None,
-    };
-    check(
+    check_voxel(
         &family,
         &mut failures,
-        "voxel grid",
         est,
-        &grid,
-        &gray,
-        t_max,
-        N_HETEROGENEOUS,
-        exact,
+        reference::residual_second_moment,
     );
     finish(&family, failures);
 }
