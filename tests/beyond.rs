@@ -3,15 +3,20 @@
 //!
 //! Statistics: every check is a two-sided z-test with a fixed seed, its threshold taken from
 //! the sample variance, at a family-wise level of `FAMILY_ALPHA` over at most `CHECKS`
-//! checks in this file (Sidak). The media exercise the higher-order terms: linear ramps
+//! checks in this file (Sidak). Every statistical test runs on both paths
+//! ([`Path::ALL`]): the scalar `estimate` and the batch API (`batch::estimate_batch`,
+//! whose ray-marching and CMF lookups run on SIMD lanes); curves have the scalar path only. The media exercise the higher-order terms: linear ramps
 //! (also with one-point combs), steep ramps, a Gaussian blob, a step, a hole, voxel grids
 //! and a control that does not bound the density; homogeneous media, on which every comb
 //! is exact, serve only the zero-variance and exact-moment checks.
 
+mod common;
+
+use common::Path;
 use nulltrack::{
     Aabb, DebiasedRayMarching, Estimate, Homogeneous, InputError, Loosened, MajorantSegment,
     Medium, ParamError, PowerSeriesCmf, PowerSeriesCumulative, Procedural, RatioTracking, Ray,
-    Status, TransmittanceEstimator, UnbiasedRayMarching, Vec3, VoxelGrid, reference,
+    Status, TransmittanceEstimator, UnbiasedRayMarching, Vec3, VoxelGrid, batch, reference,
 };
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -21,9 +26,9 @@ use rand_pcg::Pcg64;
 
 /// The family-wise false-alarm probability of this file's statistical checks.
 const FAMILY_ALPHA: f64 = 1e-3;
-/// An upper bound on the number of statistical checks in this file (Sidak with an upper
-/// bound is conservative).
-const CHECKS: f64 = 400.0;
+/// An upper bound on the number of statistical checks in this file, both paths counted
+/// (514 run; Sidak with an upper bound is conservative, and `count_check` keeps it one).
+const CHECKS: f64 = 540.0;
 
 static CHECKS_RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
@@ -105,8 +110,32 @@ impl Stats {
     }
 }
 
-/// `n` estimates with a fixed seed; every one must be clean.
+/// `n` estimates on `path` with a fixed seed: on the scalar path from one `Pcg64` seeded
+/// with `seed`, on the batched path from the batch API's streams of `seed`.
+fn estimates<E: TransmittanceEstimator, M: Medium>(
+    path: Path,
+    e: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: usize,
+    seed: u64,
+) -> Vec<Estimate> {
+    match path {
+        Path::Scalar => {
+            let mut rng = Pcg64::seed_from_u64(seed);
+            (0..n)
+                .map(|_| e.estimate(medium, ray, t_max, &mut rng))
+                .collect()
+        }
+        Path::Batched => batch::estimate_batch(e, medium, &vec![*ray; n], &vec![t_max; n], seed)
+            .expect("as many t_max as rays"),
+    }
+}
+
+/// `n` estimates on `path` with a fixed seed; every one must be clean.
 fn sample<E: TransmittanceEstimator, M: Medium>(
+    path: Path,
     e: &E,
     medium: &M,
     ray: &Ray,
@@ -114,13 +143,12 @@ fn sample<E: TransmittanceEstimator, M: Medium>(
     n: usize,
     seed: u64,
 ) -> Stats {
-    let mut rng = Pcg64::seed_from_u64(seed);
     let mut s = Stats::default();
-    for _ in 0..n {
-        let est = e.estimate(medium, ray, t_max, &mut rng);
+    for est in estimates(path, e, medium, ray, t_max, n, seed) {
         assert!(
             est.is_clean() && est.value.is_finite(),
-            "unclean estimate {est:?}"
+            "unclean estimate {est:?} ({})",
+            path.name()
         );
         s.collisions += est.collisions as u64 + est.majorant_violations as u64;
         s.push(est.value as f64, est.lookups);
@@ -231,7 +259,11 @@ fn hash(p: Vec3) -> u32 {
 /// A spiky grid: one voxel in 29 at density 100 in a background of 0.3.
 fn spiky_grid() -> VoxelGrid {
     VoxelGrid::from_fn([32, 32, 32], Aabb::unit(), |p| {
-        if hash(p) % 29 == 0 { 100.0 } else { 0.3 }
+        if hash(p).is_multiple_of(29) {
+            100.0
+        } else {
+            0.3
+        }
     })
     .unwrap()
 }
@@ -342,69 +374,41 @@ fn check_all_estimators_against<M: Medium>(
     seed: u64,
     exact: f64,
 ) {
-    check_mean(
-        &format!("{label}: URM"),
-        &sample(&UnbiasedRayMarching::default(), medium, ray, t_max, n, seed),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: URM plain"),
-        &sample(
-            &UnbiasedRayMarching::plain(),
-            medium,
-            ray,
-            t_max,
-            n,
-            seed + 1,
-        ),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: PS cumulative"),
-        &sample(
-            &PowerSeriesCumulative::default(),
-            medium,
-            ray,
-            t_max,
-            n,
-            seed + 2,
-        ),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: PS CMF"),
-        &sample(&PowerSeriesCmf::default(), medium, ray, t_max, n, seed + 3),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: debiased (cut 8)"),
-        &sample(&debiased_deep(), medium, ray, t_max, n, seed + 4),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: URM, control coordinate"),
-        &sample(
-            &UnbiasedRayMarching::default().in_control_coordinate(),
-            medium,
-            ray,
-            t_max,
-            n,
-            seed + 5,
-        ),
-        exact,
-    );
-    check_mean(
-        &format!("{label}: debiased (cut 8), control coordinate"),
-        &sample(
-            &debiased_deep().in_control_coordinate(),
-            medium,
-            ray,
-            t_max,
-            n,
-            seed + 6,
-        ),
-        exact,
-    );
+    for path in Path::ALL {
+        let check = |name: &str, s: Stats| {
+            check_mean(&format!("{label}: {name} [{}]", path.name()), &s, exact)
+        };
+        let (urm, deb) = (UnbiasedRayMarching::default(), debiased_deep());
+        let urm_c = urm.in_control_coordinate();
+        let deb_c = deb.in_control_coordinate();
+        let plain = UnbiasedRayMarching::plain();
+        let (cum, cmf) = (PowerSeriesCumulative::default(), PowerSeriesCmf::default());
+        check("URM", sample(path, &urm, medium, ray, t_max, n, seed));
+        check(
+            "URM plain",
+            sample(path, &plain, medium, ray, t_max, n, seed + 1),
+        );
+        check(
+            "PS cumulative",
+            sample(path, &cum, medium, ray, t_max, n, seed + 2),
+        );
+        check(
+            "PS CMF",
+            sample(path, &cmf, medium, ray, t_max, n, seed + 3),
+        );
+        check(
+            "debiased (cut 8)",
+            sample(path, &deb, medium, ray, t_max, n, seed + 4),
+        );
+        check(
+            "URM, control coordinate",
+            sample(path, &urm_c, medium, ray, t_max, n, seed + 5),
+        );
+        check(
+            "debiased (cut 8), control coordinate",
+            sample(path, &deb_c, medium, ray, t_max, n, seed + 6),
+        );
+    }
 }
 
 #[test]
@@ -440,28 +444,30 @@ fn unbiased_on_ramps() {
 fn unbiased_ray_marching_with_one_point_combs() {
     let ray = ray_x();
     let thin = Procedural::ramp(0.0, Vec3::new(4.0, 0.0, 0.0), Aabb::unit()).unwrap();
-    for (i, e) in [UnbiasedRayMarching::default(), UnbiasedRayMarching::plain()]
-        .into_iter()
-        .enumerate()
-    {
-        let e = e.with_comb_size(1).unwrap();
-        let seed = 100 + 10 * i as u64;
-        check_mean(
-            &format!("mild ramp M = 1 ({i})"),
-            &sample(&e, &mild_ramp(), &ray, 1.0, 400_000, seed),
-            exact_t(&mild_ramp(), &ray, 1.0),
-        );
-        check_mean(
-            &format!("ramp 0..4 M = 1 ({i})"),
-            &sample(&e, &thin, &ray, 1.0, 400_000, seed + 1),
-            exact_t(&thin, &ray, 1.0),
-        );
-    }
-    // The plain roulette with M = 1 has exact lookups N + 1 >= 3.
-    let mut rng = Pcg64::seed_from_u64(7);
-    let e = UnbiasedRayMarching::plain().with_comb_size(1).unwrap();
-    for _ in 0..1000 {
-        assert!(e.estimate(&mild_ramp(), &ray, 1.0, &mut rng).lookups >= 3);
+    for path in Path::ALL {
+        for (i, e) in [UnbiasedRayMarching::default(), UnbiasedRayMarching::plain()]
+            .into_iter()
+            .enumerate()
+        {
+            let e = e.with_comb_size(1).unwrap();
+            let seed = 100 + 10 * i as u64;
+            let p = path.name();
+            check_mean(
+                &format!("mild ramp M = 1 ({i}) [{p}]"),
+                &sample(path, &e, &mild_ramp(), &ray, 1.0, 400_000, seed),
+                exact_t(&mild_ramp(), &ray, 1.0),
+            );
+            check_mean(
+                &format!("ramp 0..4 M = 1 ({i}) [{p}]"),
+                &sample(path, &e, &thin, &ray, 1.0, 400_000, seed + 1),
+                exact_t(&thin, &ray, 1.0),
+            );
+        }
+        // The plain roulette with M = 1 has exact lookups N + 1 >= 3.
+        let e = UnbiasedRayMarching::plain().with_comb_size(1).unwrap();
+        for est in estimates(path, &e, &mild_ramp(), &ray, 1.0, 1000, 7) {
+            assert!(est.lookups >= 3, "{est:?} ({})", path.name());
+        }
     }
 }
 
@@ -528,26 +534,32 @@ fn unbiased_on_voxel_grids() {
 #[test]
 fn ray_marching_is_zero_variance_on_homogeneous_media() {
     let ray = ray_x();
-    let mut rng = Pcg64::seed_from_u64(500);
-    for mu in [0.05f32, 1.0, 3.0, 12.0] {
-        for t_max in [0.25f32, 1.0, 2.5] {
-            for k in [1.0f32, 3.0, 0.5] {
-                let fog = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
-                let exact = (-(mu as f64) * t_max as f64).exp();
-                for i in 0..2000 {
-                    let urm = UnbiasedRayMarching::default().estimate(&fog, &ray, t_max, &mut rng);
-                    let plain = UnbiasedRayMarching::plain().estimate(&fog, &ray, t_max, &mut rng);
-                    let deb = DebiasedRayMarching::default().estimate(&fog, &ray, t_max, &mut rng);
-                    let urm_c = UnbiasedRayMarching::default()
-                        .in_control_coordinate()
-                        .estimate(&fog, &ray, t_max, &mut rng);
-                    let deb_c = DebiasedRayMarching::default()
-                        .in_control_coordinate()
-                        .estimate(&fog, &ray, t_max, &mut rng);
-                    for e in [urm, plain, deb, urm_c, deb_c] {
+    let plain = UnbiasedRayMarching::plain();
+    let (urm, deb) = (
+        UnbiasedRayMarching::default(),
+        DebiasedRayMarching::default(),
+    );
+    let (urm_c, deb_c) = (urm.in_control_coordinate(), deb.in_control_coordinate());
+    for path in Path::ALL {
+        let mut seed = 500;
+        for mu in [0.05f32, 1.0, 3.0, 12.0] {
+            for t_max in [0.25f32, 1.0, 2.5] {
+                for k in [1.0f32, 3.0, 0.5] {
+                    let fog = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
+                    let exact = (-(mu as f64) * t_max as f64).exp();
+                    seed += 1;
+                    let all = [
+                        estimates(path, &urm, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &plain, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &deb, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &urm_c, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &deb_c, &fog, &ray, t_max, 2000, seed),
+                    ];
+                    for (i, e) in all.iter().flatten().enumerate() {
                         assert!(
                             e.is_clean() && ((e.value as f64 - exact) / exact).abs() < 4e-6,
-                            "mu {mu} t_max {t_max} k {k} #{i}: {e:?} vs {exact}"
+                            "mu {mu} t_max {t_max} k {k} #{i} ({}): {e:?} vs {exact}",
+                            path.name()
                         );
                     }
                 }
@@ -614,58 +626,97 @@ fn series_moments<M: Medium>(medium: &M, ray: &Ray, t_max: f32) -> (f64, f64, f6
 #[test]
 fn power_series_cmf_second_moment_is_exact() {
     let ray = ray_x();
-    let cases: [(&str, Box<dyn Fn(u64) -> (Stats, (f64, f64, f64))>); 4] = [
+    type Case<'a> = (
+        &'a str,
+        Box<dyn Fn(Path, u64) -> (Stats, (f64, f64, f64)) + 'a>,
+    );
+    let cases: [Case; 4] = [
         (
             "steep ramp",
-            Box::new(|seed| {
+            Box::new(|path, seed| {
                 let m = steep_ramp();
                 (
-                    sample(&PowerSeriesCmf::default(), &m, &ray, 1.0, 200_000, seed),
+                    sample(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
                     series_moments(&m, &ray, 1.0),
                 )
             }),
         ),
         (
             "ramp, control below",
-            Box::new(|seed| {
+            Box::new(|path, seed| {
                 let m = Loosened::new(steep_ramp(), 0.5).unwrap();
                 (
-                    sample(&PowerSeriesCmf::default(), &m, &ray, 1.0, 200_000, seed),
+                    sample(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
                     series_moments(&m, &ray, 1.0),
                 )
             }),
         ),
         (
             "step",
-            Box::new(|seed| {
+            Box::new(|path, seed| {
                 let m = step();
                 (
-                    sample(&PowerSeriesCmf::default(), &m, &ray, 1.0, 200_000, seed),
+                    sample(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
                     series_moments(&m, &ray, 1.0),
                 )
             }),
         ),
         (
             "bumpy grid, diagonal",
-            Box::new(|seed| {
+            Box::new(|path, seed| {
                 let m = bumpy_grid();
                 let diag = diagonal_ray();
                 (
-                    sample(&PowerSeriesCmf::default(), &m, &diag, 2.0, 40_000, seed),
+                    sample(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &diag,
+                        2.0,
+                        40_000,
+                        seed,
+                    ),
                     series_moments(&m, &diag, 2.0),
                 )
             }),
         ),
     ];
-    for (i, (label, run)) in cases.iter().enumerate() {
-        let (s, (tau_c, m1, m2)) = run(600 + i as u64);
-        let (mean, second) = cmf_exact(tau_c, m1, m2);
-        assert!(
-            ((mean - (-(tau_c - m1)).exp()) / mean).abs() < 1e-9,
-            "{label}: the series sums to T"
-        );
-        check_mean(label, &s, mean);
-        check_second_moment(label, &s, second);
+    for path in Path::ALL {
+        for (i, (label, run)) in cases.iter().enumerate() {
+            let (s, (tau_c, m1, m2)) = run(path, 600 + i as u64);
+            let (mean, second) = cmf_exact(tau_c, m1, m2);
+            assert!(
+                ((mean - (-(tau_c - m1)).exp()) / mean).abs() < 1e-9,
+                "{label}: the series sums to T"
+            );
+            let label = format!("{label} [{}]", path.name());
+            check_mean(&label, &s, mean);
+            check_second_moment(&label, &s, second);
+        }
     }
     // The closed forms on the steep ramp: m1 = 5, m2 = 100/3.
     let (tau_c, m1, m2) = series_moments(&steep_ramp(), &ray, 1.0);
@@ -723,24 +774,25 @@ fn power_series_cumulative_moments_and_roulette_are_exact_on_homogeneous_media()
             "case {i}: the path's mean is T"
         );
 
-        let mut rng = Pcg64::seed_from_u64(700 + i as u64);
-        let (mut s, mut orders) = (Stats::default(), vec![0u64; path.len() + 2]);
-        for _ in 0..n {
-            let e = PowerSeriesCumulative::default().estimate(&fog, &ray, l, &mut rng);
-            assert!(e.is_clean());
-            s.push(e.value as f64, e.lookups);
-            orders[(e.lookups as usize - 1).min(path.len() + 1)] += 1;
-        }
-        let label = format!("cumulative, mu {mu}, k {k}, l {l}");
-        check_mean(&label, &s, exact);
-        check_second_moment(&label, &s, second);
-        // The roulette: P(N >= k) against the path's product of acceptances, where the
-        // probability is neither 0 nor 1.
-        for kk in 1..path.len() {
-            let p = path[kk].0;
-            if p < 1.0 && p * n as f64 > 20.0 {
-                let hits: u64 = orders[kk..].iter().sum();
-                check_frequency(&format!("{label}: P(N >= {kk})"), hits, n, p);
+        for way in Path::ALL {
+            let e = PowerSeriesCumulative::default();
+            let (mut s, mut orders) = (Stats::default(), vec![0u64; path.len() + 2]);
+            for e in estimates(way, &e, &fog, &ray, l, n as usize, 700 + i as u64) {
+                assert!(e.is_clean());
+                s.push(e.value as f64, e.lookups);
+                orders[(e.lookups as usize - 1).min(path.len() + 1)] += 1;
+            }
+            let label = format!("cumulative, mu {mu}, k {k}, l {l} [{}]", way.name());
+            check_mean(&label, &s, exact);
+            check_second_moment(&label, &s, second);
+            // The roulette: P(N >= k) against the path's product of acceptances, where the
+            // probability is neither 0 nor 1.
+            for kk in 1..path.len() {
+                let p = path[kk].0;
+                if p < 1.0 && p * n as f64 > 20.0 {
+                    let hits: u64 = orders[kk..].iter().sum();
+                    check_frequency(&format!("{label}: P(N >= {kk})"), hits, n, p);
+                }
             }
         }
     }
@@ -772,15 +824,18 @@ fn debiased_ray_marching_mean_is_the_cut_comb_mean() {
             12.0,
         ),
     ];
-    for (i, (e, finest)) in cases.iter().enumerate() {
-        let s = sample(e, &ramp, &ray, 1.0, 400_000, 800 + i as u64);
-        check_mean(&format!("debiased {e:?}"), &s, b(*finest));
-        if i == 0 {
-            let z = (s.mean - exact) / s.se();
-            assert!(
-                z.abs() > z_crit(),
-                "plain ray marching's bias is visible: z = {z}"
-            );
+    for path in Path::ALL {
+        for (i, (e, finest)) in cases.iter().enumerate() {
+            let s = sample(path, e, &ramp, &ray, 1.0, 400_000, 800 + i as u64);
+            check_mean(&format!("debiased {e:?} [{}]", path.name()), &s, b(*finest));
+            if i == 0 {
+                let z = (s.mean - exact) / s.se();
+                assert!(
+                    z.abs() > z_crit(),
+                    "plain ray marching's bias is visible: z = {z} ({})",
+                    path.name()
+                );
+            }
         }
     }
 }
@@ -789,13 +844,11 @@ fn debiased_ray_marching_mean_is_the_cut_comb_mean() {
 // Roulettes
 
 /// `N` of unbiased ray marching from its cost on a homogeneous medium with `M = 1`.
-fn urm_orders(e: &UnbiasedRayMarching, n: u64, seed: u64) -> Vec<u64> {
+fn urm_orders(path: Path, e: &UnbiasedRayMarching, n: u64, seed: u64) -> Vec<u64> {
     let fog = Homogeneous::new(1.0).unwrap();
     let e = e.with_comb_size(1).unwrap();
-    let mut rng = Pcg64::seed_from_u64(seed);
     let mut counts = vec![0u64; 80];
-    for _ in 0..n {
-        let est = e.estimate(&fog, &ray_x(), 1.0, &mut rng);
+    for est in estimates(path, &e, &fog, &ray_x(), 1.0, n as usize, seed) {
         assert_eq!(est.status, Status::Complete);
         counts[est.lookups as usize - 1] += 1;
     }
@@ -831,7 +884,10 @@ fn unbiased_ray_marching_roulette_probabilities() {
     for k in 1..20 {
         assert!((aggressive.order_survival(k) - formula(k)).abs() <= 1e-6 * formula(k));
     }
-    check_survival("aggressive", &urm_orders(&aggressive, n, 900), n, formula);
+    for path in Path::ALL {
+        let label = format!("aggressive [{}]", path.name());
+        check_survival(&label, &urm_orders(path, &aggressive, n, 900), n, formula);
+    }
 
     let plain = UnbiasedRayMarching::plain();
     let formula = |k: u32| {
@@ -841,16 +897,17 @@ fn unbiased_ray_marching_roulette_probabilities() {
             2f64.powi(k as i32 - 1) / factorial(k)
         }
     };
-    check_survival("plain", &urm_orders(&plain, n, 901), n, formula);
+    for path in Path::ALL {
+        let label = format!("plain [{}]", path.name());
+        check_survival(&label, &urm_orders(path, &plain, n, 901), n, formula);
+    }
 
     let custom = UnbiasedRayMarching::new(0.5, 1, 3.0).unwrap();
     let formula = |k: u32| 0.5 * (2..=k).map(|j| (3.0 / j as f64).min(1.0)).product::<f64>();
-    check_survival(
-        "p_z 0.5, K 1, c 3",
-        &urm_orders(&custom, n, 902),
-        n,
-        formula,
-    );
+    for path in Path::ALL {
+        let label = format!("p_z 0.5, K 1, c 3 [{}]", path.name());
+        check_survival(&label, &urm_orders(path, &custom, n, 902), n, formula);
+    }
 
     // Expected orders and comb sizes against the reference's numbers.
     assert!((plain.expected_order() - 3.194_528).abs() < 1e-5);
@@ -877,16 +934,16 @@ fn power_series_cmf_roulette_probabilities() {
         }
         // A control twice the density: X = tau_c / 2 is never 0, so the lookups are N.
         let fog = Loosened::new(Homogeneous::new(tau as f32 / 2.0).unwrap(), 2.0).unwrap();
-        let mut rng = Pcg64::seed_from_u64(1000 + i as u64);
-        let mut counts = vec![0u64; 200];
-        for _ in 0..n {
-            let e = PowerSeriesCmf::default().estimate(&fog, &ray_x(), 1.0, &mut rng);
-            counts[e.lookups as usize] += 1;
-        }
         let tau_c = fog.majorants(&ray_x(), 1.0).next().unwrap().majorant as f64;
-        check_survival(&format!("CMF tau_c {tau}"), &counts, n, |k| {
-            cmf_survival(tau_c, k as u64)
-        });
+        for path in Path::ALL {
+            let mut counts = vec![0u64; 200];
+            let e = PowerSeriesCmf::default();
+            for e in estimates(path, &e, &fog, &ray_x(), 1.0, n as usize, 1000 + i as u64) {
+                counts[e.lookups as usize] += 1;
+            }
+            let label = format!("CMF tau_c {tau} [{}]", path.name());
+            check_survival(&label, &counts, n, |k| cmf_survival(tau_c, k as u64));
+        }
     }
     // Large depths use the normal approximation of the quantile, still near it.
     let k = PowerSeriesCmf::deterministic_order(10_000.0);
@@ -905,24 +962,25 @@ fn debiased_ray_marching_level_probabilities() {
     .enumerate()
     {
         let e = e.with_base_samples(1).unwrap();
-        let mut rng = Pcg64::seed_from_u64(1100 + i as u64);
-        let mut counts = [0u64; 17];
-        for _ in 0..n {
-            let lookups = e.estimate(&fog, &ray_x(), 1.0, &mut rng).lookups;
-            assert!(lookups.is_power_of_two());
-            counts[lookups.trailing_zeros() as usize] += 1;
+        for path in Path::ALL {
+            let mut counts = [0u64; 17];
+            for est in estimates(path, &e, &fog, &ray_x(), 1.0, n as usize, 1100 + i as u64) {
+                assert!(est.lookups.is_power_of_two());
+                counts[est.lookups.trailing_zeros() as usize] += 1;
+            }
+            let q = e.q() as f64;
+            for j in 0..=e.max_level() {
+                let p = if j < e.max_level() {
+                    (1.0 - q) * q.powi(j as i32)
+                } else {
+                    q.powi(j as i32)
+                };
+                assert!((e.level_probability(j) - p).abs() < 1e-12);
+                let label = format!("{e:?}: P(J = {j}) [{}]", path.name());
+                check_frequency(&label, counts[j as usize], n, p);
+            }
+            assert_eq!(counts[e.max_level() as usize + 1..].iter().sum::<u64>(), 0);
         }
-        let q = e.q() as f64;
-        for j in 0..=e.max_level() {
-            let p = if j < e.max_level() {
-                (1.0 - q) * q.powi(j as i32)
-            } else {
-                q.powi(j as i32)
-            };
-            assert!((e.level_probability(j) - p).abs() < 1e-12);
-            check_frequency(&format!("{e:?}: P(J = {j})"), counts[j as usize], n, p);
-        }
-        assert_eq!(counts[e.max_level() as usize + 1..].iter().sum::<u64>(), 0);
     }
     // Cycles' defaults: 0.9 * 0.1^j, the tail 1e-4 at the cut.
     let d = DebiasedRayMarching::default();
@@ -1246,14 +1304,17 @@ fn caps_are_reported_as_budget_exhausted() {
         .with_comb_size(1)
         .unwrap();
     let n = 30_000;
-    let hits = (0..n)
-        .filter(|_| {
-            let e = capped.estimate(&mild_ramp(), &ray, 1.0, &mut rng);
-            assert!(e.lookups == 3 && e.value.is_finite());
-            e.status == Status::BudgetExhausted
-        })
-        .count();
-    check_frequency("URM cap 2", hits as u64, n, 2.0 / 3.0);
+    for path in Path::ALL {
+        let hits = estimates(path, &capped, &mild_ramp(), &ray, 1.0, n, 1500)
+            .iter()
+            .filter(|e| {
+                assert!(e.lookups == 3 && e.value.is_finite());
+                e.status == Status::BudgetExhausted
+            })
+            .count();
+        let label = format!("URM cap 2 [{}]", path.name());
+        check_frequency(&label, hits as u64, n as u64, 2.0 / 3.0);
+    }
     // The power series with a cap of 5 samples where both take more terms surely: a control
     // twice a homogeneous density 5, X = 5, W_k = 5^k / k! >= 1 up to k = 10, and a
     // Poisson(10) quantile of 18.
@@ -1355,7 +1416,15 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
     let t = exact_t(&ramp, &ray, 1.0);
     let rt_var = reference::ratio_second_moment(&loose, &ray, 1.0, 1e-9).unwrap() - t * t;
     let rt_eff = 1.0 / (rt_var * 20.0);
-    let rt = sample(&RatioTracking::default(), &loose, &ray, 1.0, 200_000, 1600);
+    let rt = sample(
+        Path::Scalar,
+        &RatioTracking::default(),
+        &loose,
+        &ray,
+        1.0,
+        200_000,
+        1600,
+    );
     assert!((rt.lookups - 20.0).abs() < 0.1);
     println!(
         "smooth thick ramp mu = 10x, tau = 5: ratio tracking (majorant 20) efficiency {rt_eff:.4e} exact, {:.4e} measured",
@@ -1376,23 +1445,63 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
     };
     let urm = report(
         "unbiased ray marching",
-        &sample(&UnbiasedRayMarching::default(), &ramp, &ray, 1.0, n, 1601),
+        &sample(
+            Path::Scalar,
+            &UnbiasedRayMarching::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            1601,
+        ),
     );
     report(
         "  plain roulette",
-        &sample(&UnbiasedRayMarching::plain(), &ramp, &ray, 1.0, n, 1602),
+        &sample(
+            Path::Scalar,
+            &UnbiasedRayMarching::plain(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            1602,
+        ),
     );
     let cum = report(
         "power series cumulative",
-        &sample(&PowerSeriesCumulative::default(), &ramp, &ray, 1.0, n, 1603),
+        &sample(
+            Path::Scalar,
+            &PowerSeriesCumulative::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            1603,
+        ),
     );
     let cmf = report(
         "power series CMF",
-        &sample(&PowerSeriesCmf::default(), &ramp, &ray, 1.0, n, 1604),
+        &sample(
+            Path::Scalar,
+            &PowerSeriesCmf::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            1604,
+        ),
     );
     let deb = report(
         "debiased ray marching",
-        &sample(&DebiasedRayMarching::default(), &ramp, &ray, 1.0, n, 1605),
+        &sample(
+            Path::Scalar,
+            &DebiasedRayMarching::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            1605,
+        ),
     );
     // The target for unbiased ray marching holds with margin; the power series do
     // not reach 5x here (about 4x and 2x), but they do beat this ratio tracking.
@@ -1426,7 +1535,15 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
     for (label, grid, rays) in &grids {
         for (r, (ray, t_max)) in rays.iter().enumerate() {
             let t_max = *t_max;
-            let rt = sample(&RatioTracking::default(), grid, ray, t_max, 20_000, 1700);
+            let rt = sample(
+                Path::Scalar,
+                &RatioTracking::default(),
+                grid,
+                ray,
+                t_max,
+                20_000,
+                1700,
+            );
             let rt_eff = efficiency(&rt).0;
             println!(
                 "{label}, ray {r}: T = {:.4e}, ratio tracking efficiency {rt_eff:.4e} ({:.1} lookups)",
@@ -1443,6 +1560,7 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             row(
                 "unbiased ray marching",
                 sample(
+                    Path::Scalar,
                     &UnbiasedRayMarching::default(),
                     grid,
                     ray,
@@ -1454,6 +1572,7 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             row(
                 "power series cumulative",
                 sample(
+                    Path::Scalar,
                     &PowerSeriesCumulative::default(),
                     grid,
                     ray,
@@ -1464,11 +1583,20 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             );
             row(
                 "power series CMF",
-                sample(&PowerSeriesCmf::default(), grid, ray, t_max, 20_000, 1703),
+                sample(
+                    Path::Scalar,
+                    &PowerSeriesCmf::default(),
+                    grid,
+                    ray,
+                    t_max,
+                    20_000,
+                    1703,
+                ),
             );
             row(
                 "URM, control coordinate",
                 sample(
+                    Path::Scalar,
                     &UnbiasedRayMarching::default().in_control_coordinate(),
                     grid,
                     ray,
@@ -1480,6 +1608,7 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             row(
                 "debiased, control coord.",
                 sample(
+                    Path::Scalar,
                     &DebiasedRayMarching::default().in_control_coordinate(),
                     grid,
                     ray,
@@ -1491,6 +1620,7 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             row(
                 "debiased ray marching",
                 sample(
+                    Path::Scalar,
                     &DebiasedRayMarching::default(),
                     grid,
                     ray,

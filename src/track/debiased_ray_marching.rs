@@ -1,8 +1,9 @@
+use super::Estimate;
 use super::driver::uniform;
 use super::ray_marching::{
-    ControlTable, counts_for, decision, finish, prepare, ratio_at, transparent,
+    ControlTable, Densities, Marching, comb_ratios, counts_for, decision, finish,
+    marching_estimator, transparent,
 };
-use super::{Estimate, TransmittanceEstimator};
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
 
@@ -57,11 +58,18 @@ const INLINE_SUBS: usize = 16;
 ///
 /// # Curve
 ///
-/// [`estimate_curve`](TransmittanceEstimator::estimate_curve) reuses the level and the comb
+/// [`estimate_curve`](crate::TransmittanceEstimator::estimate_curve) reuses the level and the comb
 /// for every distance `d`, with each (sub-)comb restricted to its points before `d`, which
 /// keeps every piece an unbiased estimate of `tau(d)` and the telescoping identity intact:
 /// `out[i]` has mean `B(d_i)` of the restricted finest comb (the same cut bias), at no extra
 /// lookup; the value at `t_max` is the estimate itself.
+///
+/// # Batched form
+///
+/// As [`UnbiasedRayMarching`](crate::UnbiasedRayMarching)'s: each estimate on its own
+/// stream, the comb's points looked up 16 at a time on SIMD lanes, summed in the scalar
+/// order; bitwise the scalar estimate where the medium's lane density is bitwise its scalar
+/// one (homogeneous, ramp, voxel grid).
 ///
 /// # Input
 ///
@@ -194,60 +202,6 @@ impl DebiasedRayMarching {
         }
         j
     }
-
-    fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        mut curve: Option<(&[f32], &mut [f32])>,
-        rng: &mut R,
-    ) -> Estimate {
-        let table = match prepare(
-            medium,
-            ray,
-            t_max,
-            curve.as_ref().map(|(d, o)| (*d, o.len())),
-            self.by_length,
-        ) {
-            Ok(t) => t,
-            Err(e) => return e,
-        };
-        let tau_c = table.depth();
-        if tau_c == 0.0 {
-            return transparent(curve.map(|(_, o)| o));
-        }
-        let mut est = Estimate::empty();
-        let k = self.base_samples(tau_c);
-        let level = self.sample_level(rng);
-        let sums = Level {
-            n: 1 << level,
-            h: table.extent() / ((k as u64) << level) as f64,
-            pmf: self.level_probability(level),
-        };
-        let mut inline = [0.0f64; INLINE_SUBS];
-        let mut heap = Vec::new();
-        let subs: &mut [f64] = if sums.n <= INLINE_SUBS {
-            &mut inline[..sums.n]
-        } else {
-            heap.resize(sums.n, 0.0);
-            &mut heap
-        };
-        let value = march(
-            &table,
-            medium,
-            ray,
-            &sums,
-            k,
-            uniform(rng) as f64,
-            subs,
-            &mut est,
-            curve.as_mut().map(|(d, o)| (*d, &mut **o)),
-            t_max,
-        );
-        finish(&mut est, value);
-        est
-    }
 }
 
 /// One level's shape: `n = 2^J` sub-combs, point spacing `h` in the comb's coordinate,
@@ -279,11 +233,11 @@ impl Level {
 /// March the comb of `level.n * k` points with offset `u`, accumulating the sums `Level`
 /// needs (`subs` zeroed, `level.n` long); for a curve, write `T(d)` of every distance below
 /// `t_max` from the points before it. Returns the estimate of `T(t_max)`.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn march<M: Medium + ?Sized>(
+fn march_comb<D: Densities>(
     table: &ControlTable,
-    medium: &M,
-    ray: &Ray,
+    dens: &D,
     level: &Level,
     k: u32,
     u: f64,
@@ -295,18 +249,25 @@ fn march<M: Medium + ?Sized>(
     let mask = level.n - 1;
     let (mut all, mut halves) = (0.0f64, [0.0f64; 2]);
     let mut q = 0;
-    table.comb(u, level.n as u32 * k, |i, t, c| {
-        if let Some((distances, out)) = curve.as_mut() {
-            while q < distances.len() && !counts_for(t, distances[q], t_max) {
-                out[q] = level.value(all, halves, subs) as f32;
-                q += 1;
+    comb_ratios(
+        table,
+        dens,
+        u,
+        level.n as u32 * k,
+        est,
+        #[inline(always)]
+        |i, t, r| {
+            if let Some((distances, out)) = curve.as_mut() {
+                while q < distances.len() && !counts_for(t, distances[q], t_max) {
+                    out[q] = level.value(all, halves, subs) as f32;
+                    q += 1;
+                }
             }
-        }
-        let r = ratio_at(medium, ray, c, t, est);
-        all += r;
-        halves[(i & 1) as usize] += r;
-        subs[i as usize & mask] += r;
-    });
+            all += r;
+            halves[(i & 1) as usize] += r;
+            subs[i as usize & mask] += r;
+        },
+    );
     let value = level.value(all, halves, subs);
     if let Some((_, out)) = curve {
         out[q..].fill(value as f32);
@@ -340,26 +301,58 @@ impl Default for DebiasedRayMarching {
     }
 }
 
-impl TransmittanceEstimator for DebiasedRayMarching {
-    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        rng: &mut R,
-    ) -> Estimate {
-        self.run(medium, ray, t_max, None, rng)
+impl Marching for DebiasedRayMarching {
+    const LANES: bool = true;
+
+    fn by_length(&self) -> bool {
+        self.by_length
     }
 
-    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
         &self,
-        medium: &M,
-        ray: &Ray,
+        _medium: &M,
+        dens: &D,
+        _ray: &Ray,
         t_max: f32,
-        distances: &[f32],
-        out: &mut [f32],
+        table: &ControlTable,
+        mut curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
-        self.run(medium, ray, t_max, Some((distances, out)), rng)
+        let tau_c = table.depth();
+        if tau_c == 0.0 {
+            return transparent(curve.map(|(_, o)| o));
+        }
+        let mut est = Estimate::empty();
+        let k = self.base_samples(tau_c);
+        let level = self.sample_level(rng);
+        let sums = Level {
+            n: 1 << level,
+            h: table.extent() / ((k as u64) << level) as f64,
+            pmf: self.level_probability(level),
+        };
+        let mut inline = [0.0f64; INLINE_SUBS];
+        let mut heap = Vec::new();
+        let subs: &mut [f64] = if sums.n <= INLINE_SUBS {
+            &mut inline[..sums.n]
+        } else {
+            heap.resize(sums.n, 0.0);
+            &mut heap
+        };
+        let value = march_comb(
+            table,
+            dens,
+            &sums,
+            k,
+            uniform(rng) as f64,
+            subs,
+            &mut est,
+            curve.as_mut().map(|(d, o)| (*d, &mut **o)),
+            t_max,
+        );
+        finish(&mut est, value);
+        est
     }
 }
+
+marching_estimator!(DebiasedRayMarching);

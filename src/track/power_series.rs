@@ -1,8 +1,11 @@
 //! Georgiev et al. 2019's power-series estimators of transmittance.
 
 use super::driver::uniform;
-use super::ray_marching::{ControlTable, decision, finish, prepare, ratio_at};
-use super::{DEFAULT_MAX_COLLISIONS, Estimate, Status, TransmittanceEstimator, check_budget};
+use super::ray_marching::{
+    BLOCK, ControlTable, Densities, Marching, count_lookups, decision, finish, marching_estimator,
+    prepare,
+};
+use super::{DEFAULT_MAX_COLLISIONS, Estimate, Status, check_budget};
 use crate::{Medium, ParamError, Ray};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
@@ -80,57 +83,54 @@ pub(crate) fn sample_factor(tau_c: f64, ratio: f64) -> f64 {
 
 /// Draw one sample proportionally to the majorant and return its `X`.
 #[inline(always)]
-fn draw<M: Medium + ?Sized, R: Rng + ?Sized>(
+fn draw<D: Densities, R: Rng + ?Sized>(
     table: &ControlTable,
-    medium: &M,
-    ray: &Ray,
+    dens: &D,
     rng: &mut R,
     est: &mut Estimate,
 ) -> f64 {
     let tau_c = table.depth();
     let (t, c) = table.locate(uniform(rng) as f64 * tau_c);
-    sample_factor(tau_c, ratio_at(medium, ray, c, t, est))
+    let (d, invalid) = dens.one(t);
+    count_lookups(est, 1, invalid as u32);
+    sample_factor(tau_c, d as f64 * c.inv)
 }
 
-/// The shared shape of both estimators' calls.
+/// The shared shape of both estimators' calls, on the table of `[0, t_max]` (`t_max` and
+/// the curve's distances checked).
 ///
 /// Each call draws one `u64` from the caller's generator and runs the series on a `Pcg32`
 /// seeded with it. A curve runs the same series afresh over `[0, d]` for every distance `d`
 /// from that same seed: each `out[i]` is then exactly the estimator over `[0, d]` (unbiased,
 /// with that estimator's own variance), the distances share their random numbers (so the
 /// curve is smooth in `d`), and the value at `t_max` is the estimate itself, bitwise equal to
-/// what [`TransmittanceEstimator::estimate`] gives from the same generator state. Reusing the
+/// what [`TransmittanceEstimator::estimate`](crate::TransmittanceEstimator::estimate) gives
+/// from the same generator state. Reusing the
 /// samples over `[0, t_max]` for a shorter `d` instead would also be unbiased, but each
 /// masked factor's second moment then grows with `tau_c(t_max) tau_c(d)` instead of
 /// `tau_c(d)^2`: under a loose control the variance explodes (seen as a z of -13 on the
 /// curves example's sin2 medium at k = 16).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
     medium: &M,
     ray: &Ray,
     t_max: f32,
+    table: &ControlTable,
     rng: &mut R,
     curve: Option<(&[f32], &mut [f32])>,
     series: impl Fn(&ControlTable, &mut Pcg32, &mut Estimate) -> f64,
 ) -> Estimate {
-    let check = curve.as_ref().map(|(d, o)| (*d, o.len()));
-    if let Err(e) = prepare(medium, ray, t_max, check, false) {
-        return e;
-    }
     let seed = rng.next_u64();
-    let one = |d: f32, est: &mut Estimate| -> f64 {
-        match prepare(medium, ray, d, None, false) {
-            Ok(table) if table.depth() > 0.0 => {
-                series(&table, &mut Pcg32::seed_from_u64(seed), est)
-            }
-            Ok(_) => 1.0,
-            Err(e) => {
-                est.status = e.status;
-                0.0
-            }
+    let one = |table: &ControlTable, est: &mut Estimate| -> f64 {
+        if table.depth() > 0.0 {
+            series(table, &mut Pcg32::seed_from_u64(seed), est)
+        } else {
+            1.0
         }
     };
     let mut est = Estimate::empty();
-    let value = one(t_max, &mut est);
+    let value = one(table, &mut est);
     finish(&mut est, value);
     if let Some((distances, out)) = curve {
         for (&d, o) in distances.iter().zip(out.iter_mut()) {
@@ -139,7 +139,13 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
                 continue;
             }
             let mut part = Estimate::empty();
-            *o = one(d, &mut part) as f32;
+            *o = match prepare(medium, ray, d, None, false) {
+                Ok(table) => one(&table, &mut part) as f32,
+                Err(e) => {
+                    part.status = e.status;
+                    0.0
+                }
+            };
             est.lookups = est.lookups.saturating_add(part.lookups);
             est.invalid_densities = est.invalid_densities.saturating_add(part.invalid_densities);
             if est.status == Status::Complete && part.status != Status::Complete {
@@ -180,10 +186,16 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
 ///
 /// # Curve
 ///
-/// [`estimate_curve`](TransmittanceEstimator::estimate_curve) runs the series afresh over
+/// [`estimate_curve`](crate::TransmittanceEstimator::estimate_curve) runs the series afresh over
 /// `[0, d]` for each distance `d`, from one seed drawn from the caller's generator (common
 /// random numbers): each `out[i]` is the estimator over `[0, d]`, the value at `t_max` is the
 /// estimate itself, and the returned `lookups` count every distance's samples.
+///
+/// # Batched form
+///
+/// Each continuation is decided by the sample just drawn (`a_k` needs `X_k`), so no lookup
+/// can be made before the one before it is known, and none is made speculatively: the batch
+/// API runs the scalar estimate per job, on the job's own stream.
 ///
 /// # Input
 ///
@@ -222,11 +234,11 @@ impl PowerSeriesCumulative {
         self.max_order
     }
 
-    fn series<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn series<D: Densities, R: Rng + ?Sized>(
         &self,
         table: &ControlTable,
-        medium: &M,
-        ray: &Ray,
+        dens: &D,
         rng: &mut R,
         est: &mut Estimate,
     ) -> f64 {
@@ -237,7 +249,7 @@ impl PowerSeriesCumulative {
                 est.status = Status::BudgetExhausted;
                 break;
             }
-            let x = draw(table, medium, ray, rng, est);
+            let x = draw(table, dens, rng, est);
             let w = x / k as f64;
             let a = series.next_magnitude(w).min(1.0);
             if a < 1.0 && decision(rng) >= a {
@@ -294,6 +306,18 @@ impl Default for PowerSeriesCumulative {
 /// about `tau_c + 2.33 sqrt(tau_c)` plus `O(1)` roulette terms. The number of samples is
 /// capped at `max_order` (default `2^24`); a series that reaches it stops with
 /// [`Status::BudgetExhausted`].
+///
+/// # Batched form
+///
+/// The first `min(K, max_order)` samples are drawn before any decision, so they are drawn
+/// and looked up 16 at a time ([`Medium::density_lanes`] in
+/// the batch API, one by one in `estimate`) and consumed in order; the roulette's tail
+/// decides before each sample and stays sequential. A sample with `X = 0` ends the series:
+/// the lookups after it in its block of 16 were made but are not counted, so `lookups` is
+/// the same on both paths. Where the medium's lane density is bitwise its scalar one
+/// (homogeneous, ramp, voxel grid) the batched estimate is bitwise the scalar one; on the
+/// others the lanes' few ulps can also move a density onto or off the majorant, and with
+/// it the stop at `X = 0`.
 ///
 /// # Curve and input
 ///
@@ -371,11 +395,11 @@ impl PowerSeriesCmf {
             .product()
     }
 
-    fn series<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn series<D: Densities, R: Rng + ?Sized>(
         &self,
         table: &ControlTable,
-        medium: &M,
-        ray: &Ray,
+        dens: &D,
         rng: &mut R,
         est: &mut Estimate,
     ) -> f64 {
@@ -383,6 +407,31 @@ impl PowerSeriesCmf {
         let big_k = Self::deterministic_order(tau_c);
         let mut series = Series::one();
         let mut k = 1u64;
+        // The sure terms (up to the cap): their samples are drawn before any decision and
+        // looked up BLOCK at a time; the series consumes them in order, as the loop below
+        // would have drawn them, so only the lookups it uses are counted.
+        let sure = big_k.min(self.max_order as u64);
+        let (mut t, mut inv, mut d) = ([0.0f32; BLOCK], [0.0f64; BLOCK], [0.0f32; BLOCK]);
+        while k <= sure {
+            let n = (sure - k + 1).min(BLOCK as u64) as usize;
+            for l in 0..n {
+                let (tl, c) = table.locate(uniform(rng) as f64 * tau_c);
+                t[l] = tl;
+                inv[l] = c.inv;
+            }
+            let bad = dens.block(&t, n, &mut d);
+            for l in 0..n {
+                count_lookups(est, 1, bad >> l & 1);
+                let x = sample_factor(tau_c, d[l] as f64 * inv[l]);
+                series.push(x / k as f64);
+                if x == 0.0 {
+                    return series.value(tau_c);
+                }
+                k += 1;
+            }
+        }
+        // The roulette's tail: each decision comes before its sample, and ends the series
+        // or not, so its lookups are made one at a time.
         loop {
             let p = if k <= big_k {
                 1.0
@@ -396,7 +445,7 @@ impl PowerSeriesCmf {
                 est.status = Status::BudgetExhausted;
                 break;
             }
-            let x = draw(table, medium, ray, rng, est);
+            let x = draw(table, dens, rng, est);
             let factor = x / (k as f64 * p);
             series.push(factor);
             if x == 0.0 {
@@ -424,68 +473,68 @@ fn order_error(max_order: u32) -> ParamError {
     }
 }
 
-impl TransmittanceEstimator for PowerSeriesCumulative {
-    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        rng: &mut R,
-    ) -> Estimate {
-        run(medium, ray, t_max, rng, None, |table, g, est| {
-            self.series(table, medium, ray, g, est)
-        })
+impl Marching for PowerSeriesCumulative {
+    /// Every sample's lookup decides whether there is another.
+    const LANES: bool = false;
+
+    fn by_length(&self) -> bool {
+        false
     }
 
-    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
         &self,
         medium: &M,
+        dens: &D,
         ray: &Ray,
         t_max: f32,
-        distances: &[f32],
-        out: &mut [f32],
+        table: &ControlTable,
+        curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
         run(
             medium,
             ray,
             t_max,
+            table,
             rng,
-            Some((distances, out)),
-            |table, g, est| self.series(table, medium, ray, g, est),
+            curve,
+            #[inline(always)]
+            |table, g, est| self.series(table, dens, g, est),
         )
     }
 }
 
-impl TransmittanceEstimator for PowerSeriesCmf {
-    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        rng: &mut R,
-    ) -> Estimate {
-        run(medium, ray, t_max, rng, None, |table, g, est| {
-            self.series(table, medium, ray, g, est)
-        })
+impl Marching for PowerSeriesCmf {
+    const LANES: bool = true;
+
+    fn by_length(&self) -> bool {
+        false
     }
 
-    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
         &self,
         medium: &M,
+        dens: &D,
         ray: &Ray,
         t_max: f32,
-        distances: &[f32],
-        out: &mut [f32],
+        table: &ControlTable,
+        curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
         run(
             medium,
             ray,
             t_max,
+            table,
             rng,
-            Some((distances, out)),
-            |table, g, est| self.series(table, medium, ray, g, est),
+            curve,
+            #[inline(always)]
+            |table, g, est| self.series(table, dens, g, est),
         )
     }
 }
+
+marching_estimator!(PowerSeriesCumulative);
+marching_estimator!(PowerSeriesCmf);

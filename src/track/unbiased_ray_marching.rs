@@ -1,8 +1,9 @@
 use super::driver::uniform;
 use super::ray_marching::{
-    ControlTable, counts_for, decision, finish, prepare, ratio_at, transparent,
+    ControlTable, Densities, Marching, comb_ratios, counts_for, decision, finish,
+    marching_estimator, transparent,
 };
-use super::{Estimate, Status, TransmittanceEstimator};
+use super::{Estimate, Status};
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
 
@@ -72,8 +73,18 @@ const MAX_COMB_LIMIT: u32 = 1 << 24;
 /// [`Status::BudgetExhausted`]. The pivoted means cost `O(N^3)` arithmetic, negligible for
 /// the small `N` the roulette yields.
 ///
-/// The per-sample math is in small functions shared with the batched forms:
-/// `pivot_estimate`, `esm_push`, the comb walk of the control table.
+/// # Batched form
+///
+/// The batch API ([`batch`](crate::batch)) runs each estimate on its own stream, as
+/// `estimate` would, with each comb's points looked up 16 at a time by
+/// [`Medium::density_lanes`] (SIMD level dispatched once per
+/// batch); the sums are formed in the scalar order and lookups counted alike. On media whose
+/// lane density is bitwise the scalar one (homogeneous, ramp, voxel grid) the batched
+/// estimate is bitwise the scalar estimate from the same stream; on the others it differs
+/// by the lanes' few ulps. [`batch::estimate_stats`](crate::batch::estimate_stats) also
+/// walks the majorant segments once per batch. The lanes pay off with the density's cost (a
+/// voxel grid's trilinear lookup); a density as cheap as a linear ramp's costs less than
+/// placing the comb's points, which stays scalar.
 ///
 /// # Input
 ///
@@ -83,7 +94,7 @@ const MAX_COMB_LIMIT: u32 = 1 << 24;
 ///
 /// # Curve
 ///
-/// [`estimate_curve`](TransmittanceEstimator::estimate_curve) reuses the same order `N` and
+/// [`estimate_curve`](crate::TransmittanceEstimator::estimate_curve) reuses the same order `N` and
 /// combs for every distance `d`: `X_i(d)` sums only the comb points before `d`, which is
 /// still an unbiased estimate of `-tau(d)` (a jittered comb restricted to a sub-interval
 /// estimates that interval's integral without bias), so each `out[i]` is unbiased for
@@ -113,6 +124,9 @@ pub struct UnbiasedRayMarching {
     max_comb_size: u32,
     max_order: u32,
     by_length: bool,
+    /// `expected_order()`, computed once per parameter set: the comb size needs it for every
+    /// estimate.
+    expected: f64,
 }
 
 impl UnbiasedRayMarching {
@@ -140,7 +154,8 @@ impl UnbiasedRayMarching {
             k,
             c: crate::error::positive("c", c)?,
             ..defaults
-        })
+        }
+        .with_expected())
     }
 
     /// The plain Bhanot–Kennedy roulette (`p_z = 0`, `K = 2`, `c = 2`): `N >= 2` always,
@@ -150,6 +165,7 @@ impl UnbiasedRayMarching {
             p_z: 0.0,
             ..UnbiasedRayMarching::default()
         }
+        .with_expected()
     }
 
     /// The same estimator with every comb of exactly `m` points (`1..=2^24`), whatever the
@@ -181,7 +197,8 @@ impl UnbiasedRayMarching {
         Ok(UnbiasedRayMarching {
             max_order: n,
             ..self
-        })
+        }
+        .with_expected())
     }
 
     /// The same estimator with its combs uniform in the control coordinate
@@ -252,13 +269,19 @@ impl UnbiasedRayMarching {
     /// `E_BK = K + (e^c - sum_{k<=K} c^k/k!) / (c^K/K!)` for `c <= K + 1` (3.1945 for
     /// `K = c = 2`; 0.31945 for the defaults), up to the cap's negligible tail.
     pub fn expected_order(&self) -> f64 {
+        self.expected
+    }
+
+    /// The same estimator with `expected` computed from the roulette's parameters.
+    fn with_expected(self) -> UnbiasedRayMarching {
         let mut p = 1.0;
-        (1..=self.max_order)
+        let expected = (1..=self.max_order)
             .map(|k| {
                 p *= self.step(k);
                 p
             })
-            .sum()
+            .sum();
+        UnbiasedRayMarching { expected, ..self }
     }
 
     /// The comb size `M` for control optical depth `tau_c`:
@@ -267,7 +290,7 @@ impl UnbiasedRayMarching {
         if let Some(m) = self.comb_size {
             return m;
         }
-        let m = (n_cmf(tau_c) / (self.expected_order() + 1.0)).round();
+        let m = (n_cmf(tau_c) / (self.expected + 1.0)).round();
         if m.is_nan() {
             1
         } else {
@@ -303,77 +326,6 @@ impl UnbiasedRayMarching {
             w[k] = w[k - 1] / (k as f64 * self.step(k as u32));
         }
     }
-
-    fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        mut curve: Option<(&[f32], &mut [f32])>,
-        rng: &mut R,
-    ) -> Estimate {
-        let table = match prepare(
-            medium,
-            ray,
-            t_max,
-            curve.as_ref().map(|(d, o)| (*d, o.len())),
-            self.by_length,
-        ) {
-            Ok(t) => t,
-            Err(e) => return e,
-        };
-        let tau_c = table.depth();
-        if tau_c == 0.0 {
-            return transparent(curve.map(|(_, o)| o));
-        }
-        let mut est = Estimate::empty();
-        let m = self.comb_size(tau_c);
-        let (n, capped) = self.sample_order(rng);
-        if capped {
-            est.status = Status::BudgetExhausted;
-        }
-        let order = n as usize;
-        let h = table.extent() / m as f64;
-        // The comb sums of each distance, row by row (curves only).
-        let mut partial = match &curve {
-            Some((d, _)) => vec![0.0f64; d.len() * (order + 1)],
-            None => Vec::new(),
-        };
-        let distances = curve.as_ref().map_or(&[][..], |(d, _)| *d);
-        let mut x = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
-        for (i, xi) in x.iter_mut().enumerate().take(order + 1) {
-            let sum = comb_sum(
-                &table,
-                medium,
-                ray,
-                m,
-                uniform(rng) as f64,
-                &mut est,
-                |q, s| {
-                    partial[q * (order + 1) + i] = s;
-                },
-                distances,
-                t_max,
-            );
-            *xi = -sum * h;
-        }
-        let mut w = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
-        self.weights(n, &mut w);
-        let value = pivot_estimate(&x[..=order], &w[..=order]);
-        finish(&mut est, value);
-        if let Some((distances, out)) = curve.as_mut() {
-            for (q, (&d, o)) in distances.iter().zip(out.iter_mut()).enumerate() {
-                *o = if d >= t_max {
-                    est.value
-                } else {
-                    let row = &mut partial[q * (order + 1)..(q + 1) * (order + 1)];
-                    row.iter_mut().for_each(|s| *s *= -h);
-                    pivot_estimate(row, &w[..=order]) as f32
-                };
-            }
-        }
-        est
-    }
 }
 
 /// Check a comb size.
@@ -401,7 +353,9 @@ impl Default for UnbiasedRayMarching {
             max_comb_size: 1 << 16,
             max_order: 32,
             by_length: true,
+            expected: 0.0,
         }
+        .with_expected()
     }
 }
 
@@ -411,15 +365,14 @@ pub(crate) fn n_cmf(tau: f64) -> f64 {
     ((0.015 + tau) * (0.65 + tau) * (60.3 + tau)).cbrt().ceil()
 }
 
-/// The sum of `mu / mubar` over the `m` points of one jittered comb with offset `u`; for a
-/// curve, `record(q, partial)` receives, for each distance `distances[q]`, the sum over the
-/// points before it.
-#[inline]
+/// The sum of the integrand over the `m` points of one jittered comb with offset `u`; for
+/// a curve, `record(q, partial)` receives, for each distance `distances[q]`, the sum over
+/// the points before it.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn comb_sum<M: Medium + ?Sized>(
+pub(crate) fn comb_sum<D: Densities>(
     table: &ControlTable,
-    medium: &M,
-    ray: &Ray,
+    dens: &D,
     m: u32,
     u: f64,
     est: &mut Estimate,
@@ -429,13 +382,21 @@ pub(crate) fn comb_sum<M: Medium + ?Sized>(
 ) -> f64 {
     let mut sum = 0.0;
     let mut q = 0;
-    table.comb(u, m, |_, t, c| {
-        while q < distances.len() && !counts_for(t, distances[q], t_max) {
-            record(q, sum);
-            q += 1;
-        }
-        sum += ratio_at(medium, ray, c, t, est);
-    });
+    comb_ratios(
+        table,
+        dens,
+        u,
+        m,
+        est,
+        #[inline(always)]
+        |_, t, r| {
+            while q < distances.len() && !counts_for(t, distances[q], t_max) {
+                record(q, sum);
+                q += 1;
+            }
+            sum += r;
+        },
+    );
     for q in q..distances.len() {
         record(q, sum);
     }
@@ -485,26 +446,76 @@ pub(crate) fn pivot_estimate(x: &[f64], w: &[f64]) -> f64 {
     total / x.len() as f64
 }
 
-impl TransmittanceEstimator for UnbiasedRayMarching {
-    fn estimate<M: Medium + ?Sized, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        ray: &Ray,
-        t_max: f32,
-        rng: &mut R,
-    ) -> Estimate {
-        self.run(medium, ray, t_max, None, rng)
+impl Marching for UnbiasedRayMarching {
+    const LANES: bool = true;
+
+    fn by_length(&self) -> bool {
+        self.by_length
     }
 
-    fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
+    #[inline(always)]
+    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
         &self,
-        medium: &M,
-        ray: &Ray,
+        _medium: &M,
+        dens: &D,
+        _ray: &Ray,
         t_max: f32,
-        distances: &[f32],
-        out: &mut [f32],
+        table: &ControlTable,
+        mut curve: Option<(&[f32], &mut [f32])>,
         rng: &mut R,
     ) -> Estimate {
-        self.run(medium, ray, t_max, Some((distances, out)), rng)
+        let tau_c = table.depth();
+        if tau_c == 0.0 {
+            return transparent(curve.map(|(_, o)| o));
+        }
+        let mut est = Estimate::empty();
+        let m = self.comb_size(tau_c);
+        let (n, capped) = self.sample_order(rng);
+        if capped {
+            est.status = Status::BudgetExhausted;
+        }
+        let order = n as usize;
+        let h = table.extent() / m as f64;
+        // The comb sums of each distance, row by row (curves only).
+        let mut partial = match &curve {
+            Some((d, _)) => vec![0.0f64; d.len() * (order + 1)],
+            None => Vec::new(),
+        };
+        let distances = curve.as_ref().map_or(&[][..], |(d, _)| *d);
+        let mut x = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
+        for (i, xi) in x.iter_mut().enumerate().take(order + 1) {
+            let sum = comb_sum(
+                table,
+                dens,
+                m,
+                uniform(rng) as f64,
+                &mut est,
+                #[inline(always)]
+                |q, s| {
+                    partial[q * (order + 1) + i] = s;
+                },
+                distances,
+                t_max,
+            );
+            *xi = -sum * h;
+        }
+        let mut w = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
+        self.weights(n, &mut w);
+        let value = pivot_estimate(&x[..=order], &w[..=order]);
+        finish(&mut est, value);
+        if let Some((distances, out)) = curve.as_mut() {
+            for (q, (&d, o)) in distances.iter().zip(out.iter_mut()).enumerate() {
+                *o = if d >= t_max {
+                    est.value
+                } else {
+                    let row = &mut partial[q * (order + 1)..(q + 1) * (order + 1)];
+                    row.iter_mut().for_each(|s| *s *= -h);
+                    pivot_estimate(row, &w[..=order]) as f32
+                };
+            }
+        }
+        est
     }
 }
+
+marching_estimator!(UnbiasedRayMarching);
