@@ -16,12 +16,15 @@
 //! [`estimate_jobs`](crate::TransmittanceEstimator::estimate_jobs) computes the batch: for
 //! the null-collision trackers, on 16 SIMD lanes (structure of arrays, AVX-512, AVX2 or
 //! SSE2 chosen at run time by `fearless_simd`, each lane an estimate, a finished lane
-//! refilled with the next); for every other estimator, one scalar call per estimate. The
-//! lanes look densities up with [`Medium::density_lanes`] (the built-in media are
-//! vectorised; any other medium is called lane by lane) and walk the majorant segments lane
-//! by lane; for [`estimate_stats`], whose estimates all share one segment, the segments are
-//! walked once per batch and read by every lane (the [`Medium`] contract makes them the same
-//! every time).
+//! refilled with the next); for the ray-marching estimators and the CMF power series, one
+//! estimate at a time with the lookups it makes independently of one another (a comb's
+//! points, the series' sure terms) on the 16 lanes; for the cumulative power series (each
+//! lookup depends on the one before) and a user's estimator without an override, one
+//! scalar call per estimate. The lanes look densities up with [`Medium::density_lanes`]
+//! (the built-in media are vectorised; any other medium is called lane by lane) and the
+//! trackers' lanes walk the majorant segments lane by lane; for [`estimate_stats`], whose
+//! estimates all share one segment, the segments are walked once per batch and read by
+//! every estimate (the [`Medium`] contract makes them the same every time).
 //!
 //! Walks of a handful of collisions (a majorant that bounds a homogeneous medium exactly,
 //! say, where ratio tracking stops at its first collision) are dominated by the per-estimate

@@ -140,8 +140,12 @@ pub trait TransmittanceEstimator: Sync {
     ///
     /// The default runs [`estimate`](Self::estimate) once per job with the job's own random
     /// stream ([`Job::rng`](crate::batch::Job::rng)), so any estimator works in the batch
-    /// API; the null-collision trackers override it with 16 SIMD lanes at the jobs'
-    /// [`level`](crate::batch::Jobs::level). An override must give each job the estimate of
+    /// API. The null-collision trackers override it with 16 SIMD lanes across estimates at
+    /// the jobs' [`level`](crate::batch::Jobs::level); the ray-marching estimators and
+    /// [`PowerSeriesCmf`](crate::PowerSeriesCmf) with lanes across the lookups of one
+    /// estimate (a comb's points, the sure terms); [`PowerSeriesCumulative`](crate::PowerSeriesCumulative),
+    /// whose every lookup depends on the one before, keeps the default. An override must
+    /// give each job the estimate of
     /// its own stream, independent of the other jobs, so that the batch API's output does
     /// not depend on how the work is cut.
     fn estimate_jobs<M: Medium + ?Sized>(
