@@ -10,7 +10,7 @@ pub use vol::VolError;
 use super::{Aabb, Medium};
 use crate::Ray;
 use crate::error::ParamError;
-use crate::simd::{Vec3x16, contains_lanes, density_per_lane, gather, gather_pairs};
+use crate::simd::{Vec3x16, contains_lanes, density_per_lane, gather_pairs};
 use fearless_simd::{Bytes, Select, Simd, SimdBase, SimdFloat, SimdInt, f32x16, i32x16, mask32x16};
 use glam::Vec3;
 use std::fmt;
@@ -72,6 +72,14 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// `f32` too; a cell whose samples are all equal keeps `majorant == control` and a residual
 /// of 0.
 ///
+/// # Memory
+///
+/// The grid holds its samples twice: as given ([`data`](Self::data)), and padded with a
+/// replica of the last sample along each axis, `(nx + 1) (ny + 1) (nz + 1)` values, from
+/// which [`density_lanes`](Medium::density_lanes) gathers the eight neighbours of a point
+/// at fixed offsets (grids whose padded copy would exceed `i32::MAX` samples, the gathers'
+/// limit, keep only the first and look up lane by lane).
+///
 /// ```
 /// use nulltrack::{Aabb, Medium, Ray, Vec3, VoxelGrid};
 ///
@@ -100,7 +108,60 @@ pub struct VoxelGrid {
     to_index: Vec3,
     /// `res - 1`: the upper clamp of the continuous index.
     index_max: Vec3,
+    /// The lanes' copy of the samples: see [`Padded`].
+    padded: Padded,
     majorants: MajorantGrid,
+}
+
+/// The samples with one more sample along each axis, a replica of the last, for
+/// [`density_lanes`](Medium::density_lanes): sample `(i, j, k)` with `i <= nx`, `j <= ny`,
+/// `k <= nz` is `data[(k * (ny + 1) + j) * (nx + 1) + i]` and equals sample
+/// `(min(i, nx - 1), min(j, ny - 1), min(k, nz - 1))`.
+///
+/// The scalar `density` reads the upper neighbour along an axis only where it exists, and
+/// otherwise the sample itself, whose weight is 0 there (the clamped index sits on the last
+/// sample, so its fraction is 0). The replica is that same sample at the neighbour's
+/// place, so the lanes gather the eight neighbours at fixed offsets with no per-lane
+/// selection, and the lerps see the same operands as the scalar ones.
+#[derive(Clone)]
+struct Padded {
+    /// Empty when the padded grid has more than `i32::MAX` samples (the gathers take 32-bit
+    /// offsets); the lanes then call the scalar `density`.
+    data: Vec<f32>,
+    /// `nx + 1`, the distance between rows.
+    row: usize,
+    /// `(nx + 1) (ny + 1)`, the distance between slices.
+    slice: usize,
+}
+
+impl Padded {
+    fn new(res: [usize; 3], data: &[f32]) -> Padded {
+        let [nx, ny, nz] = res;
+        let (row, slice) = (nx + 1, (nx + 1) * (ny + 1));
+        let len = slice
+            .checked_mul(nz + 1)
+            .filter(|&n| n <= i32::MAX as usize);
+        let Some(len) = len else {
+            return Padded {
+                data: Vec::new(),
+                row,
+                slice,
+            };
+        };
+        let mut padded = Vec::with_capacity(len);
+        for k in 0..=nz {
+            for j in 0..=ny {
+                let start = (k.min(nz - 1) * ny + j.min(ny - 1)) * nx;
+                padded.extend_from_slice(&data[start..start + nx]);
+                padded.push(data[start + nx - 1]);
+            }
+        }
+        Padded {
+            data: padded,
+            row,
+            slice,
+        }
+    }
 }
 
 /// The coarse grid of per-cell bounds walked by [`VoxelMajorants`].
@@ -162,6 +223,7 @@ impl VoxelGrid {
         let max_density = data.iter().copied().fold(0.0, f32::max);
         let majorant_res = resolution.map(|n| n.min(DEFAULT_MAJORANT_RESOLUTION));
         let majorants = MajorantGrid::build(resolution, &data, majorant_res, extent);
+        let padded = Padded::new(resolution, &data);
         Ok(VoxelGrid {
             res: resolution,
             bounds,
@@ -169,6 +231,7 @@ impl VoxelGrid {
             max_density,
             to_index,
             index_max: res_f - Vec3::ONE,
+            padded,
             majorants,
         })
     }
@@ -320,12 +383,13 @@ impl Medium for VoxelGrid {
 
     /// Bitwise the scalar `density`: the same clamped continuous index and the same seven
     /// lerps in the same order, with the eight samples fetched by hardware gathers on
-    /// AVX-512 and AVX2 (lane by lane on the other instruction sets).
+    /// AVX-512 and AVX2 (lane by lane on the other instruction sets) from the padded copy
+    /// of the samples, where every neighbour is at a fixed offset.
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
         let simd = p.x.simd;
-        // The gathers take 32-bit offsets.
-        if self.data.len() > i32::MAX as usize {
+        let padded = &self.padded;
+        if padded.data.is_empty() {
             return density_per_lane(p, active, |q| self.density(q));
         }
         let (min, max) = (self.bounds.min(), self.bounds.max());
@@ -334,10 +398,10 @@ impl Medium for VoxelGrid {
         // code in a function that is not inlined into the dispatched walk loses its target
         // features.
         /// The clamped continuous index along an axis, as `Vec3::max` and `Vec3::min` do
-        /// it (`if u > 0 { u } else { 0 }`, which also maps NaN to 0, so every lane's index
-        /// is in range whatever its point). On x86 `max` and `min` are `maxps` and `minps`,
-        /// which are exactly these selections; elsewhere they may differ for NaN (a point
-        /// outside the box, whose density is 0 whatever its index) and signed zeros.
+        /// it (`if u > 0 { u } else { 0 }`, which also maps NaN to 0). On x86 `max` and
+        /// `min` are `maxps` and `minps`, which are exactly these selections; elsewhere
+        /// they may differ for NaN (a point outside the box, whose density is 0 whatever
+        /// its index) and signed zeros. The gathers clamp the offsets whatever the index.
         #[inline(always)]
         fn index<S: Simd>(x: f32x16<S>, lo: f32, scale: f32, top: f32) -> f32x16<S> {
             let u = (x - lo) * scale - 0.5;
@@ -355,42 +419,32 @@ impl Medium for VoxelGrid {
         fn lerp<S: Simd>(a: f32x16<S>, b: f32x16<S>, t: f32x16<S>) -> f32x16<S> {
             a + (b - a) * t
         }
-        /// The two samples along x of the row starting at `r`: `(d[r], d[r + dx])`.
-        #[inline(always)]
-        fn row<S: Simd>(d: &[f32], nx: i32, r: i32x16<S>, dx: i32x16<S>) -> (f32x16<S>, f32x16<S>) {
-            if nx >= 2 {
-                // The pair at `r` when the upper neighbour exists (`dx = 1`), else the pair
-                // ending at `r` (`dx = 0`: the last sample of a row, so `r >= 1`), whose upper
-                // half is `d[r]`.
-                let (lo, hi) = gather_pairs(d, (r + dx - 1).bitcast());
-                (dx.simd_eq(0).select(hi, lo), hi)
-            } else {
-                let a = gather(d, r.bitcast());
-                (a, a)
-            }
-        }
         let ux = index(p.x, min.x, self.to_index.x, self.index_max.x);
         let uy = index(p.y, min.y, self.to_index.y, self.index_max.y);
         let uz = index(p.z, min.z, self.to_index.z, self.index_max.z);
         let (i, j, k): (i32x16<S>, i32x16<S>, i32x16<S>) = (ux.to_int(), uy.to_int(), uz.to_int());
-        let (fx, fy, fz) = (
-            ux - i.to_float::<f32x16<S>>(),
-            uy - j.to_float::<f32x16<S>>(),
-            uz - k.to_float::<f32x16<S>>(),
+        let (fi, fj, fk) = (
+            i.to_float::<f32x16<S>>(),
+            j.to_float::<f32x16<S>>(),
+            k.to_float::<f32x16<S>>(),
         );
-        // Every axis and the voxel count are below 2^31 (checked above).
-        let [nx, ny, nz] = self.res.map(|n| n as i32);
-        let izero = i32x16::splat(simd, 0);
-        let dx = (i + 1).simd_lt(nx).select(i32x16::splat(simd, 1), izero);
-        let dy = (j + 1).simd_lt(ny).select(i32x16::splat(simd, nx), izero);
-        let dz = (k + 1)
-            .simd_lt(nz)
-            .select(i32x16::splat(simd, nx * ny), izero);
-        // `(k ny + j) nx + i` with its two products side by side (shorter latency).
-        let base = i + j * nx + k * (nx * ny);
-        let d = &self.data[..];
-        let ((a00, b00), (a10, b10)) = (row(d, nx, base, dx), row(d, nx, base + dy, dx));
-        let ((a01, b01), (a11, b11)) = (row(d, nx, base + dz, dx), row(d, nx, base + dz + dy, dx));
+        let (fx, fy, fz) = (ux - fi, uy - fj, uz - fk);
+        // The first sample's offset, `i + j (nx + 1) + k (nx + 1) (ny + 1)`. Below 2^24 it
+        // is computed in `f32` from the floors just converted for the fractions, where
+        // every product and sum is an exact integer: two `mul_add`s and a conversion
+        // instead of two 32-bit integer products, which take two micro-operations each.
+        let base: i32x16<S> = if padded.data.len() <= 1 << 24 {
+            fk.mul_add(padded.slice as f32, fj.mul_add(padded.row as f32, fi))
+                .to_int()
+        } else {
+            // The padded grid has at most `i32::MAX` samples, so the strides fit.
+            i + j * padded.row as i32 + k * padded.slice as i32
+        };
+        let [(a00, b00), (a10, b10), (a01, b01), (a11, b11)] = gather_pairs(
+            &padded.data,
+            base.bitcast(),
+            [0, padded.row, padded.slice, padded.row + padded.slice],
+        );
         let c00 = lerp(a00, b00, fx);
         let c10 = lerp(a10, b10, fx);
         let c01 = lerp(a01, b01, fx);

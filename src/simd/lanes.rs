@@ -93,6 +93,33 @@ impl<S: Simd> Vec3x16<S> {
 /// as `Aabb::contains`.
 #[inline(always)]
 pub(crate) fn contains_lanes<S: Simd>(min: Vec3, max: Vec3, p: &Vec3x16<S>) -> mask32x16<S> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        fearless_simd::kernel!(
+            #[inline(always)]
+            fn contains16(
+                token: Avx512,
+                min: Vec3,
+                max: Vec3,
+                p: [core::arch::x86_64::__m512; 3],
+            ) -> core::arch::x86_64::__mmask16 {
+                use core::arch::x86_64::*;
+                // Each comparison masked by the previous ones: six operations, not six
+                // comparisons and five mask ANDs.
+                let [x, y, z] = p;
+                let k = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_set1_ps(min.x));
+                let k = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(k, y, _mm512_set1_ps(min.y));
+                let k = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(k, z, _mm512_set1_ps(min.z));
+                let k = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(k, x, _mm512_set1_ps(max.x));
+                let k = _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(k, y, _mm512_set1_ps(max.y));
+                _mm512_mask_cmp_ps_mask::<_CMP_LE_OQ>(k, z, _mm512_set1_ps(max.z))
+            }
+        );
+        if let Some(t) = p.x.simd.level().as_avx512() {
+            let k = contains16(t, min, max, [p.x.into(), p.y.into(), p.z.into()]);
+            return mask32x16::simd_from(p.x.simd, k);
+        }
+    }
     p.x.simd_ge(min.x)
         & p.y.simd_ge(min.y)
         & p.z.simd_ge(min.z)
@@ -172,38 +199,59 @@ pub(crate) fn gather<S: Simd>(data: &[f32], idx: u32x16<S>) -> f32x16<S> {
     f32x16::from_fn(simd, |l| data[i[l] as usize])
 }
 
-/// `(data[q], data[q + 1])` per lane, each `q` first clamped to `data.len() - 2` (and below
-/// `i32::MAX`), so every load is in bounds; zeros when `data` has fewer than 2 values.
+/// Per lane and per offset `o` of `offsets`, the pair `(data[q + o], data[q + o + 1])`,
+/// each `q` first clamped to `data.len() - 2 - max(offsets)` (and below `i32::MAX`), so every
+/// load is in bounds; zeros when `data` is too short for the largest offset's pair.
 ///
-/// On AVX-512 a pair is one 64-bit element of a gather, which halves the elements gathered
-/// for two neighbouring samples; elsewhere it is two gathers.
+/// The rows of a trilinear lookup: one index vector for the lane's first pair, the other
+/// pairs at fixed distances from it. On AVX-512 each pair is one 64-bit element of a gather
+/// whose base address carries the offset, so the offsets cost no vector additions and the
+/// index is split into its two halves once for all the rows; elsewhere it is two gathers
+/// per offset.
 #[inline(always)]
-pub(crate) fn gather_pairs<S: Simd>(data: &[f32], q: u32x16<S>) -> (f32x16<S>, f32x16<S>) {
+pub(crate) fn gather_pairs<S: Simd, const N: usize>(
+    data: &[f32],
+    q: u32x16<S>,
+    offsets: [usize; N],
+) -> [(f32x16<S>, f32x16<S>); N] {
     let simd = q.simd;
-    if data.len() < 2 {
+    let reach = offsets.iter().copied().max().unwrap_or(0).saturating_add(2);
+    if data.len() < reach {
         let zero = f32x16::splat(simd, 0.0);
-        return (zero, zero);
+        return [(zero, zero); N];
     }
-    let last = (data.len() - 2).min(i32::MAX as usize - 1) as u32;
+    let last = (data.len() - reach).min(i32::MAX as usize) as u32;
     let q = q.min(last);
     #[cfg(target_arch = "x86_64")]
     {
         fearless_simd::kernel!(
             #[inline(always)]
-            fn pairs16(
+            fn halves(
+                token: Avx512,
+                q: core::arch::x86_64::__m512i,
+            ) -> [core::arch::x86_64::__m256i; 2] {
+                use core::arch::x86_64::*;
+                [_mm512_castsi512_si256(q), _mm512_extracti64x4_epi64::<1>(q)]
+            }
+        );
+        fearless_simd::kernel!(
+            #[inline(always)]
+            fn row16(
                 token: Avx512,
                 data: &[f32],
-                q: core::arch::x86_64::__m512i,
+                o: usize,
+                q: [core::arch::x86_64::__m256i; 2],
             ) -> [core::arch::x86_64::__m512; 2] {
                 use core::arch::x86_64::*;
-                let base = data.as_ptr().cast::<f64>();
-                // SAFETY: `gather_pairs` clamped every `q` to `data.len() - 2`, so the 8
-                // bytes at byte offset `4 q` are `data[q]` and `data[q + 1]`; the offsets
-                // are below 2^31, and a gather's 8-byte elements need no alignment.
+                // SAFETY: `gather_pairs` clamped every `q` to `data.len() - 2 - max(offsets)`
+                // and `o` is one of the offsets, so `data[o..]` is in bounds and the 8 bytes
+                // at byte offset `4 q` from it are `data[q + o]` and `data[q + o + 1]`; the
+                // offsets are below 2^31, and a gather's 8-byte elements need no alignment.
                 let (a, b) = unsafe {
+                    let base = data.as_ptr().add(o).cast::<f64>();
                     (
-                        _mm512_i32gather_pd::<4>(_mm512_castsi512_si256(q), base),
-                        _mm512_i32gather_pd::<4>(_mm512_extracti64x4_epi64::<1>(q), base),
+                        _mm512_i32gather_pd::<4>(q[0], base),
+                        _mm512_i32gather_pd::<4>(q[1], base),
                     )
                 };
                 let (a, b) = (_mm512_castpd_ps(a), _mm512_castpd_ps(b));
@@ -218,11 +266,20 @@ pub(crate) fn gather_pairs<S: Simd>(data: &[f32], q: u32x16<S>) -> (f32x16<S>, f
             }
         );
         if let Some(t) = simd.level().as_avx512() {
-            let [lo, hi] = pairs16(t, data, q.into());
-            return (f32x16::simd_from(simd, lo), f32x16::simd_from(simd, hi));
+            let q = halves(t, q.into());
+            return offsets.map(|o| {
+                let [a, b] = row16(t, data, o, q);
+                (f32x16::simd_from(simd, a), f32x16::simd_from(simd, b))
+            });
         }
     }
-    (gather(data, q), gather(data, q + 1))
+    // Through the module's re-export, which the voxel grid no longer needs itself.
+    offsets.map(|o| {
+        (
+            super::gather(&data[o..], q),
+            super::gather(&data[o + 1..], q),
+        )
+    })
 }
 
 /// A walk state the SIMD driver can merge lane by lane.

@@ -26,7 +26,7 @@ use crate::error::InputError;
 use crate::simd::math::ln_normal;
 use crate::simd::{LaneRng, Lanewise, Real, Vec3x16, blend, uniform};
 use crate::{MajorantSegment, Medium};
-use fearless_simd::{Select, Simd, SimdBase, SimdMask, f32x16, mask32x16, u32x16};
+use fearless_simd::{Select, Simd, SimdBase, SimdFrom, SimdMask, f32x16, mask32x16, u32x16};
 
 // SAFETY (all four): each state is a struct whose every field is a `V`.
 unsafe impl<V: Real> Lanewise for Weight<V> {}
@@ -400,13 +400,12 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
     active: u64,
 ) -> Events {
     let zero = f32x16::splat(simd, 0.0);
-    let one = f32x16::splat(simd, 1.0);
     let u1 = u32x16::splat(simd, 1);
     let budget = u32x16::splat(simd, e.max_collisions());
     let park = PARK.min(active.count_ones());
     let mut active = mask32x16::from_bitmask(simd, active);
     let Vectors {
-        mut s,
+        s,
         len,
         t0,
         majorant,
@@ -429,41 +428,60 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
     // Every lane draws its flight each step; a lane's stream as it parks (where the scalar
     // driver would have it) is kept here and restored on exit.
     let mut parked_rng = rng;
+    // The loop is software-pipelined: each step draws the next step's flight before it
+    // looks up this step's density. Nothing in the flight depends on the density, so the
+    // logarithm and the point overlap the gathers and the collision rule instead of
+    // waiting behind them in the out-of-order window. `rng` is one flight ahead; the stream
+    // as the scalar driver would have it after this step (`rng_here`) is what parking and
+    // the exit keep, so a lane's draws are unchanged.
+    // A nested function rather than a closure, which is not always inlined (and SIMD code
+    // that is not inlined into the dispatched walk loses its target features).
+    #[inline(always)]
+    fn flight<S: Simd>(rng: &mut LaneRng<S>, s: f32x16<S>, inv_rate: f32x16<S>) -> f32x16<S> {
+        let one = f32x16::splat(s.simd, 1.0);
+        s - ln_normal(one - uniform(rng.next())) * inv_rate
+    }
+    let mut s_next = flight(&mut rng, s, inv_rate);
     loop {
-        let u = uniform(rng.next());
-        s -= ln_normal(one - u) * inv_rate;
-        let inside = s.simd_lt(len);
+        let s_here = s_next;
+        let inside = s_here.simd_lt(len);
         let live = active & inside;
         let out_of_budget = live & collisions.simd_ge(budget);
         let hit = live & !out_of_budget;
         collisions = hit.select(collisions + u1, collisions);
-        let t = t0 + s;
+        let decision = if E::DECIDES {
+            uniform(rng.next_masked(hit))
+        } else {
+            zero
+        };
+        let rng_here = rng;
+        s_next = flight(&mut rng, s_here, inv_rate);
+        let t = t0 + s_here;
         let p = Vec3x16 {
             x: origin.x + dir.x * t,
             y: origin.y + dir.y * t,
             z: origin.z + dir.z * t,
         };
         let raw = medium.density_lanes(&p, hit);
-        let valid = raw.simd_ge(0.0) & raw.simd_lt(f32::INFINITY);
-        let density = valid.select(raw, zero);
-        invalid = (hit & !valid).select(invalid + u1, invalid);
+        let bad = invalid_lanes(raw);
+        let density = bad.select(zero, raw);
         let violated = match E::RATE {
             RateKind::Majorant => density.simd_gt(majorant),
             RateKind::Residual => SimdBase::abs(density - control).simd_gt(residual),
         };
-        violations = (hit & violated).select(violations + u1, violations);
-        let decision = if E::DECIDES {
-            uniform(rng.next_masked(hit))
-        } else {
-            zero
-        };
+        // Rare for a medium that keeps its contract, so a branch that is almost never taken
+        // costs less than counting in every step.
+        if (hit & (bad | violated)).any_true() {
+            invalid = (hit & bad).select(invalid + u1, invalid);
+            violations = (hit & violated).select(violations + u1, violations);
+        }
         let c = Collision {
             density,
             majorant,
             control,
             residual,
             u: decision,
-            depth: depth_rate + rate * s,
+            depth: depth_rate + rate * s_here,
         };
         let done = e.collide(&mut state, &c, hit);
         let left = active & !inside;
@@ -472,7 +490,7 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
         let stop = left | out_of_budget | done;
         active &= !stop;
         for w in 0..4 {
-            parked_rng.s[w] = stop.select(rng.s[w], parked_rng.s[w]);
+            parked_rng.s[w] = stop.select(rng_here.s[w], parked_rng.s[w]);
         }
         crossed |= left;
         over |= out_of_budget;
@@ -480,9 +498,9 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
         let stopped = crossed | over | ended;
         if stopped.to_bitmask().count_ones() >= park {
             for w in 0..4 {
-                v.rng.s[w] = stopped.select(parked_rng.s[w], rng.s[w]);
+                v.rng.s[w] = stopped.select(parked_rng.s[w], rng_here.s[w]);
             }
-            v.s = s;
+            v.s = s_here;
             v.collisions = collisions;
             v.invalid = invalid;
             v.violations = violations;
@@ -494,6 +512,31 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
             };
         }
     }
+}
+
+/// Per lane, whether a density is invalid: NaN, infinite or negative (`-0` is valid), the
+/// complement of `d >= 0 && d < inf`. On AVX-512 one classification instead of two
+/// comparisons and their AND.
+#[inline(always)]
+fn invalid_lanes<S: Simd>(d: f32x16<S>) -> mask32x16<S> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        fearless_simd::kernel!(
+            #[inline(always)]
+            fn classify(
+                token: Avx512,
+                d: core::arch::x86_64::__m512,
+            ) -> core::arch::x86_64::__mmask16 {
+                // The classes quiet NaN (0x01), +inf (0x08), -inf (0x10), negative finite
+                // nonzero (0x40, subnormals included) and signalling NaN (0x80).
+                core::arch::x86_64::_mm512_fpclass_ps_mask::<0xD9>(d)
+            }
+        );
+        if let Some(t) = d.simd.level().as_avx512() {
+            return mask32x16::simd_from(d.simd, classify(t, d.into()));
+        }
+    }
+    !(d.simd_ge(0.0) & d.simd_lt(f32::INFINITY))
 }
 
 /// The scalar work of the lanes that need it after a run of steps: close their segments,
