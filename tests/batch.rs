@@ -836,6 +836,19 @@ fn lane_densities_match_the_scalar_density() {
     )
     .unwrap();
     lanes_match("voxel 5x3x7, offset box", &g, 0);
+    // Axes of one sample store no replica (their neighbour offset is 0): every shape of
+    // thin grid.
+    for res in [
+        [1, 1, 1],
+        [1, 4, 2],
+        [2, 1, 1],
+        [3, 1, 5],
+        [7, 2, 1],
+        [4, 4, 1],
+    ] {
+        let g = VoxelGrid::from_fn(res, Aabb::unit(), |p| 1.0 + p.x + 2.0 * p.y * p.z).unwrap();
+        lanes_match(&format!("voxel {res:?}"), &g, 0);
+    }
     lanes_match(
         "ramp in a box",
         &Procedural::ramp(0.2, Vec3::new(1.5, -0.5, 0.25), Aabb::unit()).unwrap(),

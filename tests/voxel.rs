@@ -231,13 +231,15 @@ fn cell_centres_hold_the_samples() {
             grid.bounds().max() - grid.bounds().min(),
         );
         let tol = density_tolerance(&grid);
+        let samples: Vec<f32> = grid.samples().collect();
+        assert_eq!(samples.len(), nx * ny * nz);
         for k in 0..nz {
             for j in 0..ny {
                 for i in 0..nx {
                     let u = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5);
                     let p = min + u * extent / Vec3::new(nx as f32, ny as f32, nz as f32);
                     let v = grid.density_at_index(i, j, k);
-                    assert_eq!(v, grid.data()[(k * ny + j) * nx + i]);
+                    assert_eq!(v, samples[(k * ny + j) * nx + i]);
                     // The centre is rounded: allow for the neighbours' share.
                     let d = grid.density(p);
                     assert!((d - v).abs() as f64 <= tol, "({i}, {j}, {k}): {d} != {v}");
@@ -554,7 +556,7 @@ fn global_majorant_is_the_grid_range() {
         let grid = random_grid(&mut rng)
             .with_majorant_resolution([1, 1, 1])
             .unwrap();
-        let min = grid.data().iter().copied().fold(f32::INFINITY, f32::min);
+        let min = grid.samples().fold(f32::INFINITY, f32::min);
         let max = grid.max_density();
         let ray = Ray::new(grid.bounds().min() - Vec3::ONE, Vec3::ONE).unwrap();
         let segments: Vec<_> = grid.majorants(&ray, f32::INFINITY).collect();
@@ -960,7 +962,7 @@ fn vol_round_trips_through_bytes_and_files() {
         for other in [back, read] {
             assert_eq!(other.resolution(), grid.resolution());
             assert_eq!(other.bounds(), grid.bounds());
-            assert_eq!(other.data(), grid.data());
+            assert!(other.samples().eq(grid.samples()));
             assert_eq!(other.max_density(), grid.max_density());
             let p = (grid.bounds().min() + grid.bounds().max()) * 0.5;
             assert_eq!(other.density(p), grid.density(p));
@@ -1143,5 +1145,52 @@ proptest! {
         }
         bytes.truncate(cut);
         let _ = VoxelGrid::from_vol_bytes(&bytes);
+    }
+}
+
+/// The density of every shape of grid, thin axes included (whose neighbour is stored at
+/// offset 0, without a replica), against trilinear interpolation of the samples as given
+/// (`samples()`), computed here in `f64` with the clamped cell-centred convention.
+#[test]
+fn density_is_trilinear_in_the_samples_on_every_shape() {
+    let mut rng = Pcg64::seed_from_u64(41);
+    for res in [
+        [1, 1, 1],
+        [1, 4, 2],
+        [2, 1, 1],
+        [3, 1, 5],
+        [7, 2, 1],
+        [4, 4, 1],
+        [5, 3, 6],
+    ] {
+        let b = Aabb::new(Vec3::new(-0.3, 0.1, 0.0), Vec3::new(0.9, 1.4, 0.7)).unwrap();
+        let grid = VoxelGrid::from_fn(res, b, |_| rng.random_range(0.0..4.0f32)).unwrap();
+        let samples: Vec<f64> = grid.samples().map(f64::from).collect();
+        let [nx, ny, nz] = res;
+        let at = |i: usize, j: usize, k: usize| samples[(k * ny + j) * nx + i];
+        let tol = density_tolerance(&grid);
+        let (lo, extent) = (b.min().as_dvec3(), (b.max() - b.min()).as_dvec3());
+        for _ in 0..2000 {
+            let p =
+                b.min() + Vec3::new(rng.random(), rng.random(), rng.random()) * (b.max() - b.min());
+            let u = (p.as_dvec3() - lo) / extent * DVec3::new(nx as f64, ny as f64, nz as f64)
+                - DVec3::splat(0.5);
+            let n = [nx, ny, nz];
+            let axis = |a: usize| {
+                let x = u[a].clamp(0.0, (n[a] - 1) as f64);
+                let i = (x.floor() as usize).min(n[a] - 1);
+                (i, (i + 1).min(n[a] - 1), x - i as f64)
+            };
+            let ((i0, i1, fx), (j0, j1, fy), (k0, k1, fz)) = (axis(0), axis(1), axis(2));
+            let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+            let c = |j: usize, k: usize| lerp(at(i0, j, k), at(i1, j, k), fx);
+            let want = lerp(
+                lerp(c(j0, k0), c(j1, k0), fy),
+                lerp(c(j0, k1), c(j1, k1), fy),
+                fz,
+            );
+            let got = grid.density(p) as f64;
+            assert!((got - want).abs() <= tol, "{res:?} at {p}: {got} != {want}");
+        }
     }
 }

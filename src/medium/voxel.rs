@@ -74,11 +74,14 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 ///
 /// # Memory
 ///
-/// The grid holds its samples twice: as given ([`data`](Self::data)), and padded with a
-/// replica of the last sample along each axis, `(nx + 1) (ny + 1) (nz + 1)` values, from
-/// which [`density_lanes`](Medium::density_lanes) gathers the eight neighbours of a point
-/// at fixed offsets (grids whose padded copy would exceed `i32::MAX` samples, the gathers'
-/// limit, keep only the first and look up lane by lane).
+/// The grid holds its samples once, padded with a replica of the last sample along x, and
+/// along y and z where they have more than one sample: `(nx + 1) (ny + 1) (nz + 1)` values
+/// for `nx, ny, nz >= 2` (5 % more than `nx ny nz` at 64^3, 0.6 % at 512^3), so that the
+/// eight neighbours of every point are at fixed offsets from its first sample, for
+/// [`density`](Medium::density) and the gathers of
+/// [`density_lanes`](Medium::density_lanes) alike (grids of more than `i32::MAX` padded
+/// samples, the gathers' limit, are looked up lane by lane). [`samples`](Self::samples)
+/// gives them back as given.
 ///
 /// ```
 /// use nulltrack::{Aabb, Medium, Ray, Vec3, VoxelGrid};
@@ -101,66 +104,74 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 pub struct VoxelGrid {
     res: [usize; 3],
     bounds: Aabb,
-    data: Vec<f32>,
     max_density: f32,
     /// `res / extent`, so that `density` maps a point to its continuous index with a
     /// subtraction and a multiplication.
     to_index: Vec3,
     /// `res - 1`: the upper clamp of the continuous index.
     index_max: Vec3,
-    /// The lanes' copy of the samples: see [`Padded`].
+    /// The samples: see [`Padded`].
     padded: Padded,
     majorants: MajorantGrid,
 }
 
-/// The samples with one more sample along each axis, a replica of the last, for
-/// [`density_lanes`](Medium::density_lanes): sample `(i, j, k)` with `i <= nx`, `j <= ny`,
-/// `k <= nz` is `data[(k * (ny + 1) + j) * (nx + 1) + i]` and equals sample
-/// `(min(i, nx - 1), min(j, ny - 1), min(k, nz - 1))`.
+/// The samples with one more along x, and along y and z where they have more than one, a
+/// replica of the last: with `py = ny + (ny > 1)` and `pz = nz + (nz > 1)`, sample
+/// `(i, j, k)` with `i <= nx`, `j < py`, `k < pz` is `data[(k py + j) (nx + 1) + i]` and
+/// equals sample `(min(i, nx - 1), min(j, ny - 1), min(k, nz - 1))`.
 ///
-/// The scalar `density` reads the upper neighbour along an axis only where it exists, and
-/// otherwise the sample itself, whose weight is 0 there (the clamped index sits on the last
-/// sample, so its fraction is 0). The replica is that same sample at the neighbour's
-/// place, so the lanes gather the eight neighbours at fixed offsets with no per-lane
-/// selection, and the lerps see the same operands as the scalar ones.
+/// Trilinear interpolation reads the upper neighbour along an axis, whose weight is 0 on
+/// the last sample (the clamped index sits on it, so its fraction is 0): the replica puts
+/// that same sample at the neighbour's place, so the eight neighbours are at fixed offsets
+/// with no edge test, and the lerps see the same operands on every path. Along an axis of
+/// one sample the index is always 0 and the neighbour's offset is 0 (`row` or `slice` 0),
+/// which saves the replica: a `512 x 512 x 1` grid is stored in `513 x 512` values.
 #[derive(Clone)]
 struct Padded {
-    /// Empty when the padded grid has more than `i32::MAX` samples (the gathers take 32-bit
-    /// offsets); the lanes then call the scalar `density`.
     data: Vec<f32>,
-    /// `nx + 1`, the distance between rows.
+    /// The offset of the upper neighbour along y: `nx + 1`, or 0 when `ny == 1`.
     row: usize,
-    /// `(nx + 1) (ny + 1)`, the distance between slices.
+    /// The offset of the upper neighbour along z: `(nx + 1) py`, or 0 when `nz == 1`.
     slice: usize,
+    /// The distances between rows and between slices in `data`, `nx + 1` and `(nx + 1) py`.
+    strides: [usize; 2],
+    /// Whether every offset fits the gathers' 32-bit signed offsets.
+    gathers: bool,
 }
 
 impl Padded {
-    fn new(res: [usize; 3], data: &[f32]) -> Padded {
+    /// Errors when the padded grid's size overflows `usize`.
+    fn new(res: [usize; 3], data: &[f32]) -> Result<Padded, ParamError> {
         let [nx, ny, nz] = res;
-        let (row, slice) = (nx + 1, (nx + 1) * (ny + 1));
-        let len = slice
-            .checked_mul(nz + 1)
-            .filter(|&n| n <= i32::MAX as usize);
-        let Some(len) = len else {
-            return Padded {
-                data: Vec::new(),
-                row,
-                slice,
-            };
-        };
+        let (py, pz) = (ny + usize::from(ny > 1), nz + usize::from(nz > 1));
+        let strides = [nx + 1, (nx + 1) * py];
+        let len = strides[1].checked_mul(pz).ok_or_else(|| {
+            ParamError::InvalidGrid(format!(
+                "resolution {res:?} padded to {} x {py} x {pz} overflows the address space",
+                nx + 1
+            ))
+        })?;
         let mut padded = Vec::with_capacity(len);
-        for k in 0..=nz {
-            for j in 0..=ny {
+        for k in 0..pz {
+            for j in 0..py {
                 let start = (k.min(nz - 1) * ny + j.min(ny - 1)) * nx;
                 padded.extend_from_slice(&data[start..start + nx]);
                 padded.push(data[start + nx - 1]);
             }
         }
-        Padded {
+        Ok(Padded {
             data: padded,
-            row,
-            slice,
-        }
+            row: if ny > 1 { strides[0] } else { 0 },
+            slice: if nz > 1 { strides[1] } else { 0 },
+            strides,
+            gathers: len <= i32::MAX as usize,
+        })
+    }
+
+    /// The offset of sample `(i, j, k)`.
+    #[inline(always)]
+    fn offset(&self, i: usize, j: usize, k: usize) -> usize {
+        k * self.strides[1] + j * self.strides[0] + i
     }
 }
 
@@ -223,11 +234,10 @@ impl VoxelGrid {
         let max_density = data.iter().copied().fold(0.0, f32::max);
         let majorant_res = resolution.map(|n| n.min(DEFAULT_MAJORANT_RESOLUTION));
         let majorants = MajorantGrid::build(resolution, &data, majorant_res, extent);
-        let padded = Padded::new(resolution, &data);
+        let padded = Padded::new(resolution, &data)?;
         Ok(VoxelGrid {
             res: resolution,
             bounds,
-            data,
             max_density,
             to_index,
             index_max: res_f - Vec3::ONE,
@@ -293,7 +303,9 @@ impl VoxelGrid {
             }
         }
         let extent = self.bounds.max() - self.bounds.min();
-        let majorants = MajorantGrid::build(self.res, &self.data, resolution, extent);
+        // The samples as given, for the reductions, only while the cells are built.
+        let data: Vec<f32> = self.samples().collect();
+        let majorants = MajorantGrid::build(self.res, &data, resolution, extent);
         Ok(VoxelGrid { majorants, ..self })
     }
 
@@ -317,9 +329,18 @@ impl VoxelGrid {
         self.max_density
     }
 
-    /// The samples, x fastest: sample `(i, j, k)` is at `(k * ny + j) * nx + i`.
-    pub fn data(&self) -> &[f32] {
-        &self.data
+    /// The samples as given to [`new`](Self::new), x fastest: the `(k * ny + j) * nx + i`-th
+    /// is sample `(i, j, k)`.
+    ///
+    /// ```
+    /// use nulltrack::{Aabb, VoxelGrid};
+    /// let grid = VoxelGrid::new([2, 1, 2], Aabb::unit(), vec![0.0, 1.0, 2.0, 3.0]).unwrap();
+    /// assert_eq!(grid.samples().collect::<Vec<_>>(), [0.0, 1.0, 2.0, 3.0]);
+    /// ```
+    pub fn samples(&self) -> impl ExactSizeIterator<Item = f32> + '_ {
+        let [nx, ny, nz] = self.res;
+        let p = &self.padded;
+        (0..nx * ny * nz).map(move |n| p.data[p.offset(n % nx, n / nx % ny, n / (nx * ny))])
     }
 
     /// Sample `(i, j, k)`, which is also the density at that voxel's centre.
@@ -334,7 +355,7 @@ impl VoxelGrid {
             "voxel index ({i}, {j}, {k}) out of range for resolution {:?}",
             self.res
         );
-        self.data[(k * ny + j) * nx + i]
+        self.padded.data[self.padded.offset(i, j, k)]
     }
 }
 
@@ -362,17 +383,14 @@ impl Medium for VoxelGrid {
         let u = ((p - self.bounds.min()) * self.to_index - Vec3::splat(0.5))
             .max(Vec3::ZERO)
             .min(self.index_max);
-        let [nx, ny, _] = self.res;
         // `u >= 0`, so truncation is the floor.
         let (i, j, k) = (u.x as usize, u.y as usize, u.z as usize);
         let f = u - Vec3::new(i as f32, j as f32, k as f32);
-        // The upper neighbour's offset, 0 on the last sample of an axis (where the weight
-        // of the upper neighbour is 0 anyway).
-        let dx = usize::from(i + 1 < nx);
-        let dy = nx * usize::from(j + 1 < ny);
-        let dz = nx * ny * usize::from(k + 1 < self.res[2]);
-        let base = (k * ny + j) * nx + i;
-        let d = &self.data;
+        // The neighbours at fixed offsets in the padded samples (see `Padded`).
+        let p = &self.padded;
+        let (dx, dy, dz) = (1, p.row, p.slice);
+        let base = p.offset(i, j, k);
+        let d = &p.data;
         let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
         let c00 = lerp(d[base], d[base + dx], f.x);
         let c10 = lerp(d[base + dy], d[base + dy + dx], f.x);
@@ -389,7 +407,7 @@ impl Medium for VoxelGrid {
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
         let simd = p.x.simd;
         let padded = &self.padded;
-        if padded.data.is_empty() {
+        if !padded.gathers {
             return density_per_lane(p, active, |q| self.density(q));
         }
         let (min, max) = (self.bounds.min(), self.bounds.max());
@@ -433,12 +451,13 @@ impl Medium for VoxelGrid {
         // is computed in `f32` from the floors just converted for the fractions, where
         // every product and sum is an exact integer: two `mul_add`s and a conversion
         // instead of two 32-bit integer products, which take two micro-operations each.
+        let [row, slice] = padded.strides;
         let base: i32x16<S> = if padded.data.len() <= 1 << 24 {
-            fk.mul_add(padded.slice as f32, fj.mul_add(padded.row as f32, fi))
+            fk.mul_add(slice as f32, fj.mul_add(row as f32, fi))
                 .to_int()
         } else {
             // The padded grid has at most `i32::MAX` samples, so the strides fit.
-            i + j * padded.row as i32 + k * padded.slice as i32
+            i + j * row as i32 + k * slice as i32
         };
         let [(a00, b00), (a10, b10), (a01, b01), (a11, b11)] = gather_pairs(
             &padded.data,

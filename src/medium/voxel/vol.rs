@@ -190,7 +190,7 @@ impl VoxelGrid {
     /// assert_eq!(&bytes[..4], b"VOL\x03");
     /// assert_eq!(bytes.len(), 48 + 2 * 4);
     /// let back = VoxelGrid::from_vol_bytes(&bytes).unwrap();
-    /// assert_eq!(back.data(), grid.data());
+    /// assert!(back.samples().eq(grid.samples()));
     /// assert!(VoxelGrid::from_vol_bytes(&bytes[..50]).is_err());
     /// ```
     pub fn from_vol_bytes(bytes: &[u8]) -> Result<VoxelGrid, VolError> {
@@ -243,7 +243,8 @@ impl VoxelGrid {
     /// The grid as the bytes of a Mitsuba `.vol` file: version 3, float32 encoding, one
     /// channel, the bounds and the samples x fastest. Mitsuba 3 reads it as a `gridvolume`.
     pub fn to_vol_bytes(&self) -> Vec<u8> {
-        let mut bytes = Vec::with_capacity(HEADER_LEN + self.data.len() * size_of::<f32>());
+        let samples = self.samples();
+        let mut bytes = Vec::with_capacity(HEADER_LEN + samples.len() * size_of::<f32>());
         bytes.extend_from_slice(&MAGIC);
         bytes.push(VERSION);
         bytes.extend_from_slice(&ENCODING_F32.to_le_bytes());
@@ -261,7 +262,7 @@ impl VoxelGrid {
         {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
-        for v in &self.data {
+        for v in samples {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
         bytes
