@@ -274,12 +274,7 @@ pub(crate) fn gather_pairs<S: Simd, const N: usize>(
         }
     }
     // Through the module's re-export, which the voxel grid no longer needs itself.
-    offsets.map(|o| {
-        (
-            super::gather(&data[o..], q),
-            super::gather(&data[o + 1..], q),
-        )
-    })
+    offsets.map(|o| (gather(&data[o..], q), gather(&data[o + 1..], q)))
 }
 
 /// A walk state the SIMD driver can merge lane by lane.
