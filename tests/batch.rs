@@ -836,6 +836,14 @@ fn lane_densities_match_the_scalar_density() {
     )
     .unwrap();
     lanes_match("voxel 5x3x7, offset box", &g, 0);
+    // Past 2^24 padded samples the lanes compute the first sample's offset in integers
+    // instead of exactly in f32: 257^3 padded samples (a 67 MB grid).
+    let big = VoxelGrid::from_fn([256, 256, 256], Aabb::unit(), |p| {
+        1.0 + p.x * p.y + (7.0 * p.z).sin()
+    })
+    .unwrap();
+    lanes_match("voxel 256^3 (integer offsets)", &big, 0);
+    drop(big);
     // Axes of one sample store no replica (their neighbour offset is 0): every shape of
     // thin grid.
     for res in [

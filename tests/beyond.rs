@@ -41,35 +41,9 @@ fn count_check() {
     );
 }
 
-/// `erfc`, Numerical Recipes' Chebyshev fit (fractional error below 1.2e-7).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let poly = -z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98
-                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-    let r = t * poly.exp();
-    if x >= 0.0 { r } else { 2.0 - r }
-}
-
 /// The two-sided z threshold of one check: `P(|Z| > z) = 1 - (1 - FAMILY_ALPHA)^(1/CHECKS)`.
 fn z_crit() -> f64 {
-    let alpha = 1.0 - (1.0 - FAMILY_ALPHA).powf(1.0 / CHECKS);
-    let (mut lo, mut hi) = (0.0f64, 40.0f64);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if erfc(mid / std::f64::consts::SQRT_2) > alpha {
-            lo = mid
-        } else {
-            hi = mid
-        }
-    }
-    hi
+    common::sidak_threshold(FAMILY_ALPHA, CHECKS as usize)
 }
 
 /// Running moments of a sample and of its squares (Welford), and the mean cost.
@@ -266,46 +240,6 @@ fn spiky_grid() -> VoxelGrid {
         }
     })
     .unwrap()
-}
-
-/// The exact optical depth of a trilinear grid along a ray: between the crossings of the
-/// planes through the sample centres the density is a cubic in `t`, which three-point
-/// Gauss–Legendre integrates exactly. (Adaptive quadrature of a spiky grid's kinks to a
-/// tight tolerance takes tens of seconds.)
-fn grid_optical_depth(grid: &VoxelGrid, ray: &Ray, t_max: f32) -> f64 {
-    let Some((t0, t1)) = grid.bounds().clip(ray, t_max) else {
-        return 0.0;
-    };
-    let (lo, hi) = (grid.bounds().min(), grid.bounds().max());
-    let mut cuts = vec![t0 as f64, t1 as f64];
-    for a in 0..3 {
-        let d = ray.dir()[a] as f64;
-        if d == 0.0 {
-            continue;
-        }
-        let n = grid.resolution()[a];
-        for i in 0..n {
-            let x = lo[a] as f64 + (i as f64 + 0.5) * (hi[a] - lo[a]) as f64 / n as f64;
-            let t = (x - ray.origin()[a] as f64) / d;
-            if t > t0 as f64 && t < t1 as f64 {
-                cuts.push(t);
-            }
-        }
-    }
-    cuts.sort_by(f64::total_cmp);
-    let (x, w) = (
-        [-(0.6f64.sqrt()), 0.0, 0.6f64.sqrt()],
-        [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0],
-    );
-    cuts.windows(2)
-        .map(|c| {
-            let (m, h) = (0.5 * (c[0] + c[1]), 0.5 * (c[1] - c[0]));
-            (0..3)
-                .map(|i| w[i] * grid.density(ray.at((m + h * x[i]) as f32)) as f64)
-                .sum::<f64>()
-                * h
-        })
-        .sum()
 }
 
 /// One dense layer of voxels (density 200) in a thin background (0.05).
@@ -506,15 +440,15 @@ fn unbiased_on_voxel_grids() {
         "the diagonal ray crosses many cells"
     );
     // The piecewise-cubic reference agrees with adaptive quadrature on the smooth grid.
-    let tau = grid_optical_depth(&bumpy, &diag, 2.0);
+    let tau = reference::voxel_optical_depth(&bumpy, &diag, 2.0).unwrap();
     let quad = reference::optical_depth(&bumpy, &diag, 2.0, 1e-8).unwrap();
     assert!((tau - quad).abs() < 1e-6 * tau, "{tau} vs {quad}");
     check_all_estimators("bumpy grid", &bumpy, &ray, 1.0, 40_000, 400);
     check_all_estimators("bumpy grid, diagonal", &bumpy, &diag, 2.0, 40_000, 410);
     let spiky = spiky_grid();
-    let exact = (-grid_optical_depth(&spiky, &ray, 1.0)).exp();
+    let exact = (-reference::voxel_optical_depth(&spiky, &ray, 1.0).unwrap()).exp();
     check_all_estimators_against("spiky grid", &spiky, &ray, 1.0, 30_000, 420, exact);
-    let exact = (-grid_optical_depth(&spiky, &diag, 2.0)).exp();
+    let exact = (-reference::voxel_optical_depth(&spiky, &diag, 2.0).unwrap()).exp();
     let global = spiky.with_majorant_resolution([1, 1, 1]).unwrap();
     check_all_estimators_against(
         "spiky grid, global majorant",
@@ -1547,7 +1481,7 @@ fn efficiency_on_a_smooth_thick_ramp_and_a_spiky_grid() {
             let rt_eff = efficiency(&rt).0;
             println!(
                 "{label}, ray {r}: T = {:.4e}, ratio tracking efficiency {rt_eff:.4e} ({:.1} lookups)",
-                (-grid_optical_depth(grid, ray, t_max)).exp(),
+                (-reference::voxel_optical_depth(grid, ray, t_max).unwrap()).exp(),
                 rt.lookups
             );
             let row = |name: &str, s: Stats| {
