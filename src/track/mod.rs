@@ -142,12 +142,11 @@ pub trait TransmittanceEstimator: Sync {
     /// stream ([`Job::rng`](crate::batch::Job::rng)), so any estimator works in the batch
     /// API. The null-collision trackers override it with 16 SIMD lanes across estimates at
     /// the jobs' [`level`](crate::batch::Jobs::level); the ray-marching estimators and
-    /// [`PowerSeriesCmf`](crate::PowerSeriesCmf) with lanes across the lookups of one
-    /// estimate (a comb's points, the sure terms); [`PowerSeriesCumulative`](crate::PowerSeriesCumulative),
-    /// whose every lookup depends on the one before, keeps the default. An override must
-    /// give each job the estimate of
-    /// its own stream, independent of the other jobs, so that the batch API's output does
-    /// not depend on how the work is cut.
+    /// [`PowerSeriesCmf`] with lanes across the lookups of one estimate (a comb's points,
+    /// the sure terms); [`PowerSeriesCumulative`], whose every lookup depends on the one
+    /// before, keeps the default. An override must give each job the estimate of its own
+    /// stream, independent of the other jobs, so that the batch API's output does not depend
+    /// on how the work is cut.
     fn estimate_jobs<M: Medium + ?Sized>(
         &self,
         medium: &M,
