@@ -5,7 +5,9 @@
 //! `BenchmarkId` per estimator and k (`delta/k=16`), throughput in estimates. The media, the
 //! ray and the estimators are those of `examples/efficiency/study.rs`, included here, so the
 //! bench times exactly what the study measures: the crate's batch API on one thread (SIMD
-//! lanes for the null-collision trackers, scalar calls for the others). 480 benchmarks at
+//! lanes across estimates for the null-collision trackers, across one estimate's lookups
+//! for ray marching and the CMF power series, scalar calls for the cumulative power
+//! series). 480 benchmarks at
 //! about a second each: pick some with criterion's filter, e.g.
 //! `cargo bench --bench estimators -- 'spiky-grid/ratio/'`.
 

@@ -107,8 +107,9 @@ impl std::error::Error for BatchError {}
 #[derive(Clone, Copy, Debug)]
 pub enum Engine {
     /// The estimator's [`estimate_jobs`](TransmittanceEstimator::estimate_jobs): SIMD lanes
-    /// at this level for the null-collision trackers, one scalar call per estimate for the
-    /// others. A `Level` is itself the proof that the CPU has it: `Level::new()` is the best
+    /// at this level (across estimates for the null-collision trackers, across one
+    /// estimate's lookups for ray marching and the CMF power series), one scalar call per
+    /// estimate for the others. A `Level` is itself the proof that the CPU has it: `Level::new()` is the best
     /// one, `Level::baseline()` SSE2 on x86-64 (for comparisons across instruction sets);
     /// on x86-64 the walk is compiled for AVX-512, AVX2 and SSE2, and SSE4.2 runs the SSE2
     /// walk.

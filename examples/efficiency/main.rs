@@ -79,8 +79,9 @@ struct Args {
     #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     media: Vec<String>,
 
-    /// The engine: the batch API's SIMD lanes (null-collision trackers on 16 lanes, the
-    /// other estimators one scalar call each), or scalar calls for every estimator.
+    /// The engine: the batch API's SIMD lanes (16 estimates of a null-collision tracker at
+    /// once, or 16 comb points or sure terms of one ray-marching or CMF estimate; the
+    /// cumulative power series one scalar call each), or scalar calls for every estimator.
     #[arg(long, value_enum, default_value_t = EngineArg::Lanes)]
     engine: EngineArg,
 

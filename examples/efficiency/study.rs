@@ -638,9 +638,10 @@ pub fn row_seed(seed: u64, medium: &str, estimator: &str, k: f32) -> u64 {
 /// `n` estimates of `estimator` on `medium` over `[0, t_max]` of `ray`, and their statistics.
 ///
 /// The estimates run in chunks of [`CHUNK`] through the crate's batch API
-/// ([`batch::estimate_batch_with`]: SIMD lanes for the null-collision trackers with
-/// [`Engine::lanes`], one scalar call per estimate for the others and with
-/// [`Engine::Scalar`]), chunk `i` seeded `chunk_seed(seed, i)`, the chunks spread by rayon
+/// ([`batch::estimate_batch_with`]: with [`Engine::lanes`] SIMD lanes for the
+/// null-collision trackers, ray marching and the CMF power series, one scalar call per
+/// estimate for the cumulative power series; with [`Engine::Scalar`] scalar calls for
+/// all), chunk `i` seeded `chunk_seed(seed, i)`, the chunks spread by rayon
 /// over the current pool and merged in order: the result is the same whatever the number
 /// of threads. The batch API's own [`batch::estimate_stats`] would do the same work, but
 /// its statistics stop at the variance of `X^2`, and the standard error of the variance
