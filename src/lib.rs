@@ -41,3 +41,9 @@ pub use track::{
     PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
     ResidualRatioTracking, Status, TransmittanceEstimator, UnbiasedRayMarching,
 };
+
+/// The README's Rust examples, compiled and run as doc tests, so that the quick start and
+/// the batch example cannot drift from the API.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
