@@ -371,7 +371,18 @@ fn voxel_integrate_segments<M: Medium + ?Sized>(
     }
     let path = VoxelPath::new(grid, ray);
     over_segments(medium, ray, t_max, |seg, t0, t1| {
-        Ok(path.integrate(t0 as f64, t1 as f64, |mu| f(mu, seg)))
+        let (t0, t1) = (t0 as f64, t1 as f64);
+        let inside = path.integrate(t0, t1, |mu| f(mu, seg));
+        // Outside the box the density is 0, but the integrand need not be (residual ratio
+        // tracking's `2 mu_c - mu_c^2 / mubar_r` under a control that covers more of the
+        // ray than the grid does): it is constant there, over the part of the segment that
+        // the box does not cover.
+        let outside = f(0.0, seg);
+        if outside == 0.0 {
+            return Ok(inside);
+        }
+        let covered = (t1.min(path.exit) - t0.max(path.enter)).max(0.0);
+        Ok(inside + outside * ((t1 - t0) - covered))
     })
 }
 

@@ -1194,3 +1194,52 @@ fn density_is_trilinear_in_the_samples_on_every_shape() {
         }
     }
 }
+
+/// A medium with a grid's density under one segment over the whole ray, control and
+/// residual included: majorant segments that cover more of the ray than the box does.
+struct OneSegment<'a>(&'a VoxelGrid);
+
+impl Medium for OneSegment<'_> {
+    type Majorants<'a>
+        = std::option::IntoIter<MajorantSegment>
+    where
+        Self: 'a;
+    fn density(&self, p: Vec3) -> f32 {
+        self.0.density(p)
+    }
+    fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        Some(
+            MajorantSegment::new(0.0, t_max, 5.0)
+                .with_control(1.0)
+                .with_residual(4.0),
+        )
+        .into_iter()
+    }
+}
+
+/// Outside the box the density is 0 but residual ratio tracking's integrand is not
+/// (`2 mu_c - mu_c^2 / mubar_r`): the exact rule must count the segment's part outside the
+/// box, as the adaptive rule does (it used to skip it: 0.0539 against 0.0889).
+#[test]
+fn voxel_second_moments_count_segments_outside_the_box() {
+    let grid = VoxelGrid::from_fn([4, 4, 4], Aabb::unit(), |p| 1.0 + p.x).unwrap();
+    let m = OneSegment(&grid);
+    let ray = Ray::new(Vec3::new(-1.0, 0.3, 0.6), Vec3::X).unwrap();
+    let exact = reference::voxel_residual_second_moment(&grid, &m, &ray, 3.0).unwrap();
+    let adaptive = reference::residual_second_moment(&m, &ray, 3.0, 1e-10).unwrap();
+    assert!(
+        (exact - adaptive).abs() < 1e-6 * adaptive,
+        "{exact} vs {adaptive}"
+    );
+    let exact = reference::voxel_ratio_second_moment(&grid, &m, &ray, 3.0).unwrap();
+    let adaptive = reference::ratio_second_moment(&m, &ray, 3.0, 1e-10).unwrap();
+    assert!(
+        (exact - adaptive).abs() < 1e-6 * adaptive,
+        "{exact} vs {adaptive}"
+    );
+    // An infinite segment with a positive control outside the box: in vacuum each residual
+    // collision multiplies the weight by 1 + mu_c / mubar_r, and E[X^2] grows as
+    // exp(L mu_c^2 / mubar_r) without bound.
+    let inf = reference::voxel_residual_second_moment(&grid, &m, &ray, f32::INFINITY).unwrap();
+    assert_eq!(inf, f64::INFINITY);
+}
