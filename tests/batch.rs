@@ -1237,3 +1237,29 @@ fn exhaustive_math_bounds() {
         assert!(ln <= LN_ULPS && exp <= EXP_ULPS && sin <= SIN_ULPS && abs <= SIN_ABS);
     }
 }
+
+/// An axis of more than 2^24 samples, where `(n - 1) as f32` rounds up (to `n` here): the
+/// clamped index must stay within the axis on both paths (it used to reach `n`, a read
+/// past the end of the samples: a panic on the scalar path). `f32` cannot hold every
+/// index of such an axis, so near the far face the density is that of the last sample or
+/// its neighbour.
+#[test]
+fn a_long_axis_clamps_its_index_within_the_axis() {
+    let nx = (1usize << 24) + 4;
+    let mut data = vec![1.0f32; nx];
+    data[nx - 1] = 2.0;
+    let grid = VoxelGrid::new([nx, 1, 1], Aabb::unit(), data).unwrap();
+    let pts: Vec<Vec3> = (0..64)
+        .map(|i| Vec3::new(1.0 - i as f32 * f32::EPSILON / 2.0, 0.5, 0.5))
+        .collect();
+    for &p in &pts {
+        let d = grid.density(p);
+        assert!((1.0..=2.0).contains(&d), "scalar density {d} at {p}");
+    }
+    for level in levels() {
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, &grid, &pts));
+        for (p, &d) in pts.iter().zip(&lanes) {
+            assert_eq!(d.to_bits(), grid.density(*p).to_bits(), "{level:?} at {p}");
+        }
+    }
+}

@@ -140,17 +140,20 @@ struct Padded {
 }
 
 impl Padded {
-    /// Errors when the padded grid's size overflows `usize`.
+    /// Errors when the padded grid's size in bytes exceeds the address space.
     fn new(res: [usize; 3], data: &[f32]) -> Result<Padded, ParamError> {
         let [nx, ny, nz] = res;
         let (py, pz) = (ny + usize::from(ny > 1), nz + usize::from(nz > 1));
         let strides = [nx + 1, (nx + 1) * py];
-        let len = strides[1].checked_mul(pz).ok_or_else(|| {
-            ParamError::InvalidGrid(format!(
-                "resolution {res:?} padded to {} x {py} x {pz} overflows the address space",
-                nx + 1
-            ))
-        })?;
+        let len = strides[1]
+            .checked_mul(pz)
+            .filter(|&n| n <= isize::MAX as usize / size_of::<f32>())
+            .ok_or_else(|| {
+                ParamError::InvalidGrid(format!(
+                    "resolution {res:?} padded to {} x {py} x {pz} overflows the address space",
+                    nx + 1
+                ))
+            })?;
         let mut padded = Vec::with_capacity(len);
         for k in 0..pz {
             for j in 0..py {
@@ -240,7 +243,7 @@ impl VoxelGrid {
             bounds,
             max_density,
             to_index,
-            index_max: res_f - Vec3::ONE,
+            index_max: Vec3::from(resolution.map(last_index)),
             padded,
             majorants,
         })
@@ -475,6 +478,18 @@ impl Medium for VoxelGrid {
     #[inline]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         VoxelMajorants::new(self, ray, t_max)
+    }
+}
+
+/// The largest `f32` at most `n - 1`, the upper clamp of the continuous index along an axis
+/// of `n` samples: `(n - 1) as f32` rounds up above 2^24, and an index of `n` would read
+/// past the axis (the next row's first sample, or past the end of the samples).
+fn last_index(n: usize) -> f32 {
+    let top = (n - 1) as f32;
+    if top as usize > n - 1 {
+        top.next_down()
+    } else {
+        top
     }
 }
 
