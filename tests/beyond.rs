@@ -1174,43 +1174,22 @@ fn bad_input_is_reported_not_propagated() {
     assert!(nan_seen > 0);
     // Curve distances.
     let mut out = [0.0f32; 3];
+    fn rejects_curve<E: TransmittanceEstimator>(
+        e: &E,
+        d: &[f32; 3],
+        out: &mut [f32],
+        rng: &mut Pcg64,
+    ) {
+        let est = e.estimate_curve(&steep_ramp(), &ray_x(), 1.0, d, out, rng);
+        assert_eq!(
+            est.status,
+            Status::InvalidInput(InputError::InvalidCurveDistances)
+        );
+    }
     for d in [[0.0f32, 0.5, 0.4], [0.0, 0.5, 1.5], [f32::NAN, 0.5, 1.0]] {
-        let e = UnbiasedRayMarching::default().estimate_curve(
-            &steep_ramp(),
-            &ray,
-            1.0,
-            &d,
-            &mut out,
-            &mut rng,
-        );
-        assert_eq!(
-            e.status,
-            Status::InvalidInput(InputError::InvalidCurveDistances)
-        );
-        let e = PowerSeriesCmf::default().estimate_curve(
-            &steep_ramp(),
-            &ray,
-            1.0,
-            &d,
-            &mut out,
-            &mut rng,
-        );
-        assert_eq!(
-            e.status,
-            Status::InvalidInput(InputError::InvalidCurveDistances)
-        );
-        let e = DebiasedRayMarching::default().estimate_curve(
-            &steep_ramp(),
-            &ray,
-            1.0,
-            &d,
-            &mut out,
-            &mut rng,
-        );
-        assert_eq!(
-            e.status,
-            Status::InvalidInput(InputError::InvalidCurveDistances)
-        );
+        rejects_curve(&UnbiasedRayMarching::default(), &d, &mut out, &mut rng);
+        rejects_curve(&PowerSeriesCmf::default(), &d, &mut out, &mut rng);
+        rejects_curve(&DebiasedRayMarching::default(), &d, &mut out, &mut rng);
     }
     let e = PowerSeriesCumulative::default().estimate_curve(
         &steep_ramp(),

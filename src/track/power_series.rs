@@ -473,68 +473,55 @@ fn order_error(max_order: u32) -> ParamError {
     }
 }
 
-impl Marching for PowerSeriesCumulative {
-    /// Every sample's lookup decides whether there is another.
-    const LANES: bool = false;
+/// The [`Marching`] impl of a power series: the series over the control table, with or
+/// without its sure terms on the lanes. The two estimators differ only in `series` and in
+/// whether their lookups can be evaluated together.
+macro_rules! power_series_marching {
+    ($t:ty, $lanes:expr, $why:literal) => {
+        impl Marching for $t {
+            #[doc = $why]
+            const LANES: bool = $lanes;
 
-    fn by_length(&self) -> bool {
-        false
-    }
+            fn by_length(&self) -> bool {
+                false
+            }
 
-    #[inline(always)]
-    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        dens: &D,
-        ray: &Ray,
-        t_max: f32,
-        table: &ControlTable,
-        curve: Option<(&[f32], &mut [f32])>,
-        rng: &mut R,
-    ) -> Estimate {
-        run(
-            medium,
-            ray,
-            t_max,
-            table,
-            rng,
-            curve,
             #[inline(always)]
-            |table, g, est| self.series(table, dens, g, est),
-        )
-    }
+            fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
+                &self,
+                medium: &M,
+                dens: &D,
+                ray: &Ray,
+                t_max: f32,
+                table: &ControlTable,
+                curve: Option<(&[f32], &mut [f32])>,
+                rng: &mut R,
+            ) -> Estimate {
+                run(
+                    medium,
+                    ray,
+                    t_max,
+                    table,
+                    rng,
+                    curve,
+                    #[inline(always)]
+                    |table, g, est| self.series(table, dens, g, est),
+                )
+            }
+        }
+    };
 }
 
-impl Marching for PowerSeriesCmf {
-    const LANES: bool = true;
-
-    fn by_length(&self) -> bool {
-        false
-    }
-
-    #[inline(always)]
-    fn march<M: Medium + ?Sized, D: Densities, R: Rng + ?Sized>(
-        &self,
-        medium: &M,
-        dens: &D,
-        ray: &Ray,
-        t_max: f32,
-        table: &ControlTable,
-        curve: Option<(&[f32], &mut [f32])>,
-        rng: &mut R,
-    ) -> Estimate {
-        run(
-            medium,
-            ray,
-            t_max,
-            table,
-            rng,
-            curve,
-            #[inline(always)]
-            |table, g, est| self.series(table, dens, g, est),
-        )
-    }
-}
+power_series_marching!(
+    PowerSeriesCumulative,
+    false,
+    "Every sample's lookup decides whether there is another."
+);
+power_series_marching!(
+    PowerSeriesCmf,
+    true,
+    "The sure terms' samples are drawn up front and looked up together."
+);
 
 marching_estimator!(PowerSeriesCumulative);
 marching_estimator!(PowerSeriesCmf);
