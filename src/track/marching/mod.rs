@@ -879,3 +879,56 @@ macro_rules! marching_estimator {
     };
 }
 pub(crate) use marching_estimator;
+
+#[cfg(test)]
+mod tests {
+    //! The fixed summation order of the comb sums.
+    use super::{BLOCK, fold, lane_sum};
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn fold_sums_the_lanes_of_each_residue() {
+        // Integers: every sum is exact, so the result says which lanes went where.
+        let v0: Vec<f64> = (0..32).map(|i| (1u64 << i) as f64).collect();
+        for width in [1, 2, 4, 8, 16] {
+            let mut v = v0.clone();
+            fold(&mut v, 32, width);
+            for c in 0..width {
+                let want: f64 = (c..32).step_by(width).map(|i| v0[i]).sum();
+                assert_eq!(v[c], want, "width {width}, residue {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn fold_of_a_short_comb_adds_only_its_own_lanes() {
+        // Lanes from `count` on hold +0; a comb of 3 points in 32 accumulators folds 4 down.
+        let mut v = vec![0.0f64; 32];
+        v[..3].copy_from_slice(&[1.0, 2.0, 4.0]);
+        v[20] = 1e9; // never reached: the halvings stop at next_power_of_two(3) = 4 lanes
+        fold(&mut v, 3, 1);
+        assert_eq!(v[0], 7.0);
+    }
+
+    #[test]
+    fn lane_sum_is_fold_bit_for_bit() {
+        // The scalar and lane paths must form the comb sums in the same order; inexact
+        // values make any other order show in the last bits.
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        for count in 1..=40u32 {
+            let mut acc = [0.0f64; BLOCK];
+            for (l, a) in acc.iter_mut().enumerate() {
+                if l < count as usize {
+                    *a = rng.random::<f64>() * 10f64.powi(rng.random_range(-3..4));
+                }
+            }
+            let mut v = acc.to_vec();
+            fold(&mut v, count, 1);
+            assert_eq!(
+                lane_sum(&acc, count).to_bits(),
+                v[0].to_bits(),
+                "count {count}"
+            );
+        }
+    }
+}

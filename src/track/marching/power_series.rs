@@ -595,3 +595,59 @@ power_series_marching!(
 
 marching_estimator!(PowerSeriesCumulative);
 marching_estimator!(PowerSeriesCmf);
+
+#[cfg(test)]
+mod tests {
+    //! The power series kept with an exponent offset, and its rounding bound.
+    use super::Series;
+
+    /// `e^x` as the series `sum x^k / k!` of `terms` terms, kept in a [`Series`].
+    fn exp_series(x: f64, terms: u32) -> Series {
+        let mut s = Series::one();
+        for k in 1..terms {
+            s.push(x / k as f64);
+        }
+        s
+    }
+
+    #[test]
+    fn the_zeroth_term_is_one_and_precise() {
+        let s = Series::one();
+        assert!(s.precise());
+        assert_eq!(s.value(0.0), 1.0);
+        assert_eq!(s.value(2.0), (-2.0f64).exp());
+    }
+
+    #[test]
+    fn terms_of_one_sign_stay_precise() {
+        // e^-tau * e^x = e^(x - tau).
+        for x in [0.5, 5.0, 40.0] {
+            let s = exp_series(x, 400);
+            assert!(s.precise(), "x = {x}");
+            let v = s.value(x + 1.0);
+            assert!((v - (-1.0f64).exp()).abs() < 1e-13, "x = {x}: {v}");
+        }
+    }
+
+    #[test]
+    fn a_thick_series_is_rescaled_instead_of_overflowing() {
+        // The terms of e^800 reach 800^800 / 800! ~ 1e346 > f64::MAX: without the exponent
+        // offset the sum would be infinite; e^-800 e^800 = 1.
+        let s = exp_series(800.0, 2000);
+        assert!(s.precise());
+        let v = s.value(800.0);
+        assert!((v - 1.0).abs() < 1e-11, "{v}");
+    }
+
+    #[test]
+    fn alternating_terms_far_above_the_sum_are_not_precise() {
+        // e^-30 from terms (-30)^k / k!, the largest ~ 7.8e11: the sum ~ 1e-13 of the zeroth
+        // term's scale is lost in their rounding, and `precise` says so.
+        let s = exp_series(-30.0, 200);
+        assert!(!s.precise());
+        // A mild alternating series is fine: e^-2 from (-2)^k / k!.
+        let s = exp_series(-2.0, 60);
+        assert!(s.precise());
+        assert!((s.value(0.0) - (-2.0f64).exp()).abs() < 1e-15);
+    }
+}

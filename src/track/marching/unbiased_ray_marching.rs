@@ -512,3 +512,114 @@ impl Marching for UnbiasedRayMarching {
 }
 
 marching_estimator!(UnbiasedRayMarching);
+
+#[cfg(test)]
+mod tests {
+    //! The exact kernels of the pivoted estimate, against brute force over subsets.
+    use super::{esm_push, pivot_estimate};
+
+    /// `C(n, k)` in `f64`.
+    fn binomial(n: usize, k: usize) -> f64 {
+        (0..k).fold(1.0, |c, i| c * (n - i) as f64 / (i + 1) as f64)
+    }
+
+    /// The elementary symmetric means of `y` by brute force: `e_k(y) / C(n, k)`, `e_k` the
+    /// sum over every `k`-subset of the product of its values.
+    fn means_by_subsets(y: &[f64]) -> Vec<f64> {
+        let n = y.len();
+        let mut e = vec![0.0; n + 1];
+        for mask in 0u32..1 << n {
+            let product: f64 = (0..n)
+                .filter(|i| mask >> i & 1 == 1)
+                .map(|i| y[i])
+                .product();
+            e[mask.count_ones() as usize] += product;
+        }
+        (0..=n).map(|k| e[k] / binomial(n, k)).collect()
+    }
+
+    fn close(a: f64, b: f64, rel: f64) -> bool {
+        (a - b).abs() <= rel * a.abs().max(b.abs()).max(1e-300)
+    }
+
+    #[test]
+    fn esm_push_gives_the_elementary_symmetric_means_after_every_value() {
+        let y = [0.7, -1.3, 2.25, -0.4, 3.5, -2.0, 0.125];
+        let mut m = [0.0f64; 9];
+        m[0] = 1.0;
+        for count in 1..=y.len() {
+            esm_push(&mut m, y[count - 1], count);
+            let want = means_by_subsets(&y[..count]);
+            for k in 0..=count {
+                assert!(
+                    close(m[k], want[k], 1e-13),
+                    "after {count} values, m[{k}] = {} but the subsets give {}",
+                    m[k],
+                    want[k]
+                );
+            }
+            assert_eq!(m[count + 1], 0.0, "m beyond count is untouched");
+        }
+    }
+
+    #[test]
+    fn esm_push_of_equal_values_gives_their_powers() {
+        // Every k-subset of n copies of y has product y^k, so the mean is y^k exactly up to
+        // rounding, whatever n.
+        let y = -1.5f64;
+        let mut m = [0.0f64; 12];
+        m[0] = 1.0;
+        for count in 1..=10 {
+            esm_push(&mut m, y, count);
+        }
+        for (k, &mk) in m.iter().enumerate().take(11) {
+            assert!(close(mk, y.powi(k as i32), 1e-13), "m[{k}] = {mk}");
+        }
+    }
+
+    /// The pivoted estimate by its definition, with the means by brute force.
+    fn pivot_by_definition(x: &[f64], w: &[f64]) -> f64 {
+        let n = x.len();
+        let mut total = 0.0;
+        for j in 0..n {
+            let d: Vec<f64> = (0..n).filter(|&i| i != j).map(|i| x[i] - x[j]).collect();
+            let m = means_by_subsets(&d);
+            total += x[j].exp() * m.iter().zip(w).map(|(m, w)| m * w).sum::<f64>();
+        }
+        total / n as f64
+    }
+
+    #[test]
+    fn pivot_estimate_is_its_definition() {
+        let xs = [-0.3, -1.7, -0.9, -2.6, -0.05, -1.1];
+        // Weights 1 / (k! P(N >= k)) for a geometric-like tail P(N >= k) = 0.6^k.
+        let w: Vec<f64> = (0..xs.len())
+            .map(|k| 1.0 / ((1..=k).product::<usize>() as f64 * 0.6f64.powi(k as i32)))
+            .collect();
+        for len in 1..=xs.len() {
+            let got = pivot_estimate(&xs[..len], &w[..len]);
+            let want = pivot_by_definition(&xs[..len], &w[..len]);
+            assert!(
+                close(got, want, 1e-13),
+                "order {}: {got} vs {want}",
+                len - 1
+            );
+        }
+    }
+
+    #[test]
+    fn pivot_estimate_of_equal_depths_is_their_exponential() {
+        // All differences are 0: only m_0 = 1 remains, times w_0 = 1.
+        assert_eq!(pivot_estimate(&[-0.8], &[1.0]), (-0.8f64).exp());
+        let w = [1.0, 3.0, 7.0, 11.0];
+        assert_eq!(pivot_estimate(&[-0.8; 4], &w), (-0.8f64).exp());
+    }
+
+    #[test]
+    fn pivot_estimate_is_symmetric_in_its_depths() {
+        let w = [1.0, 1.25, 0.9, 0.4, 0.1];
+        let a = pivot_estimate(&[-0.2, -1.0, -0.6, -2.0, -0.4], &w);
+        let b = pivot_estimate(&[-2.0, -0.4, -0.2, -0.6, -1.0], &w);
+        assert!(close(a, b, 1e-14), "{a} vs {b}");
+    }
+}
