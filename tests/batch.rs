@@ -3,71 +3,47 @@
 //! `ln`/`exp`/`sin` error bounds, the random streams, the lane-wise densities, and the
 //! reporting of budgets, overflows and invalid input.
 //!
-//! Statistical checks are z-tests (sigma from the sample variance) and chi-square tests at
-//! a family-wise alpha of 1e-3 over the `TESTS` tests of this file, Sidak-corrected; every
-//! case has a fixed seed, so a failure replays.
+//! Statistical checks are z-tests with sigma from the sample variance, in Sidak families
+//! (`common::family::Family`) of alpha 1e-3, one per `#[test]`; every case has a fixed
+//! seed, so a failure replays.
 
+use common::family::Family;
+use common::{ALPHA, Moments};
 use nulltrack::batch::{self, Engine, Stats};
 use nulltrack::reference::{self, homogeneous as closed};
-use nulltrack::simd::fearless_simd::{
-    Level, Simd, SimdFrom, SimdMask, dispatch, f32x16, mask32x16,
-};
-use nulltrack::simd::{EstimateRng, Vec3x16, math};
+use nulltrack::simd::fearless_simd::{Level, Simd, SimdMask, dispatch, mask32x16};
+use nulltrack::simd::{EstimateRng, Vec3x16};
 use nulltrack::*;
 use rand::Rng;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 mod common;
 
-/// Family-wise false-alarm probability of this file.
-const ALPHA: f64 = 1e-3;
-/// The file's statistical tests: 32 unbiasedness z-tests, 9 second moments, 24
-/// agreement tests, 2 chi-square tests, 2 on a long list of segments.
-const TESTS: usize = 69;
-
-/// Each test's level under Sidak's correction.
-fn per_test_alpha() -> f64 {
-    1.0 - (1.0 - ALPHA).powf(1.0 / TESTS as f64)
-}
-
-/// The two-sided z threshold of one test: 4.34 for 69 tests at 1e-3.
-fn z_max() -> f64 {
-    common::sidak_threshold(ALPHA, TESTS)
-}
-
-/// The upper critical value of a chi-square test with `dof` degrees of freedom at the
-/// per-test level (Wilson and Hilferty's approximation).
-fn chi2_max(dof: f64) -> f64 {
-    let z = -common::inverse_normal_cdf(per_test_alpha());
-    let h = 2.0 / (9.0 * dof);
-    dof * (1.0 - h + z * h.sqrt()).powi(3)
-}
-
-/// The z-score of `mean` against `exact`, with the standard error `se` and
-/// [`common::ROUNDING`] as a floor under it (the relative rounding an `f32` walk carries; it
-/// only matters where an estimator is deterministic, as residual ratio tracking on a
-/// homogeneous medium with its exact control).
-fn z_of(mean: f64, se: f64, exact: f64) -> f64 {
-    let floor = common::ROUNDING * exact.abs().max(mean.abs());
-    let d = mean - exact;
-    if d == 0.0 {
-        0.0
-    } else {
-        d / (se * se + floor * floor).sqrt()
+/// `batch::Stats`' moments of the value.
+fn value_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.mean,
+        variance: s.variance,
     }
 }
 
-fn check_z(what: &str, z: f64) {
-    let max = z_max();
-    eprintln!("{what}: z = {z:+.2} (|z| < {max:.2})");
-    assert!(z.abs() < max, "{what}: |z| = {:.2} >= {max:.2}", z.abs());
+/// `batch::Stats`' moments of the lookups.
+fn lookup_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.mean_lookups,
+        variance: s.lookups_variance,
+    }
 }
 
-/// A fixed seed per case, from its description.
-fn seed_of(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
+/// `batch::Stats`' moments of the square of the value.
+fn square_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.second_moment,
+        variance: s.second_moment_variance,
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -75,25 +51,6 @@ fn seed_of(s: &str) -> u64 {
 
 fn x_ray() -> Ray {
     Ray::new(Vec3::ZERO, Vec3::X).unwrap()
-}
-
-/// A medium without a lane-wise density: the batch path calls `density` lane by lane.
-/// `1 + 0.8 cos(3x + y)` under two majorant segments (2 then 1.9).
-struct Swirl;
-
-impl Medium for Swirl {
-    type Majorants<'a> = std::vec::IntoIter<MajorantSegment>;
-    fn density(&self, p: Vec3) -> f32 {
-        1.0 + 0.8 * (3.0 * p.x + p.y).cos()
-    }
-    fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
-        let mid = 0.5 * t_max;
-        vec![
-            MajorantSegment::new(0.0, mid, 2.0),
-            MajorantSegment::new(mid, t_max, 1.9),
-        ]
-        .into_iter()
-    }
 }
 
 fn sin2() -> Procedural<nulltrack::medium::Sin2> {
@@ -113,145 +70,11 @@ fn voxel_ray() -> Ray {
     Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
 }
 
-/// Calls `$body` once per medium of the statistical tests, with `$m` the medium, `$ray` and
-/// `$t` the segment and `$name` its name.
-macro_rules! for_each_medium {
-    (|$name:ident, $m:ident, $ray:ident, $t:ident| $body:block) => {{
-        {
-            let ($name, $m, $ray, $t) = (
-                "homogeneous k=2",
-                Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap(),
-                x_ray(),
-                1.5f32,
-            );
-            $body
-        }
-        {
-            let ($name, $m, $ray, $t) = ("sin2", sin2(), x_ray(), 1.0f32);
-            $body
-        }
-        {
-            let ($name, $m, $ray, $t) = (
-                "voxel 16^3, majorant grid 4^3",
-                voxel(),
-                voxel_ray(),
-                2.0f32,
-            );
-            $body
-        }
-        {
-            let ($name, $m, $ray, $t) = (
-                "split sin2 (control 1.5, residual 1.5)",
-                Split::new(sin2(), 1.5, 1.5).unwrap(),
-                x_ray(),
-                1.0f32,
-            );
-            $body
-        }
-        {
-            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, x_ray(), 1.2f32);
-            $body
-        }
-    }};
-}
-
-/// Calls `$body` once per null-collision tracker (default parameters).
-macro_rules! for_each_estimator {
-    (|$name:ident, $e:ident| $body:block) => {{
-        {
-            let ($name, $e) = ("delta", DeltaTracking::default());
-            $body
-        }
-        {
-            let ($name, $e) = ("ratio", RatioTracking::default());
-            $body
-        }
-        {
-            let ($name, $e) = ("ratio-delta", RatioDeltaTracking::default());
-            $body
-        }
-        {
-            let ($name, $e) = ("residual", ResidualRatioTracking::default());
-            $body
-        }
-        {
-            let ($name, $e) = ("next-flight delta", NextFlightDeltaTracking::default());
-            $body
-        }
-        {
-            let ($name, $e) = ("next-flight ratio", NextFlightRatioTracking::default());
-            $body
-        }
-    }};
-}
-
-// ---------------------------------------------------------------------------------------
-// (b) Unbiasedness on the batched path.
-
-#[test]
-fn every_estimator_is_unbiased_on_the_batched_path() {
-    let n = 100_000;
-    for_each_medium!(|mname, m, ray, t| {
-        let exact = reference::transmittance(&m, &ray, t, 1e-8).unwrap();
-        for_each_estimator!(|ename, e| {
-            let what = format!("{ename} on {mname}");
-            let s = batch::estimate_stats(&e, &m, &ray, t, n, seed_of(&what)).unwrap();
-            assert_eq!(s.not_clean, 0, "{what}: {:?}", s.first_bad_status);
-            assert_eq!(s.with_violations, 0, "{what}");
-            check_z(
-                &format!("{what}: mean {:.5} vs exact {exact:.5}", s.mean),
-                z_of(s.mean, s.std_error, exact),
-            );
-        });
-    });
-}
-
-/// `estimate_batch` walks each ray's segments in its own lane (the voxel grid's DDA through
-/// its majorant grid), and is unbiased too.
-#[test]
-fn wavefronts_are_unbiased() {
-    let (v, vr) = (voxel(), voxel_ray());
-    let exact = reference::transmittance(&v, &vr, 2.0, 1e-8).unwrap();
-    let rays = vec![vr; 100_000];
-    let t = vec![2.0f32; rays.len()];
-    let d = batch::estimate_batch(
-        &DeltaTracking::default(),
-        &v,
-        &rays,
-        &t,
-        seed_of("wave delta"),
-    )
-    .unwrap();
-    let r = batch::estimate_batch(
-        &RatioTracking::default(),
-        &v,
-        &rays,
-        &t,
-        seed_of("wave ratio"),
-    )
-    .unwrap();
-    for (name, est) in [("delta", d), ("ratio", r)] {
-        let s = Stats::of(&est).unwrap();
-        assert_eq!(s.not_clean, 0);
-        check_z(
-            &format!(
-                "{name} wavefront through the voxel grid: {:.5} vs {exact:.5}",
-                s.mean
-            ),
-            z_of(s.mean, s.std_error, exact),
-        );
-    }
-}
-
 // ---------------------------------------------------------------------------------------
 // (c) Second moments on the batched path.
 
-fn check_second_moment(what: &str, s: &Stats, exact: f64) {
-    let se = (s.second_moment_variance / s.n as f64).sqrt();
-    check_z(
-        &format!("{what}: E[X^2] {:.5} vs exact {exact:.5}", s.second_moment),
-        z_of(s.second_moment, se, exact),
-    );
+fn check_second_moment(family: &Family, what: &str, s: &Stats, exact: f64) {
+    let _ = family.mean(&format!("{what}: E[X^2]"), &square_moments(s), exact);
 }
 
 #[test]
@@ -264,9 +87,10 @@ fn second_moments_on_the_batched_path() {
         t_max: f32,
         what: &str,
     ) -> Stats {
-        batch::estimate_stats(e, m, ray, t_max, N, seed_of(what)).unwrap()
+        batch::estimate_stats(e, m, ray, t_max, N, common::seed_of(what)).unwrap()
     }
     const N: u64 = 200_000;
+    let family = Family::new("second moments through the batch API", ALPHA, 9);
     let ray = x_ray();
     // mu = 1, mubar = 2, L = 1: the reference notes' closed forms.
     let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
@@ -310,11 +134,17 @@ fn second_moments_on_the_batched_path() {
         ),
     ];
     for (name, exact, s) in &cases {
-        check_second_moment(&format!("{name}, homogeneous mu 1 mubar 2"), s, *exact);
+        check_second_moment(
+            &family,
+            &format!("{name}, homogeneous mu 1 mubar 2"),
+            s,
+            *exact,
+        );
     }
     // Residual ratio tracking with control 0.5 and residual majorant 1 (0.173774).
     let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
     check_second_moment(
+        &family,
         "residual, control 0.5, residual majorant 1",
         &stats(
             &ResidualRatioTracking::default(),
@@ -328,18 +158,21 @@ fn second_moments_on_the_batched_path() {
     // Ratio tracking's second moment on inhomogeneous media, by quadrature.
     let m = Loosened::new(sin2(), 2.0).unwrap();
     check_second_moment(
+        &family,
         "ratio, sin2 k=2",
         &stats(&RatioTracking::default(), &m, &ray, 1.0, "m2 sin2"),
         reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
     );
     let (v, vr) = (voxel(), voxel_ray());
     check_second_moment(
+        &family,
         "ratio, voxel",
         &stats(&RatioTracking::default(), &v, &vr, 2.0, "m2 voxel"),
         reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
     );
     let sp = Split::new(sin2(), 1.5, 1.5).unwrap();
     check_second_moment(
+        &family,
         "residual, split sin2",
         &stats(
             &ResidualRatioTracking::default(),
@@ -350,21 +183,11 @@ fn second_moments_on_the_batched_path() {
         ),
         reference::residual_second_moment(&sp, &ray, 1.0, 1e-8).unwrap(),
     );
+    family.finish();
 }
 
 // ---------------------------------------------------------------------------------------
 // (d) The scalar path, the batched path and the instruction sets agree.
-
-fn check_equal(what: &str, a: (f64, f64), b: (f64, f64)) {
-    let floor = common::ROUNDING * a.0.abs().max(b.0.abs());
-    let d = a.0 - b.0;
-    let z = if d == 0.0 {
-        0.0
-    } else {
-        d / (a.1 * a.1 + b.1 * b.1 + floor * floor).sqrt()
-    };
-    check_z(&format!("{what}: {:.5} vs {:.5}", a.0, b.0), z);
-}
 
 #[test]
 fn scalar_and_batched_paths_agree() {
@@ -372,39 +195,48 @@ fn scalar_and_batched_paths_agree() {
     let m = Loosened::new(sin2(), 4.0).unwrap();
     let (v, vr) = (voxel(), voxel_ray());
     let sse2 = Engine::Lanes(Level::baseline());
-    for_each_estimator!(|ename, e| {
+    let family = Family::new(
+        "scalar, batched and SSE2 paths agree",
+        ALPHA,
+        4 * AnyEstimator::COUNT,
+    );
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         // Independent seeds, so that the two samples are independent.
         let what = format!("{ename} on sin2 k=4");
-        let a = batch::estimate_stats_scalar(&e, &m, &x_ray(), 1.0, n, seed_of(&what)).unwrap();
-        let b = batch::estimate_stats(&e, &m, &x_ray(), 1.0, n, seed_of(&what) ^ 1).unwrap();
-        check_equal(
+        let a =
+            batch::estimate_stats_scalar(&e, &m, &x_ray(), 1.0, n, common::seed_of(&what)).unwrap();
+        let b =
+            batch::estimate_stats(&e, &m, &x_ray(), 1.0, n, common::seed_of(&what) ^ 1).unwrap();
+        let _ = family.equal(
             &format!("{what}: scalar vs batched mean"),
-            (a.mean, a.std_error),
-            (b.mean, b.std_error),
+            &value_moments(&a),
+            &value_moments(&b),
         );
-        let se = |s: &Stats| (s.lookups_variance / s.n as f64).sqrt();
-        check_equal(
+        let _ = family.equal(
             &format!("{what}: scalar vs batched lookups"),
-            (a.mean_lookups, se(&a)),
-            (b.mean_lookups, se(&b)),
+            &lookup_moments(&a),
+            &lookup_moments(&b),
         );
         let c =
-            batch::estimate_stats_with(sse2, &e, &m, &x_ray(), 1.0, n, seed_of(&what) ^ 2).unwrap();
-        check_equal(
+            batch::estimate_stats_with(sse2, &e, &m, &x_ray(), 1.0, n, common::seed_of(&what) ^ 2)
+                .unwrap();
+        let _ = family.equal(
             &format!("{what}: SSE2 lanes vs best lanes mean"),
-            (c.mean, c.std_error),
-            (b.mean, b.std_error),
+            &value_moments(&c),
+            &value_moments(&b),
         );
 
         let what = format!("{ename} on voxel");
-        let a = batch::estimate_stats_scalar(&e, &v, &vr, 2.0, n, seed_of(&what)).unwrap();
-        let b = batch::estimate_stats(&e, &v, &vr, 2.0, n, seed_of(&what) ^ 1).unwrap();
-        check_equal(
+        let a = batch::estimate_stats_scalar(&e, &v, &vr, 2.0, n, common::seed_of(&what)).unwrap();
+        let b = batch::estimate_stats(&e, &v, &vr, 2.0, n, common::seed_of(&what) ^ 1).unwrap();
+        let _ = family.equal(
             &format!("{what}: scalar vs batched mean"),
-            (a.mean, a.std_error),
-            (b.mean, b.std_error),
+            &value_moments(&a),
+            &value_moments(&b),
         );
-    });
+    }
+    family.finish();
 }
 
 /// AVX2 and AVX-512 both fuse their multiply-adds and round every other operation the IEEE
@@ -423,7 +255,8 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
     let (v, vr) = (voxel(), voxel_ray());
     let rays = vec![vr; 3000];
     let t = vec![2.0f32; rays.len()];
-    for_each_estimator!(|ename, e| {
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         let a = batch::estimate_stats_with(avx2, &e, &m, &x_ray(), 1.0, 20_000, 3).unwrap();
         let b = batch::estimate_stats_with(best, &e, &m, &x_ray(), 1.0, 20_000, 3).unwrap();
         assert_eq!(stats_bits(&a), stats_bits(&b), "{ename} on sin2");
@@ -434,7 +267,7 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
             estimate_bits(&b),
             "{ename} on the voxel grid"
         );
-    });
+    }
 }
 
 /// The same streams give the same walks: with the same seed, the batched and scalar paths
@@ -448,7 +281,8 @@ fn same_seed_same_walks() {
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();
     let rays = vec![x_ray(); 3000];
     let t = vec![1.0f32; rays.len()];
-    for_each_estimator!(|ename, e| {
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         let a = batch::estimate_batch_scalar(&e, &m, &rays, &t, 11).unwrap();
         let b = batch::estimate_batch(&e, &m, &rays, &t, 11).unwrap();
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
@@ -465,7 +299,7 @@ fn same_seed_same_walks() {
                 y.value
             );
         }
-    });
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -528,7 +362,8 @@ fn bitwise_the_same_whatever_the_thread_count() {
     let (v, vr) = (voxel(), voxel_ray());
     // Not a multiple of the batch size.
     let n = 3 * batch::BATCH as u64 + 123;
-    for_each_estimator!(|ename, e| {
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         for scalar in [false, true] {
             let run = || {
                 if scalar {
@@ -557,7 +392,7 @@ fn bitwise_the_same_whatever_the_thread_count() {
         let one = in_pool(1, || batch::estimate_batch(&e, &v, &rays, &t, 9).unwrap());
         let two = in_pool(2, || batch::estimate_batch(&e, &v, &rays, &t, 9).unwrap());
         assert_eq!(estimate_bits(&one), estimate_bits(&two), "{ename} batch");
-    });
+    }
     // More batches than one round of partial statistics holds (256 batches).
     let fog = Homogeneous::new(0.5).unwrap();
     let n = 300 * batch::BATCH as u64 + 1;
@@ -602,7 +437,7 @@ fn estimates_depend_on_their_own_stream_only() {
 }
 
 // ---------------------------------------------------------------------------------------
-// (e) The vectorised ln, exp and sin, and the random streams.
+// (e) The SIMD levels (the vector math and the random streams are tested in tests/simd.rs).
 
 /// The SIMD levels this CPU runs: the best, AVX2 where it is not the best, and SSE2 (no
 /// fused multiply-add).
@@ -615,153 +450,6 @@ fn levels() -> Vec<Level> {
     }
     v.push(Level::baseline());
     v
-}
-
-/// `f` on 16 lanes of `x` at a time.
-fn map_lanes<S: Simd>(simd: S, x: &[f32], f: fn(f32x16<S>) -> f32x16<S>) -> Vec<f32> {
-    let mut out = Vec::with_capacity(x.len());
-    for chunk in x.chunks(16) {
-        let mut a = [1.0f32; 16];
-        a[..chunk.len()].copy_from_slice(chunk);
-        let y: [f32; 16] = f(f32x16::simd_from(simd, a)).into();
-        out.extend_from_slice(&y[..chunk.len()]);
-    }
-    out
-}
-
-/// The error of `got` in ulps of the exact value (rounded to `f32`); subnormal results
-/// count in units of the subnormal spacing.
-fn ulps(got: f32, exact: f64) -> f64 {
-    let e = exact as f32;
-    let ulp = if e.abs() < f32::MIN_POSITIVE {
-        f32::from_bits(1) as f64
-    } else {
-        (f32::from_bits(e.abs().to_bits() + 1) - e.abs()) as f64
-    };
-    (got as f64 - exact).abs() / ulp
-}
-
-fn max_ulps(x: &[f32], got: &[f32], exact: impl Fn(f64) -> f64) -> (f64, f32) {
-    x.iter()
-        .zip(got)
-        .map(|(&x, &g)| (ulps(g, exact(x as f64)), x))
-        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
-}
-
-/// The bounds of `nulltrack::simd::math`'s documentation: the exhaustive maxima over every
-/// `f32` of each range, rounded up.
-const LN_ULPS: f64 = 0.9;
-const EXP_ULPS: f64 = 1.02;
-const SIN_ULPS: f64 = 2.1;
-const SIN_ABS: f64 = 1.4e-7;
-
-#[test]
-fn ln_exp_sin_error_bounds() {
-    // Every 1 - u the walk takes a logarithm of: u = k 2^-24.
-    let unit: Vec<f32> = (0..1u32 << 24)
-        .map(|k| 1.0 - k as f32 * (1.0 / 16_777_216.0))
-        .collect();
-    // Positive floats, normal and subnormal, by bit pattern.
-    let positive: Vec<f32> = (1..1u32 << 20)
-        .map(|i| f32::from_bits(i * 2039 % 0x7f80_0000))
-        .filter(|x| *x > 0.0)
-        .collect();
-    let exp_in: Vec<f32> = (0..1u32 << 21)
-        .map(|i| -103.9 + 192.6 * i as f32 / (1u32 << 21) as f32)
-        .collect();
-    let sin_small: Vec<f32> = (0..1u32 << 20)
-        .map(|i| {
-            -std::f32::consts::FRAC_PI_2 + std::f32::consts::PI * i as f32 / (1u32 << 20) as f32
-        })
-        .collect();
-    let sin_wide: Vec<f32> = (0..1u32 << 21)
-        .map(|i| -12860.0 + 25720.0 * i as f32 / (1u32 << 21) as f32)
-        .collect();
-    for level in levels() {
-        let (ln_unit, ln_pos, ex, s_small, s_wide) = dispatch!(level, simd => (
-            map_lanes(simd, &unit, math::ln),
-            map_lanes(simd, &positive, math::ln),
-            map_lanes(simd, &exp_in, math::exp),
-            map_lanes(simd, &sin_small, math::sin),
-            map_lanes(simd, &sin_wide, math::sin),
-        ));
-        let (u, at) = max_ulps(&unit, &ln_unit, f64::ln);
-        eprintln!("{level:?}: ln on the walk's 2^24 inputs: {u:.3} ulp (at {at:e})");
-        assert!(u <= LN_ULPS, "ln: {u} ulp at {at}");
-        let (u, at) = max_ulps(&positive, &ln_pos, f64::ln);
-        eprintln!("{level:?}: ln on positive floats: {u:.3} ulp (at {at:e})");
-        assert!(u <= LN_ULPS, "ln: {u} ulp at {at}");
-        let (u, at) = max_ulps(&exp_in, &ex, f64::exp);
-        eprintln!("{level:?}: exp on [-103.9, 88.7]: {u:.3} ulp (at {at})");
-        assert!(u <= EXP_ULPS, "exp: {u} ulp at {at}");
-        let (u, at) = max_ulps(&sin_small, &s_small, f64::sin);
-        eprintln!("{level:?}: sin on [-pi/2, pi/2]: {u:.3} ulp (at {at})");
-        assert!(u <= SIN_ULPS, "sin: {u} ulp at {at}");
-        let abs = sin_wide
-            .iter()
-            .zip(&s_wide)
-            .map(|(&x, &y)| (y as f64 - (x as f64).sin()).abs())
-            .fold(0.0, f64::max);
-        eprintln!("{level:?}: sin on |x| <= 12860: absolute {abs:.3e}");
-        assert!(abs <= SIN_ABS, "sin: absolute error {abs}");
-        // Special values.
-        let special = [
-            0.0,
-            -0.0,
-            -1.0,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NAN,
-            89.0,
-            -104.0,
-            1e30,
-            -1e30,
-        ];
-        let (l, e, s) = dispatch!(level, simd => (
-            map_lanes(simd, &special, math::ln),
-            map_lanes(simd, &special, math::exp),
-            map_lanes(simd, &special, math::sin),
-        ));
-        for (i, &x) in special.iter().enumerate() {
-            let same = |a: f32, b: f32| (a.is_nan() && b.is_nan()) || a == b;
-            assert!(same(l[i], x.ln()), "ln({x}) = {} not {}", l[i], x.ln());
-            assert!(same(e[i], x.exp()), "exp({x}) = {} not {}", e[i], x.exp());
-            // Beyond the reduction's range sin is f32::sin itself.
-            if !(x.abs() <= 12860.0) {
-                assert!(same(s[i], x.sin()), "sin({x}) = {} not {}", s[i], x.sin());
-            }
-        }
-    }
-}
-
-#[test]
-fn random_streams_are_uniform() {
-    // Words from many streams: 4096 streams of 256 words, top 8 bits in 256 bins.
-    let mut bins = [0u64; 256];
-    for j in 0..4096u64 {
-        let mut r = EstimateRng::new(99, 3, j);
-        for _ in 0..256 {
-            bins[(r.next_u32() >> 24) as usize] += 1;
-        }
-    }
-    let chi2 = |bins: &[u64]| {
-        let n: u64 = bins.iter().sum();
-        let e = n as f64 / bins.len() as f64;
-        bins.iter()
-            .map(|&b| (b as f64 - e).powi(2) / e)
-            .sum::<f64>()
-    };
-    let (c, max) = (chi2(&bins), chi2_max(255.0));
-    eprintln!("stream words: chi2 = {c:.1} (< {max:.1}, 255 dof)");
-    assert!(c < max);
-    // The first word of consecutive keys, which tests the seeding hash: 2^16 keys, 64 bins.
-    let mut bins = [0u64; 64];
-    for i in 0..1u64 << 16 {
-        bins[(EstimateRng::new(1, i, i / 3).next_u32() >> 26) as usize] += 1;
-    }
-    let (c, max) = (chi2(&bins), chi2_max(63.0));
-    eprintln!("first words of consecutive keys: chi2 = {c:.1} (< {max:.1}, 63 dof)");
-    assert!(c < max);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -960,7 +648,8 @@ fn budgets_overflows_and_invalid_values_are_reported_as_on_the_scalar_path() {
     // A majorant 100 times below the density: factors of -99, |w| overflows at the 20th.
     let under = Loosened::new(Homogeneous::new(10.0).unwrap(), 0.01).unwrap();
     let long = vec![1000.0f32; rays.len()];
-    for_each_estimator!(|ename, e| {
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         let b = batch::estimate_batch(&e, &under, &rays, &long, 3).unwrap();
         let a = batch::estimate_batch_scalar(&e, &under, &rays, &long, 3).unwrap();
         for (x, y) in a.iter().zip(&b) {
@@ -976,7 +665,7 @@ fn budgets_overflows_and_invalid_values_are_reported_as_on_the_scalar_path() {
                     .all(|x| x.status == Status::Overflow && x.collisions == 20)
             );
         }
-    });
+    }
     // NaN density everywhere: every lookup is invalid and counts as 0.
     let nan = Procedural::new(1.0, |_: Vec3| f32::NAN).unwrap();
     let s = batch::estimate_stats(&RatioTracking::default(), &nan, &x_ray(), 2.0, 5000, 4).unwrap();
@@ -1000,7 +689,8 @@ fn budgets_overflows_and_invalid_values_are_reported_as_on_the_scalar_path() {
             .into_iter()
         }
     }
-    for_each_estimator!(|ename, e| {
+    for e in AnyEstimator::all() {
+        let ename = e.name();
         let s = batch::estimate_stats(&e, &Broken, &x_ray(), 1.0, 2000, 5).unwrap();
         let c = batch::estimate_stats_scalar(&e, &Broken, &x_ray(), 1.0, 2000, 5).unwrap();
         assert_eq!(
@@ -1008,7 +698,7 @@ fn budgets_overflows_and_invalid_values_are_reported_as_on_the_scalar_path() {
             (2000, 2000),
             "{ename}"
         );
-    });
+    }
     // Invalid t_max per ray: those estimates only, as `estimate` reports them.
     let mut t_bad = vec![1.0f32; 40];
     t_bad[3] = f32::NAN;
@@ -1073,23 +763,23 @@ fn long_lists_of_segments() {
     }
     let e = RatioTracking::default();
     let n = 2000;
-    let s = batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, seed_of("slices")).unwrap();
+    let s =
+        batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, common::seed_of("slices")).unwrap();
     assert_eq!(s.not_clean, 0, "{:?}", s.first_bad_status);
-    let exact = (-5.0f64).exp();
-    check_z(
-        &format!("ratio on 10000 segments: mean {:.5} vs {exact:.5}", s.mean),
-        z_of(s.mean, s.std_error, exact),
+    let family = Family::new("10000 segments", ALPHA, 2);
+    let _ = family.mean(
+        "ratio on 10000 segments: mean",
+        &value_moments(&s),
+        (-5.0f64).exp(),
     );
-    let lookups_se = (s.lookups_variance / n as f64).sqrt();
-    check_z(
-        &format!(
-            "ratio on 10000 segments: lookups {:.3} vs 10",
-            s.mean_lookups
-        ),
-        z_of(s.mean_lookups, lookups_se, 10.0),
+    let _ = family.mean(
+        "ratio on 10000 segments: lookups",
+        &lookup_moments(&s),
+        10.0,
     );
+    family.finish();
     let two = in_pool(2, || {
-        batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, seed_of("slices")).unwrap()
+        batch::estimate_stats(&e, &Slices, &x_ray(), 10.0, n, common::seed_of("slices")).unwrap()
     });
     assert_eq!(stats_bits(&s), stats_bits(&two));
 }
@@ -1179,65 +869,6 @@ fn stats_match_a_direct_computation() {
     );
     assert_eq!(s.complete(), n as u64);
     assert!(Stats::of(&[]).is_none());
-}
-
-/// The exhaustive scan behind the documented bounds: every `f32` of each range, at every
-/// level (about three minutes; `cargo test --release --test batch -- --ignored`).
-#[test]
-#[ignore]
-fn exhaustive_math_bounds() {
-    fn scan<S: Simd>(
-        simd: S,
-        lo: f32,
-        hi: f32,
-        f: fn(f32x16<S>) -> f32x16<S>,
-        g: fn(f64) -> f64,
-    ) -> (f64, f64) {
-        let (mut worst_ulp, mut worst_abs) = (0.0f64, 0.0f64);
-        let next = |x: f32| {
-            if x < 0.0 {
-                if x.to_bits() == 0x8000_0001 {
-                    0.0
-                } else {
-                    f32::from_bits(x.to_bits() - 1)
-                }
-            } else if x == 0.0 {
-                f32::from_bits(1)
-            } else {
-                f32::from_bits(x.to_bits() + 1)
-            }
-        };
-        let mut x = lo;
-        let mut buf = Vec::with_capacity(1 << 16);
-        while x <= hi {
-            buf.push(x);
-            x = next(x);
-            if buf.len() == 1 << 16 || x > hi {
-                for (&x, &y) in buf.iter().zip(&map_lanes(simd, &buf, f)) {
-                    let e = g(x as f64);
-                    worst_ulp = worst_ulp.max(ulps(y, e));
-                    if e.is_finite() {
-                        worst_abs = worst_abs.max((y as f64 - e).abs());
-                    }
-                }
-                buf.clear();
-            }
-        }
-        (worst_ulp, worst_abs)
-    }
-    for level in levels() {
-        let (ln, _) =
-            dispatch!(level, simd => scan(simd, f32::from_bits(1), f32::MAX, math::ln, f64::ln));
-        let (exp, _) = dispatch!(level, simd => scan(simd, -104.0, 89.0, math::exp, f64::exp));
-        let (sin, _) =
-            dispatch!(level, simd => scan(simd, -1.570_796_4, 1.570_796_4, math::sin, f64::sin));
-        let (_, abs) =
-            dispatch!(level, simd => scan(simd, 1.570_796_4, 12860.0, math::sin, f64::sin));
-        eprintln!(
-            "{level:?}: ln {ln:.3} ulp, exp {exp:.3} ulp, sin {sin:.3} ulp, sin absolute {abs:.3e}"
-        );
-        assert!(ln <= LN_ULPS && exp <= EXP_ULPS && sin <= SIN_ULPS && abs <= SIN_ABS);
-    }
 }
 
 /// An axis of more than 2^24 samples, where `(n - 1) as f32` rounds up (to `n` here): the

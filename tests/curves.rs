@@ -31,6 +31,8 @@ use std::path::PathBuf;
 
 mod common;
 
+use common::family::Family;
+
 /// A fresh folder under the system's temporary folder, removed when dropped.
 struct TempDir(PathBuf);
 
@@ -228,9 +230,9 @@ fn malformed_tables_are_refused_with_a_message() {
 // Statistics of the curves
 
 /// The mean of `n` walks at each distance against the exact curve, one z-test per distance
-/// with the standard error from the walks' sample variance; family-wise level `alpha` over
-/// every distance, estimator and k by Sidak's correction. Distances where the sample
-/// variance is 0 are checked to be exact instead (at t = 0 every walk scores exactly 1).
+/// with the standard error from the walks' sample variance; one Sidak family of level
+/// `ALPHA` over every distance, estimator and k. Distances where the sample variance is 0
+/// are checked to be exact instead (at t = 0 every walk scores exactly 1).
 #[test]
 fn running_averages_converge_on_the_exact_curve() {
     const ALPHA: f64 = 1e-3;
@@ -241,9 +243,11 @@ fn running_averages_converge_on_the_exact_curve() {
         .iter()
         .map(|&k| figure(MediumKind::Sin2, k, WALKS, RESOLUTION, 20_240_601))
         .collect();
-    let m = ks.len() * ESTIMATORS.len() * RESOLUTION;
-    let z_max = common::sidak_threshold(ALPHA, m);
-    let mut worst = (0.0f64, String::new());
+    let family = Family::new(
+        "running averages against the exact curve",
+        ALPHA,
+        ks.len() * ESTIMATORS.len() * RESOLUTION,
+    );
     for f in &figures {
         for e in &f.estimators {
             assert_eq!(e.failed, 0, "{} walks failed", e.spec.name);
@@ -264,28 +268,21 @@ fn running_averages_converge_on_the_exact_curve() {
                     "{} at k = {}, t = {}",
                     e.spec.name, f.config.k, f.distances[j]
                 );
-                if var == 0.0 {
-                    assert!(
-                        (mean - exact).abs() <= 1e-6,
-                        "{what}: constant {mean}, exact {exact}"
-                    );
-                    continue;
-                }
-                let z = (mean - exact) / (var / WALKS as f64).sqrt();
-                if z.abs() > worst.0 {
-                    worst = (z.abs(), what.clone());
-                }
-                assert!(
-                    z.abs() < z_max,
-                    "{what}: mean {mean:.5} vs exact {exact:.5}, z = {z:.2} beyond {z_max:.2}"
-                );
+                // A constant column (every walk scores 1 at t = 0) must be exact.
+                let z = if var == 0.0 {
+                    if (mean - exact).abs() <= 1e-6 {
+                        0.0
+                    } else {
+                        f64::INFINITY
+                    }
+                } else {
+                    (mean - exact) / (var / WALKS as f64).sqrt()
+                };
+                let _ = family.check(&what, z, || format!("mean {mean:.5} vs exact {exact:.5}"));
             }
         }
     }
-    eprintln!(
-        "largest |z| = {:.2} ({}), threshold {z_max:.2}",
-        worst.0, worst.1
-    );
+    family.finish();
 }
 
 /// The walks and the images are the same whatever the number of threads.

@@ -68,6 +68,7 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
     fn one<E: TransmittanceEstimator, M: Medium>(
         name: &str,
         e: &E,
+        tracker: bool,
         m: &M,
         ray: &Ray,
         t_max: f32,
@@ -75,13 +76,16 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
     ) -> Result<(), TestCaseError> {
         let mut rng = Pcg64::seed_from_u64(seed);
         let est = e.estimate(m, ray, t_max, &mut rng);
-        prop_assert!(est.collisions <= BUDGET, "{name}: {est:?}");
-        prop_assert!(est.lookups <= est.collisions, "{name}: {est:?}");
+        if tracker {
+            // A tracker looks the density up at tentative collisions only.
+            prop_assert!(est.collisions <= BUDGET, "{name}: {est:?}");
+            prop_assert!(est.lookups <= est.collisions, "{name}: {est:?}");
+        }
         match est.status {
             Status::Overflow => prop_assert!(!est.value.is_finite(), "{name}: {est:?}"),
             _ => prop_assert!(est.value.is_finite(), "{name}: {est:?}"),
         }
-        if est.status == Status::BudgetExhausted {
+        if tracker && est.status == Status::BudgetExhausted {
             prop_assert_eq!(est.collisions, BUDGET, "{}", name);
         }
         if !(t_max >= 0.0) {
@@ -102,63 +106,30 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
         }
         Ok(())
     }
-    one(
-        "delta",
-        &DeltaTracking::new().with_max_collisions(BUDGET).unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
-    one(
-        "ratio",
-        &RatioTracking::new().with_max_collisions(BUDGET).unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
-    one(
-        "ratio-delta",
-        &RatioDeltaTracking::default()
-            .with_max_collisions(BUDGET)
-            .unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
-    one(
-        "residual",
-        &ResidualRatioTracking::new()
-            .with_max_collisions(BUDGET)
-            .unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
-    one(
-        "nf-delta",
-        &NextFlightDeltaTracking::new()
-            .with_max_collisions(BUDGET)
-            .unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
-    one(
-        "nf-ratio",
-        &NextFlightRatioTracking::new()
-            .with_max_collisions(BUDGET)
-            .unwrap(),
-        m,
-        ray,
-        t_max,
-        seed,
-    )?;
+    for e in AnyEstimator::all() {
+        let (e, tracker) = with_budget(e);
+        one(e.name(), &e, tracker, m, ray, t_max, seed)?;
+    }
     Ok(())
+}
+
+/// `e` with the walk budget [`BUDGET`] where it has one (the null-collision trackers, for
+/// which the second value is `true`); the power series and ray marching keep their own
+/// bounds (the order and comb size limits of their defaults).
+fn with_budget(e: AnyEstimator) -> (AnyEstimator, bool) {
+    let b = BUDGET;
+    match e {
+        AnyEstimator::Delta(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::Ratio(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::RatioDelta(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::ResidualRatio(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::NextFlightDelta(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::NextFlightRatio(x) => (x.with_max_collisions(b).unwrap().into(), true),
+        AnyEstimator::PowerSeriesCumulative(_)
+        | AnyEstimator::PowerSeriesCmf(_)
+        | AnyEstimator::UnbiasedRayMarching(_)
+        | AnyEstimator::DebiasedRayMarching(_) => (e, false),
+    }
 }
 
 fn with_k<M: Medium>(m: M, k: f32, ray: &Ray, t_max: f32, seed: u64) -> Result<(), TestCaseError> {

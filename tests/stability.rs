@@ -1,9 +1,8 @@
 //! Where the methods themselves fail, and bad input: every case of the README's
 //! "what happens when" table has a test here.
 //!
-//! Statistical checks are two-sided z-tests at family-wise alpha = 1e-3, Sidak-corrected
-//! over the `Z_TESTS` z-tests of this file (|z| < 3.93), with sigma from the sample variance
-//! and a fixed seed per case.
+//! Statistical checks are two-sided z-tests with sigma from the sample variance and a fixed
+//! seed per case, in one Sidak family (`common::family::Family`, alpha 1e-3) per `#[test]`.
 
 use nulltrack::reference::{self, integrate_segments};
 use nulltrack::*;
@@ -12,11 +11,8 @@ use rand_pcg::Pcg64;
 
 mod common;
 
-/// Number of z-tests in this file (for the Sidak correction).
-const Z_TESTS: usize = 12;
-
-/// The family-wise alpha of this file's z-tests.
-const ALPHA: f64 = 1e-3;
+use common::ALPHA;
+use common::family::Family;
 
 fn x_ray() -> Ray {
     Ray::new(Vec3::ZERO, Vec3::X).unwrap()
@@ -56,7 +52,9 @@ fn sample<E: TransmittanceEstimator, M: Medium>(
     }
 }
 
-fn assert_mean(s: &Sample, exact: f64, what: &str) {
+/// z-test of `s`'s mean against `exact` in `family` (a zero-variance sample must be within
+/// 1e-6 of it).
+fn assert_mean(family: &Family, s: &Sample, exact: f64, what: &str) {
     let z = if s.se > 0.0 {
         (s.mean - exact) / s.se
     } else if (s.mean - exact).abs() < 1e-6 {
@@ -64,22 +62,20 @@ fn assert_mean(s: &Sample, exact: f64, what: &str) {
     } else {
         f64::INFINITY
     };
-    let z_max = common::sidak_threshold(ALPHA, Z_TESTS);
-    eprintln!(
-        "{what}: mean {:.6} exact {exact:.6} se {:.2e} z {z:.2}",
-        s.mean, s.se
-    );
-    assert!(
-        z.abs() < z_max,
-        "{what}: mean {} vs exact {exact}, z = {z} (|z| < {z_max:.2})",
-        s.mean
-    );
+    let _ = family.check(what, z, || {
+        format!("mean {} vs exact {exact}, se {:.2e}", s.mean, s.se)
+    });
 }
 
 // ---- A majorant that does not bound the density ----
 
 #[test]
 fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
+    let family = Family::new(
+        "non bounding majorant biases delta family and not ratio family",
+        ALPHA,
+        4,
+    );
     // mu = 1 on [0, 1] with majorant 0.5: the delta family's mean is exp(-integral min(mu,
     // mubar)) = exp(-0.5); the ratio family stays at exp(-1).
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 0.5).unwrap();
@@ -89,7 +85,7 @@ fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
     let exact = (-1.0f64).exp();
 
     let delta = sample(&DeltaTracking::default(), &m, &ray, 1.0, n, 1);
-    assert_mean(&delta, biased, "delta, k = 0.5");
+    assert_mean(&family, &delta, biased, "delta, k = 0.5");
     assert!(
         delta
             .estimates
@@ -107,7 +103,7 @@ fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
     );
 
     let ratio = sample(&RatioTracking::default(), &m, &ray, 1.0, n, 3);
-    assert_mean(&ratio, exact, "ratio, k = 0.5");
+    assert_mean(&family, &ratio, exact, "ratio, k = 0.5");
     assert!(
         ratio.estimates.iter().any(|e| e.value < 0.0),
         "negative weights expected"
@@ -121,37 +117,55 @@ fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
     assert_eq!(violations, lookups);
 
     let nfr = sample(&NextFlightRatioTracking::default(), &m, &ray, 1.0, n, 4);
-    assert_mean(&nfr, exact, "next-flight ratio, k = 0.5");
+    assert_mean(&family, &nfr, exact, "next-flight ratio, k = 0.5");
 
     // The explicit biased option: pbrt-v4's clamp of r at 0 gives exp(-integral min).
     let clamped = sample(&RatioTracking::clamped(), &m, &ray, 1.0, n, 5);
-    assert_mean(&clamped, biased, "clamped ratio, k = 0.5");
+    assert_mean(&family, &clamped, biased, "clamped ratio, k = 0.5");
+    family.finish();
 }
 
 #[test]
 fn partly_violated_majorant_gives_the_closed_form_bias() {
+    let family = Family::new(
+        "partly violated majorant gives the closed form bias",
+        ALPHA,
+        3,
+    );
     // sin2 with a = 0.5, b = 2.5 peaks at 3; a majorant of 2 is violated on part of the ray.
     let m = Procedural::new(2.0, |p: Vec3| 0.5 + 2.5 * (5.0 * p.x).sin().powi(2)).unwrap();
     let ray = x_ray();
     let min_depth =
         integrate_segments(&m, &ray, 1.0, 1e-10, |mu, s| mu.min(s.majorant as f64)).unwrap();
     let delta = sample(&DeltaTracking::default(), &m, &ray, 1.0, 200_000, 6);
-    assert_mean(&delta, (-min_depth).exp(), "delta, sin2 under majorant 2");
+    assert_mean(
+        &family,
+        &delta,
+        (-min_depth).exp(),
+        "delta, sin2 under majorant 2",
+    );
     let exact = reference::transmittance(&m, &ray, 1.0, 1e-10).unwrap();
     let ratio = sample(&RatioTracking::default(), &m, &ray, 1.0, 200_000, 7);
-    assert_mean(&ratio, exact, "ratio, sin2 under majorant 2");
+    assert_mean(&family, &ratio, exact, "ratio, sin2 under majorant 2");
     let clamped = sample(&RatioTracking::clamped(), &m, &ray, 1.0, 200_000, 8);
     assert_mean(
+        &family,
         &clamped,
         (-min_depth).exp(),
         "clamped ratio, sin2 under majorant 2",
     );
+    family.finish();
 }
 
 // ---- Degenerate densities and majorants ----
 
 #[test]
 fn density_equal_to_majorant_makes_ratio_tracking_binary() {
+    let family = Family::new(
+        "density equal to majorant makes ratio tracking binary",
+        ALPHA,
+        1,
+    );
     let m = Homogeneous::new(1.0).unwrap();
     let s = sample(&RatioTracking::default(), &m, &x_ray(), 1.0, 200_000, 9);
     assert!(s.estimates.iter().all(|e| e.value == 0.0 || e.value == 1.0));
@@ -159,11 +173,13 @@ fn density_equal_to_majorant_makes_ratio_tracking_binary() {
         s.estimates.iter().all(|e| e.lookups <= 1),
         "the walk ends at w = 0"
     );
-    assert_mean(&s, (-1.0f64).exp(), "ratio, density = majorant");
+    assert_mean(&family, &s, (-1.0f64).exp(), "ratio, density = majorant");
+    family.finish();
 }
 
 #[test]
 fn zero_density_is_transparent_for_every_estimator() {
+    let family = Family::new("zero density is transparent for every estimator", ALPHA, 2);
     let m = Procedural::new(3.0, |_: Vec3| 0.0).unwrap();
     let ray = x_ray();
     for_each_estimator(|name, run| {
@@ -182,7 +198,7 @@ fn zero_density_is_transparent_for_every_estimator() {
         100_000,
         17,
     );
-    assert_mean(&nfd, 1.0, "next-flight delta in vacuum");
+    assert_mean(&family, &nfd, 1.0, "next-flight delta in vacuum");
     let nfr = sample(
         &NextFlightRatioTracking::default(),
         &m,
@@ -191,7 +207,8 @@ fn zero_density_is_transparent_for_every_estimator() {
         100_000,
         18,
     );
-    assert_mean(&nfr, 1.0, "next-flight ratio in vacuum");
+    assert_mean(&family, &nfr, 1.0, "next-flight ratio in vacuum");
+    family.finish();
 }
 
 #[test]
@@ -210,24 +227,15 @@ fn zero_majorant_segment_is_vacuum_with_no_lookup() {
     });
 }
 
-/// Runs `f` with every seed estimator, boxed behind one closure signature.
+/// Runs `f` with every estimator of [`AnyEstimator::all`] and its name, behind one closure
+/// signature: `run(medium, ray, t_max, seed)` is one estimate from `Pcg64` seeded with `seed`.
 #[allow(clippy::type_complexity)]
 fn for_each_estimator<M: Medium>(mut f: impl FnMut(&str, &dyn Fn(&M, &Ray, f32, u64) -> Estimate)) {
-    fn run<E: TransmittanceEstimator, M: Medium>(e: E) -> impl Fn(&M, &Ray, f32, u64) -> Estimate {
-        move |m, ray, t, seed| e.estimate(m, ray, t, &mut Pcg64::seed_from_u64(seed))
+    for e in AnyEstimator::all() {
+        f(e.name(), &|m, ray, t, seed| {
+            e.estimate(m, ray, t, &mut Pcg64::seed_from_u64(seed))
+        });
     }
-    f("delta", &run(DeltaTracking::default()));
-    f("ratio", &run(RatioTracking::default()));
-    f("ratio-delta", &run(RatioDeltaTracking::default()));
-    f("residual ratio", &run(ResidualRatioTracking::default()));
-    f(
-        "next-flight delta",
-        &run(NextFlightDeltaTracking::default()),
-    );
-    f(
-        "next-flight ratio",
-        &run(NextFlightRatioTracking::default()),
-    );
 }
 
 // ---- Very thick media ----
@@ -274,6 +282,7 @@ fn thick_media_give_finite_values_and_bounded_cost_where_expected() {
 
 #[test]
 fn infinite_t_max_is_clipped_to_the_medium_bounds() {
+    let family = Family::new("infinite t max is clipped to the medium bounds", ALPHA, 1);
     let bounds = Aabb::new(Vec3::new(1.0, -1.0, -1.0), Vec3::new(3.0, 1.0, 1.0)).unwrap();
     let m = Procedural::new(2.0, |p: Vec3| 0.5 + 0.25 * p.x)
         .unwrap()
@@ -295,7 +304,8 @@ fn infinite_t_max_is_clipped_to_the_medium_bounds() {
         100_000,
         12,
     );
-    assert_mean(&s, exact, "ratio, t_max = inf through a box");
+    assert_mean(&family, &s, exact, "ratio, t_max = inf through a box");
+    family.finish();
 }
 
 #[test]
@@ -321,6 +331,11 @@ fn unbounded_homogeneous_medium_gives_zero_in_finite_time() {
 
 #[test]
 fn a_segment_far_along_the_ray_is_walked_at_its_own_resolution() {
+    let family = Family::new(
+        "a segment far along the ray is walked at its own resolution",
+        ALPHA,
+        1,
+    );
     // The box starts at t = 1e7, where the spacing of f32 is 1: t += dt would round away
     // every step of a dense medium; the driver measures distances from the segment's start.
     let bounds = Aabb::new(Vec3::new(1e7, -1.0, -1.0), Vec3::new(1e7 + 1.0, 1.0, 1.0)).unwrap();
@@ -337,8 +352,14 @@ fn a_segment_far_along_the_ray_is_walked_at_its_own_resolution() {
         100_000,
         13,
     );
-    assert_mean(&s, (-3.0f64).exp(), "ratio through a box at t = 1e7");
+    assert_mean(
+        &family,
+        &s,
+        (-3.0f64).exp(),
+        "ratio through a box at t = 1e7",
+    );
     assert!((s.lookups - 12.0).abs() < 0.1, "lookups {}", s.lookups);
+    family.finish();
 }
 
 /// A generator that draws the largest word every time: the longest flight there is.

@@ -1,6 +1,7 @@
 //! Unbiasedness of every estimator on random media and random rays: the sample mean of the
 //! estimates against the exact transmittance, by z-test with sigma from the sample variance,
-//! Sidak-corrected over every z-test of this file.
+//! in Sidak families (`common::family::Family`) of alpha 1e-3: one per medium kind and one
+//! per fixed-media test.
 //!
 //! Each medium kind is a property test over random parameters and rays. Every case runs
 //! every estimator under majorants loosened by each `k` in [`KS`], and the estimators that
@@ -14,8 +15,13 @@
 
 mod common;
 
-use common::{Estimator, Family, Path};
-use nulltrack::{Aabb, Homogeneous, Loosened, Medium, Procedural, Ray, Vec3, VoxelGrid};
+use common::family::Family;
+use common::{Estimator, Moments, Path};
+use nulltrack::batch::{self, Stats};
+use nulltrack::{
+    Aabb, AnyEstimator, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Split,
+    Vec3, VoxelGrid, reference,
+};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
 use rand::{RngExt, SeedableRng};
@@ -23,8 +29,6 @@ use std::fmt::Debug;
 
 /// Random cases per medium kind.
 const CASES: u32 = 8;
-/// The medium kinds, one property test each.
-const KINDS: usize = 6;
 /// Majorant looseness factors at which every estimator is unbiased.
 const KS: [f32; 5] = [1.0, 2.0, 4.0, 16.0, 64.0];
 /// Non-bounding factors, for the estimators that stay unbiased under them.
@@ -33,8 +37,6 @@ const KS_NON_BOUNDING: [f32; 2] = [0.5, 0.8];
 const PER_CASE: usize = (Estimator::COUNT * KS.len()
     + Estimator::ANY_MAJORANT_COUNT * KS_NON_BOUNDING.len())
     * Path::ALL.len();
-/// Every z-test of this file.
-const Z_FILE: usize = KINDS * CASES as usize * PER_CASE;
 
 /// The optical depths of the cases: thin enough that `T` is not tiny, thick enough that the
 /// estimators have work to do (and that a Bernoulli estimate has both outcomes often).
@@ -72,14 +74,13 @@ where
     S::Value: Debug,
     M: Medium,
 {
-    let family = Family::new(name, CASES as usize * PER_CASE, Z_FILE);
+    let family = Family::new(name, common::ALPHA, CASES as usize * PER_CASE);
     let mut runner = runner(name);
     let result = runner.run(&strategy, |params| {
         let (medium, ray, t_max) = case(&params);
         check_case(&family, &format!("{name} {params:?}"), &medium, &ray, t_max)
     });
     if let Err(e) = result {
-        family.report();
         panic!("{name}: {e}");
     }
     family.finish();
@@ -382,4 +383,146 @@ fn voxel_grid() {
             (grid, ray, t_max)
         },
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Every estimator through the batch API, on one medium of each kind.
+
+/// A medium without a lane-wise density: the batch path calls `density` lane by lane.
+/// `1 + 0.8 cos(3x + y)` under two majorant segments (2 then 1.9).
+struct Swirl;
+
+impl Medium for Swirl {
+    type Majorants<'a> = std::vec::IntoIter<MajorantSegment>;
+    fn density(&self, p: Vec3) -> f32 {
+        1.0 + 0.8 * (3.0 * p.x + p.y).cos()
+    }
+    fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        let mid = 0.5 * t_max;
+        vec![
+            MajorantSegment::new(0.0, mid, 2.0),
+            MajorantSegment::new(mid, t_max, 1.9),
+        ]
+        .into_iter()
+    }
+}
+
+fn x_ray() -> Ray {
+    Ray::new(Vec3::ZERO, Vec3::X).unwrap()
+}
+
+fn fixed_sin2() -> Procedural<nulltrack::medium::Sin2> {
+    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
+}
+
+/// A 16^3 grid with a 4^3 majorant grid.
+fn fixed_voxel() -> VoxelGrid {
+    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
+        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
+    })
+    .unwrap()
+    .with_majorant_resolution([4, 4, 4])
+    .unwrap()
+}
+
+fn voxel_ray() -> Ray {
+    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
+}
+
+/// The media of [`for_each_medium`].
+const FIXED_MEDIA: usize = 5;
+
+/// Calls `$body` once per medium of the statistical tests, with `$m` the medium, `$ray` and
+/// `$t` the segment and `$name` its name.
+macro_rules! for_each_medium {
+    (|$name:ident, $m:ident, $ray:ident, $t:ident| $body:block) => {{
+        {
+            let ($name, $m, $ray, $t) = (
+                "homogeneous k=2",
+                Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap(),
+                x_ray(),
+                1.5f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = ("sin2", fixed_sin2(), x_ray(), 1.0f32);
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = (
+                "voxel 16^3, majorant grid 4^3",
+                fixed_voxel(),
+                voxel_ray(),
+                2.0f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = (
+                "split sin2 (control 1.5, residual 1.5)",
+                Split::new(fixed_sin2(), 1.5, 1.5).unwrap(),
+                x_ray(),
+                1.0f32,
+            );
+            $body
+        }
+        {
+            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, x_ray(), 1.2f32);
+            $body
+        }
+    }};
+}
+
+/// `batch::estimate_stats`' summary as the moments of the value.
+fn value_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.mean,
+        variance: s.variance,
+    }
+}
+
+/// Every estimator of [`AnyEstimator::all`] through `batch::estimate_stats` (SIMD lanes
+/// where the estimator has them) on one medium of each kind: a loosened homogeneous medium,
+/// a procedural one, a voxel grid walked through its majorant grid, a split medium and a
+/// user's medium without a lane-wise density.
+#[test]
+fn every_estimator_is_unbiased_through_the_batch_api() {
+    let n = 100_000;
+    let family = Family::new(
+        "every estimator, batch API, fixed media",
+        common::ALPHA,
+        FIXED_MEDIA * AnyEstimator::COUNT,
+    );
+    for_each_medium!(|mname, m, ray, t| {
+        let exact = reference::transmittance(&m, &ray, t, 1e-8).unwrap();
+        for e in AnyEstimator::all() {
+            let what = format!("{e} on {mname}");
+            let s = batch::estimate_stats(&e, &m, &ray, t, n, common::seed_of(&what)).unwrap();
+            assert_eq!(s.not_clean, 0, "{what}: {:?}", s.first_bad_status);
+            assert_eq!(s.with_violations, 0, "{what}");
+            let _ = family.mean(&what, &value_moments(&s), exact);
+        }
+    });
+    family.finish();
+}
+
+/// `estimate_batch` walks each ray's segments in its own lane (the voxel grid's DDA through
+/// its majorant grid), and is unbiased too.
+#[test]
+fn wavefronts_are_unbiased() {
+    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let exact = reference::transmittance(&v, &vr, 2.0, 1e-8).unwrap();
+    let rays = vec![vr; 100_000];
+    let t = vec![2.0f32; rays.len()];
+    let family = Family::new("wavefronts", common::ALPHA, AnyEstimator::COUNT);
+    for e in AnyEstimator::all() {
+        let what = format!("{e} wavefront through the voxel grid");
+        let est = batch::estimate_batch(&e, &v, &rays, &t, common::seed_of(&what)).unwrap();
+        let s = Stats::of(&est).unwrap();
+        assert_eq!(s.not_clean, 0, "{what}: {:?}", s.first_bad_status);
+        let _ = family.mean(&what, &value_moments(&s), exact);
+    }
+    family.finish();
 }

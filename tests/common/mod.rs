@@ -12,6 +12,8 @@
 // Each test binary compiles this module and uses a different part of it.
 #![allow(dead_code)]
 
+pub mod family;
+
 use nulltrack::{
     DeltaTracking, Estimate, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
     RatioDeltaTracking, RatioTracking, Ray, ResidualRatioTracking, Status, TransmittanceEstimator,
