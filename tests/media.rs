@@ -1,15 +1,14 @@
 //! The media against each other and against their exact answers: a constant voxel grid is
 //! a homogeneous medium; the procedural media's closed-form optical depths agree with
-//! quadrature; rays and estimators reject bad input with typed errors. Also checks the
-//! test statistics themselves.
+//! quadrature. (Bad input, rays' and estimators', is tested in `stability.rs`; the test
+//! statistics themselves in `statistics.rs`.)
 
 mod common;
 
-use common::{Estimator, Family, Path, Welford, sample};
-use nulltrack::reference::{self, ReferenceError};
+use common::{Estimator, Family, Path, sample};
+use nulltrack::reference;
 use nulltrack::{
-    Aabb, Homogeneous, InputError, Loosened, MajorantSegment, Medium, Procedural, Ray, Status,
-    TransmittanceEstimator, Vec3, VoxelGrid,
+    Aabb, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Vec3, VoxelGrid,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -58,60 +57,6 @@ fn random_box(rng: &mut Pcg64) -> Aabb {
 
 fn close(a: f64, b: f64, rel: f64) -> bool {
     a == b || (a - b).abs() <= rel * a.abs().max(b.abs())
-}
-
-#[test]
-fn statistics_helpers_are_right() {
-    // Quantiles from Python's statistics.NormalDist (Wichura's AS241, double precision).
-    let quantiles = [
-        (0.975, 1.959_963_984_540_053_6),
-        (0.5, 0.0),
-        (1e-7, -5.199_337_582_192_817),
-        (0.025, -1.959_963_984_540_053_8),
-        (1e-12, -7.034_483_825_301_132),
-        (0.3, -0.524_400_512_708_040_7),
-    ];
-    for (p, x) in quantiles {
-        let got = common::inverse_normal_cdf(p);
-        assert!(
-            (got - x).abs() <= 1e-12 * (1.0 + x.abs()),
-            "Phi^-1({p}) = {got}, want {x}"
-        );
-    }
-    // erfc from Python's math.erfc.
-    let erfcs = [
-        (0.5, 0.479_500_122_186_953_5),
-        (2.4, 6.885_138_966_450_789e-4),
-        (2.6, 2.360_344_165_293_490_8e-4),
-        (3.0, 2.209_049_699_858_543_8e-5),
-        (5.0, 1.537_459_794_428_035_1e-12),
-        (-1.0, 1.842_700_792_949_715),
-    ];
-    for (x, want) in erfcs {
-        let got = common::erfc(x);
-        assert!(close(got, want, 1e-12), "erfc({x}) = {got}, want {want}");
-    }
-    // One test at alpha is the ordinary two-sided threshold; many tests need more.
-    assert!((common::sidak_threshold(0.05, 1) - 1.959_963_984_540_054).abs() < 1e-12);
-    let t = common::sidak_threshold(1e-3, 1000);
-    let per_test = 1.0 - (1.0 - 1e-3f64).powf(1e-3);
-    assert!((2.0 * common::normal_cdf(-t) - per_test).abs() < 1e-9 * per_test);
-
-    // Welford against the two-pass formulas, on data with a large offset.
-    let xs: Vec<f64> = (0..1000)
-        .map(|i| 1e6 + ((i * 37) % 101) as f64 * 0.01)
-        .collect();
-    let mut w = Welford::new();
-    xs.iter().for_each(|&x| w.push(x));
-    let m = w.moments();
-    let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (xs.len() - 1) as f64;
-    assert_eq!(m.n, 1000);
-    assert!(close(m.mean, mean, 1e-15) && close(m.variance, var, 1e-9));
-
-    // Seeds: fixed, and distinct for distinct cases.
-    assert_eq!(common::seed_of("case"), common::seed_of("case"));
-    assert_ne!(common::seed_of("case 1"), common::seed_of("case 2"));
 }
 
 #[test]
@@ -568,130 +513,4 @@ fn quadrature_of_a_divergent_depth_is_infinite() {
     let fog = Homogeneous::new(0.25).unwrap();
     let quad = reference::integrate_segments(&fog, &ray, f32::INFINITY, 1e-9, |mu, _| mu);
     assert_eq!(quad, Ok(f64::INFINITY));
-}
-
-#[test]
-fn rays_reject_bad_input() {
-    let nan = f32::NAN;
-    let inf = f32::INFINITY;
-    let cases = [
-        (
-            Vec3::new(nan, 0.0, 0.0),
-            Vec3::X,
-            InputError::NonFiniteOrigin,
-        ),
-        (
-            Vec3::new(0.0, inf, 0.0),
-            Vec3::X,
-            InputError::NonFiniteOrigin,
-        ),
-        (
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.0, nan),
-            InputError::NonFiniteDirection,
-        ),
-        (
-            Vec3::ZERO,
-            Vec3::new(-inf, 0.0, 0.0),
-            InputError::NonFiniteDirection,
-        ),
-        (Vec3::ZERO, Vec3::ZERO, InputError::ZeroDirection),
-    ];
-    for (o, d, want) in cases {
-        assert_eq!(Ray::new(o, d), Err(want), "Ray::new({o}, {d})");
-    }
-    // A usable direction is normalised, whatever its length.
-    for d in [
-        Vec3::splat(1e30),
-        Vec3::splat(1e-30),
-        Vec3::new(f32::from_bits(1), 0.0, 0.0),
-        Vec3::new(0.0, 0.0, 2.0),
-        Vec3::new(1e-3, -2e-3, 5e-4),
-        Vec3::new(3.0, 4.0, 0.0),
-    ] {
-        let ray = Ray::new(Vec3::ONE, d).unwrap();
-        assert!((ray.dir().length() - 1.0).abs() < 1e-6, "{d}");
-        // Normalised in f64, where neither 1e30^2 overflows nor a subnormal^2 underflows.
-        assert!(
-            (ray.dir() - d.as_dvec3().normalize().as_vec3()).length() < 1e-6,
-            "{d}"
-        );
-        assert_eq!(ray.origin(), Vec3::ONE);
-    }
-}
-
-#[test]
-fn estimators_reject_bad_input() {
-    let fog = Homogeneous::new(1.0).unwrap();
-    let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
-    let mut rng = Pcg64::seed_from_u64(1);
-    for est in Estimator::all() {
-        for t_max in [f32::NAN, -1.0, -f32::INFINITY] {
-            let e = match est {
-                Estimator::Delta(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-                Estimator::Ratio(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-                Estimator::RatioDelta(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-                Estimator::Residual(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-                Estimator::NextFlightDelta(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-                Estimator::NextFlightRatio(e) => e.estimate(&fog, &ray, t_max, &mut rng),
-            };
-            assert_eq!(
-                e.status,
-                Status::InvalidInput(InputError::InvalidTMax),
-                "{} {t_max}",
-                est.name()
-            );
-            assert_eq!((e.value, e.lookups, e.collisions), (0.0, 0, 0));
-        }
-        // Unsorted, out-of-range or NaN distances, or a mismatched output.
-        let mut out = [0.0f32; 3];
-        for distances in [
-            [0.5, 0.2, 0.9],
-            [0.1, 0.2, 1.5],
-            [0.1, f32::NAN, 0.9],
-            [-0.1, 0.2, 0.9],
-        ] {
-            let e = match est {
-                Estimator::Delta(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-                Estimator::Ratio(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-                Estimator::RatioDelta(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-                Estimator::Residual(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-                Estimator::NextFlightDelta(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-                Estimator::NextFlightRatio(e) => {
-                    e.estimate_curve(&fog, &ray, 1.0, &distances, &mut out, &mut rng)
-                }
-            };
-            assert_eq!(
-                e.status,
-                Status::InvalidInput(InputError::InvalidCurveDistances),
-                "{} {distances:?}",
-                est.name()
-            );
-        }
-    }
-    // The exact answers reject the same inputs.
-    for t_max in [f32::NAN, -1.0] {
-        assert_eq!(
-            reference::transmittance(&fog, &ray, t_max, 1e-9),
-            Err(ReferenceError::InvalidInput)
-        );
-    }
-    assert_eq!(
-        reference::transmittance(&fog, &ray, 1.0, 0.0),
-        Err(ReferenceError::InvalidInput)
-    );
-    assert_eq!(
-        reference::transmittance(&fog, &ray, 1.0, f64::NAN),
-        Err(ReferenceError::InvalidInput)
-    );
 }

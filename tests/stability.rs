@@ -446,34 +446,57 @@ fn exploding_ratio_weights_report_overflow() {
 
 #[test]
 fn bad_rays_are_typed_errors() {
-    assert_eq!(
-        Ray::new(Vec3::NAN, Vec3::X),
-        Err(InputError::NonFiniteOrigin)
-    );
-    assert_eq!(
-        Ray::new(Vec3::new(f32::INFINITY, 0.0, 0.0), Vec3::X),
-        Err(InputError::NonFiniteOrigin)
-    );
-    assert_eq!(
-        Ray::new(Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)),
-        Err(InputError::NonFiniteDirection)
-    );
-    assert_eq!(
-        Ray::new(Vec3::ZERO, Vec3::new(0.0, 0.0, f32::NEG_INFINITY)),
-        Err(InputError::NonFiniteDirection)
-    );
-    assert_eq!(
-        Ray::new(Vec3::ZERO, Vec3::ZERO),
-        Err(InputError::ZeroDirection)
-    );
+    let nan = f32::NAN;
+    let inf = f32::INFINITY;
+    let cases = [
+        (
+            Vec3::new(nan, 0.0, 0.0),
+            Vec3::X,
+            InputError::NonFiniteOrigin,
+        ),
+        (
+            Vec3::new(0.0, inf, 0.0),
+            Vec3::X,
+            InputError::NonFiniteOrigin,
+        ),
+        (
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, nan),
+            InputError::NonFiniteDirection,
+        ),
+        (
+            Vec3::ZERO,
+            Vec3::new(-inf, 0.0, 0.0),
+            InputError::NonFiniteDirection,
+        ),
+        (Vec3::ZERO, Vec3::ZERO, InputError::ZeroDirection),
+    ];
+    for (o, d, want) in cases {
+        assert_eq!(Ray::new(o, d), Err(want), "Ray::new({o}, {d})");
+    }
+    // A usable direction is normalised, whatever its length.
+    for d in [
+        Vec3::splat(1e30),
+        Vec3::splat(1e-30),
+        Vec3::new(f32::from_bits(1), 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 2.0),
+        Vec3::new(1e-3, -2e-3, 5e-4),
+        Vec3::new(3.0, 4.0, 0.0),
+    ] {
+        let ray = Ray::new(Vec3::ONE, d).unwrap();
+        assert!((ray.dir().length() - 1.0).abs() < 1e-6, "{d}");
+        // Normalised in f64, where neither 1e30^2 overflows nor a subnormal^2 underflows.
+        assert!(
+            (ray.dir() - d.as_dvec3().normalize().as_vec3()).length() < 1e-6,
+            "{d}"
+        );
+        assert_eq!(ray.origin(), Vec3::ONE);
+    }
+    // A direction too short to normalise in f32 is still normalised.
     let tiny = Ray::new(Vec3::ZERO, Vec3::new(1e-40, 0.0, 0.0)).unwrap();
     assert_eq!(tiny.dir(), Vec3::X);
-    // Not normalised: accepted and normalised, so t stays a distance.
     let r = Ray::new(Vec3::ZERO, Vec3::new(3.0, 4.0, 0.0)).unwrap();
-    assert!((r.dir().length() - 1.0).abs() < 1e-6);
     assert_eq!(r.at(5.0), Vec3::new(3.0, 4.0, 0.0));
-    let big = Ray::new(Vec3::ZERO, Vec3::splat(1e30)).unwrap();
-    assert!((big.dir().length() - 1.0).abs() < 1e-6);
 }
 
 #[test]
@@ -488,23 +511,41 @@ fn bad_t_max_and_curve_distances_are_reported_not_walked() {
                 Status::InvalidInput(InputError::InvalidTMax),
                 "{name}"
             );
-            assert_eq!((e.value, e.lookups), (0.0, 0), "{name}");
+            assert_eq!((e.value, e.lookups, e.collisions), (0.0, 0, 0), "{name}");
         }
     });
+    // Unsorted, NaN, out-of-range or negative distances, or an output of another length.
     let mut out = [0.0f32; 3];
     let mut rng = Pcg64::seed_from_u64(0);
-    let bad: [&[f32]; 4] = [
+    let bad: [&[f32]; 5] = [
         &[0.5, 0.2, 0.9],
         &[0.1, f32::NAN, 0.9],
         &[0.1, 0.2, 1.5],
+        &[-0.1, 0.2, 0.9],
         &[0.1, 0.2],
     ];
-    for d in bad {
-        let e = RatioTracking::default().estimate_curve(&m, &ray, 1.0, d, &mut out[..3], &mut rng);
+    for e in AnyEstimator::all() {
+        for d in bad {
+            let c = e.estimate_curve(&m, &ray, 1.0, d, &mut out[..3], &mut rng);
+            assert_eq!(
+                c.status,
+                Status::InvalidInput(InputError::InvalidCurveDistances),
+                "{e} {d:?}"
+            );
+            assert_eq!((c.value, c.lookups, c.collisions), (0.0, 0, 0), "{e} {d:?}");
+        }
+    }
+    // The exact answers reject the same inputs.
+    for t_max in [f32::NAN, -1.0] {
         assert_eq!(
-            e.status,
-            Status::InvalidInput(InputError::InvalidCurveDistances),
-            "{d:?}"
+            reference::transmittance(&m, &ray, t_max, 1e-9),
+            Err(reference::ReferenceError::InvalidInput)
+        );
+    }
+    for tol in [0.0, f64::NAN] {
+        assert_eq!(
+            reference::transmittance(&m, &ray, 1.0, tol),
+            Err(reference::ReferenceError::InvalidInput)
         );
     }
 }

@@ -149,6 +149,38 @@ impl Family {
         }
     }
 
+    /// A difference the data must show: `z` must reach the two-sided threshold (NaN fails).
+    /// (The two-sided threshold is above the one-sided one: the conservative choice.)
+    pub fn check_significant(
+        &self,
+        label: &str,
+        z: f64,
+        detail: impl FnOnce() -> String,
+    ) -> Result<f64, String> {
+        let t = self.threshold;
+        if z >= t {
+            self.record(label, 0.0, true, String::new);
+            Ok(z)
+        } else {
+            let m = format!(
+                "{}: {label}: z = {z:.3}, needs at least {t:.3} ({})",
+                self.name,
+                detail()
+            );
+            self.record(label, 0.0, false, || m.clone());
+            Err(m)
+        }
+    }
+
+    /// A claim checked on a confidence bound built with this family's [`threshold`]
+    /// (`holds` says whether the bound is on the right side); `detail` describes a failure.
+    ///
+    /// [`threshold`]: Self::threshold
+    pub fn check_bound(&self, label: &str, holds: bool, detail: impl FnOnce() -> String) {
+        let m = || format!("{}: {label}: {}", self.name, detail());
+        self.record(label, 0.0, holds, m);
+    }
+
     /// Chi-square test of `statistic` with `dof` degrees of freedom, upper tail.
     pub fn chi2(&self, label: &str, statistic: f64, dof: f64) -> Result<f64, String> {
         let t = self.chi2_threshold(dof);

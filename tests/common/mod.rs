@@ -13,6 +13,7 @@
 #![allow(dead_code)]
 
 pub mod family;
+pub mod marching;
 
 use nulltrack::{
     DeltaTracking, Estimate, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
