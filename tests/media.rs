@@ -5,10 +5,11 @@
 
 mod common;
 
-use common::{Estimator, Family, Path, sample};
+use common::{ALPHA, Family, Path, sample};
 use nulltrack::reference;
 use nulltrack::{
-    Aabb, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Vec3, VoxelGrid,
+    Aabb, AnyEstimator, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Vec3,
+    VoxelGrid,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -18,9 +19,7 @@ const GRID_RAYS: usize = 3;
 /// The majorant looseness factors of that comparison.
 const GRID_KS: [f32; 2] = [1.0, 2.0];
 /// Per (ray, estimator, k, path): grid vs exact, homogeneous vs exact, grid vs homogeneous.
-const Z_GRID: usize = GRID_RAYS * 6 * GRID_KS.len() * Path::ALL.len() * 3;
-/// Every z-test of this file.
-const Z_FILE: usize = Z_GRID;
+const Z_GRID: usize = GRID_RAYS * AnyEstimator::COUNT * GRID_KS.len() * Path::ALL.len() * 3;
 
 /// Estimates per sample in the grid comparison.
 const N_GRID: usize = 20_000;
@@ -121,7 +120,7 @@ fn constant_grid_densities_and_depths_are_homogeneous() {
 
 #[test]
 fn constant_grid_estimates_equal_homogeneous() {
-    let family = Family::new("constant grid vs homogeneous", Z_GRID, Z_FILE);
+    let family = Family::new("constant grid vs homogeneous", ALPHA, Z_GRID);
     let mut rng = Pcg64::seed_from_u64(common::seed_of("media/constant grid estimates"));
     let mut failures = Vec::new();
     for r in 0..GRID_RAYS {
@@ -137,7 +136,7 @@ fn constant_grid_estimates_equal_homogeneous() {
         let t_max = exit.min(2.0 / c) * rng.random_range(0.5..1.0f32);
         let exact = (-(c as f64) * t_max as f64).exp();
         for path in Path::ALL {
-            for est in Estimator::all() {
+            for est in AnyEstimator::all() {
                 for k in GRID_KS {
                     let label = format!(
                         "ray {r} c={c} t={t_max} {} k={k} {}",
@@ -148,7 +147,7 @@ fn constant_grid_estimates_equal_homogeneous() {
                     let h = Loosened::new(&fog, k).unwrap();
                     let sg = sample(
                         path,
-                        est,
+                        &est,
                         &g,
                         &ray,
                         t_max,
@@ -157,7 +156,7 @@ fn constant_grid_estimates_equal_homogeneous() {
                     );
                     let sh = sample(
                         path,
-                        est,
+                        &est,
                         &h,
                         &ray,
                         t_max,

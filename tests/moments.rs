@@ -8,10 +8,10 @@
 
 mod common;
 
-use common::{CmfRoulette, Estimator, Family, Path, Summary};
+use common::{ALPHA, CmfRoulette, Family, Path, Summary};
 use nulltrack::reference::{self, homogeneous as h};
 use nulltrack::{
-    Aabb, DeltaTracking, Homogeneous, Loosened, Medium, NextFlightDeltaTracking,
+    Aabb, AnyEstimator, DeltaTracking, Homogeneous, Loosened, Medium, NextFlightDeltaTracking,
     NextFlightRatioTracking, PowerSeriesCmf, Procedural, RatioDeltaTracking, RatioTracking, Ray,
     ResidualRatioTracking, Split, Vec3, VoxelGrid,
 };
@@ -34,15 +34,6 @@ const Z_BIASED: usize = 4 * Path::ALL.len();
 const Z_LOOKUPS: usize = Path::ALL.len();
 /// The p-series CMF: two definitions on three media, mean, second moment and lookups each.
 const Z_POWER_SERIES_CMF: usize = 2 * 3 * 3 * Path::ALL.len();
-/// Every z-test of this file.
-const Z_FILE: usize = Z_RATIO
-    + Z_DELTA
-    + Z_RESIDUAL
-    + Z_NEXT_FLIGHT
-    + Z_RATIO_DELTA
-    + Z_BIASED
-    + Z_LOOKUPS
-    + Z_POWER_SERIES_CMF;
 
 /// What a case is tested against.
 struct Exact {
@@ -58,7 +49,7 @@ fn check<M: Medium>(
     family: &Family,
     failures: &mut Vec<String>,
     label: &str,
-    est: Estimator,
+    est: AnyEstimator,
     medium: &M,
     ray: &Ray,
     t_max: f32,
@@ -67,8 +58,8 @@ fn check<M: Medium>(
 ) -> Vec<Summary> {
     let mut out = Vec::new();
     for path in Path::ALL {
-        let label = format!("{label} {} {}", est.name(), path.name());
-        let s = common::sample(path, est, medium, ray, t_max, n, common::seed_of(&label));
+        let label = format!("{label} {} {}", common::label(&est), path.name());
+        let s = common::sample(path, &est, medium, ray, t_max, n, common::seed_of(&label));
         assert_eq!(
             s.not_clean, 0,
             "{label}: first bad status {:?}",
@@ -106,7 +97,7 @@ fn check<M: Medium>(
 fn check_voxel(
     family: &Family,
     failures: &mut Vec<String>,
-    est: Estimator,
+    est: AnyEstimator,
     second: fn(&VoxelGrid, &Ray, f32, f64) -> Result<f64, reference::ReferenceError>,
 ) {
     let (grid, ray, t_max) = voxel_case();
@@ -285,10 +276,10 @@ fn reference_formulas_agree_with_each_other() {
 
 #[test]
 fn ratio_tracking() {
-    let family = Family::new("ratio tracking", Z_RATIO, Z_FILE);
+    let family = Family::new("ratio tracking", ALPHA, Z_RATIO);
     let mut failures = Vec::new();
     let ray = x_axis();
-    let est = Estimator::Ratio(RatioTracking::default());
+    let est = AnyEstimator::Ratio(RatioTracking::default());
     let fog = Homogeneous::new(1.0).unwrap();
     // Homogeneous, mu = 1, L = 1: mubar = 2 is the notes' case; mubar = mu is binary;
     // mubar = mu / 2 gives X = (-1)^N and E[X^2] = 1; and looser majorants.
@@ -360,7 +351,7 @@ fn ratio_tracking_lookups_are_the_majorant_depth() {
     // expected lookups are the majorant's optical depth summed over its segments. Its cells'
     // majorants are rounded up above their samples, so no collision zeroes the weight and
     // the walk never stops early: the lookups are Poisson(depth).
-    let family = Family::new("ratio tracking lookups", Z_LOOKUPS, Z_FILE);
+    let family = Family::new("ratio tracking lookups", ALPHA, Z_LOOKUPS);
     let (grid, ray, t_max) = voxel_case();
     let segments = grid.majorants(&ray, t_max).count();
     assert!(segments >= 4, "{segments} segments");
@@ -368,10 +359,10 @@ fn ratio_tracking_lookups_are_the_majorant_depth() {
     let mut failures = Vec::new();
     for path in Path::ALL {
         let label = format!("voxel grid ratio lookups {}", path.name());
-        let est = Estimator::Ratio(RatioTracking::default());
+        let est = AnyEstimator::Ratio(RatioTracking::default());
         let s = common::sample(
             path,
-            est,
+            &est,
             &grid,
             &ray,
             t_max,
@@ -393,10 +384,10 @@ fn ratio_tracking_lookups_are_the_majorant_depth() {
 
 #[test]
 fn delta_tracking() {
-    let family = Family::new("delta tracking", Z_DELTA, Z_FILE);
+    let family = Family::new("delta tracking", ALPHA, Z_DELTA);
     let mut failures = Vec::new();
     let ray = x_axis();
-    let est = Estimator::Delta(DeltaTracking::default());
+    let est = AnyEstimator::Delta(DeltaTracking::default());
     for (mu, k, l) in [(1.0f32, 2.0f32, 1.0f32), (0.5, 8.0, 3.0), (2.0, 1.0, 0.6)] {
         let m = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
         let (mu, mubar, l64) = (mu as f64, (mu * k) as f64, l as f64);
@@ -422,10 +413,10 @@ fn delta_tracking() {
 
 #[test]
 fn residual_ratio_tracking() {
-    let family = Family::new("residual ratio tracking", Z_RESIDUAL, Z_FILE);
+    let family = Family::new("residual ratio tracking", ALPHA, Z_RESIDUAL);
     let mut failures = Vec::new();
     let ray = x_axis();
-    let est = Estimator::Residual(ResidualRatioTracking::default());
+    let est = AnyEstimator::ResidualRatio(ResidualRatioTracking::default());
     // The notes' case: mu = 1, mu_c = 0.5, mubar_r = 1, L = 1.
     let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
     let exact = Exact {
@@ -493,11 +484,11 @@ fn residual_ratio_tracking() {
 
 #[test]
 fn next_flight_tracking() {
-    let family = Family::new("next-flight tracking", Z_NEXT_FLIGHT, Z_FILE);
+    let family = Family::new("next-flight tracking", ALPHA, Z_NEXT_FLIGHT);
     let mut failures = Vec::new();
     let ray = x_axis();
-    let ratio = Estimator::NextFlightRatio(NextFlightRatioTracking::default());
-    let delta = Estimator::NextFlightDelta(NextFlightDeltaTracking::default());
+    let ratio = AnyEstimator::NextFlightRatio(NextFlightRatioTracking::default());
+    let delta = AnyEstimator::NextFlightDelta(NextFlightDeltaTracking::default());
     for (mu, k, l) in [(1.0f32, 2.0f32, 1.0f32), (0.5, 3.0, 2.0)] {
         let m = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
         let (mu, mubar, l64) = (mu as f64, (mu * k) as f64, l as f64);
@@ -564,7 +555,7 @@ fn next_flight_tracking() {
 
 #[test]
 fn ratio_then_delta_tracking() {
-    let family = Family::new("ratio-then-delta tracking", Z_RATIO_DELTA, Z_FILE);
+    let family = Family::new("ratio-then-delta tracking", ALPHA, Z_RATIO_DELTA);
     let mut failures = Vec::new();
     let ray = x_axis();
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
@@ -575,7 +566,7 @@ fn ratio_then_delta_tracking() {
         } else {
             Loosened::new(Homogeneous::new(1.0).unwrap(), k).unwrap()
         };
-        let est = Estimator::RatioDelta(RatioDeltaTracking::new(theta).unwrap());
+        let est = AnyEstimator::RatioDelta(RatioDeltaTracking::new(theta).unwrap());
         let exact = Exact {
             mean: (-(l as f64)).exp(),
             second: h::ratio_delta_moment(1.0, k as f64, l as f64, theta as f64, 2),
@@ -600,7 +591,7 @@ fn ratio_then_delta_tracking() {
 fn biased_variants_have_the_documented_means() {
     // Delta tracking and clamped ratio tracking under a majorant below the density have mean
     // exp(-integral min(mu, mubar)): the z-tests of this suite must see that bias.
-    let family = Family::new("biased variants", Z_BIASED, Z_FILE);
+    let family = Family::new("biased variants", ALPHA, Z_BIASED);
     let mut failures = Vec::new();
     let ray = x_axis();
     let m = Loosened::new(sin2(3.0), 0.6).unwrap();
@@ -609,21 +600,21 @@ fn biased_variants_have_the_documented_means() {
         reference::integrate_segments(&m, &ray, 1.0, 1e-8, |mu, s| mu.min(s.majorant as f64))
             .unwrap();
     for est in [
-        Estimator::Delta(DeltaTracking::default()),
-        Estimator::Ratio(RatioTracking::clamped()),
+        AnyEstimator::Delta(DeltaTracking::default()),
+        AnyEstimator::Ratio(RatioTracking::clamped()),
     ] {
         for (label, medium) in [
             ("homogeneous mu=1 mubar=0.5", None),
             ("sin2 mubar=1.8", Some(&m)),
         ] {
             for path in Path::ALL {
-                let label = format!("{label} {} {}", est.name(), path.name());
+                let label = format!("{label} {} {}", common::label(&est), path.name());
                 let (s, biased, exact) = match medium {
                     None => {
                         let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 0.5).unwrap();
                         let s = common::sample(
                             path,
-                            est,
+                            &est,
                             &fog,
                             &ray,
                             1.0,
@@ -635,7 +626,7 @@ fn biased_variants_have_the_documented_means() {
                     Some(m) => {
                         let s = common::sample(
                             path,
-                            est,
+                            &est,
                             m,
                             &ray,
                             1.0,
@@ -703,7 +694,15 @@ fn check_cmf<M: Medium>(
     let mut measured = [0.0; 2];
     for path in Path::ALL {
         let label = format!("{label} {}", path.name());
-        let s = common::sample_with(path, e, medium, ray, 1.0, 1_000_000, common::seed_of(&label));
+        let s = common::sample(
+            path,
+            e,
+            medium,
+            ray,
+            1.0,
+            1_000_000,
+            common::seed_of(&label),
+        );
         assert_eq!(s.not_clean, 0, "{label}: {:?}", s.first_bad_status);
         for r in [
             family.mean(&format!("{label} mean"), &s.value, mean),
@@ -736,7 +735,7 @@ fn check_cmf<M: Medium>(
 /// (`cargo test --release --test moments power_series_cmf -- --nocapture`).
 #[test]
 fn power_series_cmf_authors_and_literal_definitions() {
-    let family = Family::new("p-series CMF", Z_POWER_SERIES_CMF, Z_FILE);
+    let family = Family::new("p-series CMF", ALPHA, Z_POWER_SERIES_CMF);
     let mut failures = Vec::new();
     let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).unwrap();
     let definitions = [
@@ -748,12 +747,39 @@ fn power_series_cmf_authors_and_literal_definitions() {
     let mut rows = Vec::new();
     for (e, roulette) in definitions {
         rows.push([
-            check_cmf(&family, &mut failures, "homogeneous 4x", &e, roulette, &fog(4.0), &ray),
-            check_cmf(&family, &mut failures, "homogeneous 16x", &e, roulette, &fog(16.0), &ray),
-            check_cmf(&family, &mut failures, "ramp 2.5..7.5", &e, roulette, &ramp, &ray),
+            check_cmf(
+                &family,
+                &mut failures,
+                "homogeneous 4x",
+                &e,
+                roulette,
+                &fog(4.0),
+                &ray,
+            ),
+            check_cmf(
+                &family,
+                &mut failures,
+                "homogeneous 16x",
+                &e,
+                roulette,
+                &fog(16.0),
+                &ray,
+            ),
+            check_cmf(
+                &family,
+                &mut failures,
+                "ramp 2.5..7.5",
+                &e,
+                roulette,
+                &ramp,
+                &ray,
+            ),
         ]);
     }
-    for (i, medium) in ["homogeneous 4x", "homogeneous 16x", "ramp 2.5..7.5"].iter().enumerate() {
+    for (i, medium) in ["homogeneous 4x", "homogeneous 16x", "ramp 2.5..7.5"]
+        .iter()
+        .enumerate()
+    {
         let (a, l) = (rows[0][i], rows[1][i]);
         eprintln!(
             "{medium}: literal / authors' variance {:.3} (measured {:.3}), lookups {:.4} (measured {:.4}), efficiency {:.3} (measured {:.3})",

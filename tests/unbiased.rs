@@ -16,7 +16,7 @@
 mod common;
 
 use common::family::Family;
-use common::{Estimator, Moments, Path};
+use common::{Moments, Path};
 use nulltrack::batch::{self, Stats};
 use nulltrack::{
     Aabb, AnyEstimator, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Split,
@@ -33,10 +33,19 @@ const CASES: u32 = 8;
 const KS: [f32; 5] = [1.0, 2.0, 4.0, 16.0, 64.0];
 /// Non-bounding factors, for the estimators that stay unbiased under them.
 const KS_NON_BOUNDING: [f32; 2] = [0.5, 0.8];
+/// The estimators that stay unbiased under a majorant (control) that does not bound the
+/// density: every estimator but the delta-tracking family.
+fn any_majorant() -> impl Iterator<Item = AnyEstimator> {
+    AnyEstimator::all()
+        .into_iter()
+        .filter(|e| !e.needs_bounding_majorant())
+}
+
 /// z-tests per case.
-const PER_CASE: usize = (Estimator::COUNT * KS.len()
-    + Estimator::ANY_MAJORANT_COUNT * KS_NON_BOUNDING.len())
-    * Path::ALL.len();
+fn per_case() -> usize {
+    (AnyEstimator::COUNT * KS.len() + any_majorant().count() * KS_NON_BOUNDING.len())
+        * Path::ALL.len()
+}
 
 /// The optical depths of the cases: thin enough that `T` is not tiny, thick enough that the
 /// estimators have work to do (and that a Bernoulli estimate has both outcomes often).
@@ -74,7 +83,7 @@ where
     S::Value: Debug,
     M: Medium,
 {
-    let family = Family::new(name, common::ALPHA, CASES as usize * PER_CASE);
+    let family = Family::new(name, common::ALPHA, CASES as usize * per_case());
     let mut runner = runner(name);
     let result = runner.run(&strategy, |params| {
         let (medium, ray, t_max) = case(&params);
@@ -98,12 +107,16 @@ fn check_case<M: Medium>(
     prop_assume!((TAU_MIN..=TAU_MAX).contains(&tau));
     let depth = common::majorant_depth(medium, ray, t_max);
     for path in Path::ALL {
-        for est in Estimator::all() {
+        for est in AnyEstimator::all() {
             for k in KS {
                 let loose = Loosened::new(medium, k).unwrap();
-                let label = format!("{desc} t_max={t_max} {} k={k} {}", est.name(), path.name());
+                let label = format!(
+                    "{desc} t_max={t_max} {} k={k} {}",
+                    common::label(&est),
+                    path.name()
+                );
                 let n = common::sample_size(1.0 + k as f64 * depth, LOOKUP_BUDGET, N_MIN, N_MAX);
-                let s = common::sample(path, est, &loose, ray, t_max, n, common::seed_of(&label));
+                let s = common::sample(path, &est, &loose, ray, t_max, n, common::seed_of(&label));
                 prop_assert!(
                     s.not_clean == 0,
                     "{label}: {} estimates not clean, first {:?}",
@@ -128,17 +141,18 @@ fn check_case<M: Medium>(
     let tau_short = common::exact_depth(medium, ray, t_short);
     let depth_short = common::majorant_depth(medium, ray, t_short);
     for path in Path::ALL {
-        for est in Estimator::any_majorant() {
+        for est in any_majorant() {
             for k in KS_NON_BOUNDING {
                 let loose = Loosened::new(medium, k).unwrap();
                 let label = format!(
                     "{desc} t_max={t_short} {} k={k} {}",
-                    est.name(),
+                    common::label(&est),
                     path.name()
                 );
                 let n =
                     common::sample_size(1.0 + k as f64 * depth_short, LOOKUP_BUDGET, N_MAX, N_MAX);
-                let s = common::sample(path, est, &loose, ray, t_short, n, common::seed_of(&label));
+                let s =
+                    common::sample(path, &est, &loose, ray, t_short, n, common::seed_of(&label));
                 prop_assert!(
                     s.not_clean == 0,
                     "{label}: {} estimates not clean, first {:?}",

@@ -5,8 +5,8 @@
 
 mod common;
 
-use common::{Estimator, Family, Path};
-use nulltrack::{MajorantSegment, Medium, Ray, Vec3};
+use common::{ALPHA, Family, Path};
+use nulltrack::{AnyEstimator, MajorantSegment, Medium, Ray, Vec3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -15,10 +15,8 @@ const RAYS: usize = 6;
 /// Random rays of the curve test, and distances per curve.
 const CURVE_RAYS: usize = 4;
 const DISTANCES: usize = 7;
-const Z_UNBIASED: usize = RAYS * Estimator::COUNT * Path::ALL.len();
-const Z_CURVES: usize = CURVE_RAYS * Estimator::COUNT * DISTANCES * Path::CURVES.len();
-/// Every z-test of this file.
-const Z_FILE: usize = Z_UNBIASED + Z_CURVES;
+const Z_UNBIASED: usize = RAYS * AnyEstimator::COUNT * Path::ALL.len();
+const Z_CURVES: usize = CURVE_RAYS * AnyEstimator::COUNT * DISTANCES * Path::CURVES.len();
 /// Estimates per z-test.
 const N: usize = 100_000;
 
@@ -181,20 +179,20 @@ fn the_segments_have_gaps() {
 #[test]
 fn every_estimator_is_unbiased() {
     let m = Layers::new();
-    let family = Family::new("user medium", Z_UNBIASED, Z_FILE);
+    let family = Family::new("user medium", ALPHA, Z_UNBIASED);
     let mut failures = Vec::new();
     let mut rng = Pcg64::seed_from_u64(common::seed_of("user medium/unbiased"));
     for r in 0..RAYS {
         let (ray, t_max) = random_ray(&mut rng, r, false);
         let exact = exact_t(&m, &ray, t_max);
         for path in Path::ALL {
-            for est in Estimator::all() {
+            for est in AnyEstimator::all() {
                 let label = format!(
                     "ray {r} {ray:?} t_max {t_max} {} {}",
                     est.name(),
                     path.name()
                 );
-                let s = common::sample(path, est, &m, &ray, t_max, N, common::seed_of(&label));
+                let s = common::sample(path, &est, &m, &ray, t_max, N, common::seed_of(&label));
                 assert_eq!(s.not_clean, 0, "{label}: {:?}", s.first_bad_status);
                 assert_eq!(s.majorant_violations, 0, "{label}");
                 if let Err(e) = family.mean(&label, &s.value, exact) {
@@ -210,7 +208,7 @@ fn every_estimator_is_unbiased() {
 #[test]
 fn every_curve_is_unbiased_and_ends_at_the_estimate() {
     let m = Layers::new();
-    let family = Family::new("user medium curves", Z_CURVES, Z_FILE);
+    let family = Family::new("user medium curves", ALPHA, Z_CURVES);
     let mut failures = Vec::new();
     let mut rng = Pcg64::seed_from_u64(common::seed_of("user medium/curves"));
     for r in 0..CURVE_RAYS {
@@ -232,7 +230,7 @@ fn every_curve_is_unbiased_and_ends_at_the_estimate() {
         assert_eq!(distances.len(), DISTANCES);
         let exact: Vec<f64> = distances.iter().map(|&d| exact_t(&m, &ray, d)).collect();
         for path in Path::CURVES {
-            for est in Estimator::all() {
+            for est in AnyEstimator::all() {
                 let label = format!(
                     "ray {r} {ray:?} t_max {t_max} {} {}",
                     est.name(),
@@ -240,7 +238,7 @@ fn every_curve_is_unbiased_and_ends_at_the_estimate() {
                 );
                 let c = common::sample_curve(
                     path,
-                    est,
+                    &est,
                     &m,
                     &ray,
                     t_max,
@@ -281,10 +279,10 @@ fn curve_reaches_an_infinite_t_max() {
     let ray = Ray::new(Vec3::new(-0.5, 0.1, 0.2), Vec3::new(1.0, 0.2, -0.1)).unwrap();
     let distances = [0.0, 1.0, f32::INFINITY];
     let mut broken = Vec::new();
-    for est in Estimator::all() {
+    for est in AnyEstimator::all() {
         let c = common::sample_curve(
             Path::Scalar,
-            est,
+            &est,
             &m,
             &ray,
             f32::INFINITY,

@@ -15,14 +15,12 @@
 pub mod family;
 pub mod marching;
 
-use nulltrack::{
-    DeltaTracking, Estimate, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
-    RatioDeltaTracking, RatioTracking, Ray, ResidualRatioTracking, Status, TransmittanceEstimator,
-};
+#[allow(unused_imports)]
+pub use family::Family;
+
+use nulltrack::{AnyEstimator, Estimate, Medium, Ray, Status, TransmittanceEstimator};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The family-wise false-alarm probability of each test file.
 pub const ALPHA: f64 = 1e-3;
@@ -207,94 +205,19 @@ impl Path {
     }
 }
 
-/// Every estimator of the crate, as a value a test can loop over.
-#[derive(Clone, Copy, Debug)]
-pub enum Estimator {
-    /// Delta tracking.
-    Delta(DeltaTracking),
-    /// Ratio tracking.
-    Ratio(RatioTracking),
-    /// Ratio tracking, then delta tracking below a threshold.
-    RatioDelta(RatioDeltaTracking),
-    /// Residual ratio tracking.
-    Residual(ResidualRatioTracking),
-    /// Next-flight delta tracking.
-    NextFlightDelta(NextFlightDeltaTracking),
-    /// Next-flight ratio tracking.
-    NextFlightRatio(NextFlightRatioTracking),
-}
-
-impl Estimator {
-    /// How many estimators [`Estimator::all`] has.
-    pub const COUNT: usize = 6;
-    /// How many estimators [`Estimator::any_majorant`] has.
-    pub const ANY_MAJORANT_COUNT: usize = 3;
-
-    /// Every estimator with its default parameters.
-    pub fn all() -> [Estimator; Estimator::COUNT] {
-        [
-            Estimator::Delta(DeltaTracking::default()),
-            Estimator::Ratio(RatioTracking::default()),
-            Estimator::RatioDelta(RatioDeltaTracking::default()),
-            Estimator::Residual(ResidualRatioTracking::default()),
-            Estimator::NextFlightDelta(NextFlightDeltaTracking::default()),
-            Estimator::NextFlightRatio(NextFlightRatioTracking::default()),
-        ]
+/// A case label for `e`: its stable name, with its parameters where they are not the
+/// default ones (so that two variants of one estimator get two seeds).
+pub fn label(e: &AnyEstimator) -> String {
+    if AnyEstimator::all().contains(e) {
+        e.name().to_string()
+    } else {
+        format!("{e:?}")
     }
-
-    /// The estimators that stay unbiased when the majorant does not bound the density.
-    pub fn any_majorant() -> [Estimator; Estimator::ANY_MAJORANT_COUNT] {
-        [
-            Estimator::Ratio(RatioTracking::default()),
-            Estimator::Residual(ResidualRatioTracking::default()),
-            Estimator::NextFlightRatio(NextFlightRatioTracking::default()),
-        ]
-    }
-
-    /// A short name, part of each case's description (and so of its seed).
-    pub fn name(&self) -> String {
-        match self {
-            Estimator::Delta(_) => "delta".into(),
-            Estimator::Ratio(e) if e.is_clamped() => "ratio-clamped".into(),
-            Estimator::Ratio(_) => "ratio".into(),
-            Estimator::RatioDelta(e) => format!("ratio-delta({})", e.threshold()),
-            Estimator::Residual(_) => "residual".into(),
-            Estimator::NextFlightDelta(_) => "next-flight-delta".into(),
-            Estimator::NextFlightRatio(_) => "next-flight-ratio".into(),
-        }
-    }
-}
-
-/// Calls `$body` with `$e` bound to the estimator inside `$est`, whatever its type.
-macro_rules! with_estimator {
-    ($est:expr, $e:ident => $body:expr) => {
-        match $est {
-            Estimator::Delta($e) => $body,
-            Estimator::Ratio($e) => $body,
-            Estimator::RatioDelta($e) => $body,
-            Estimator::Residual($e) => $body,
-            Estimator::NextFlightDelta($e) => $body,
-            Estimator::NextFlightRatio($e) => $body,
-        }
-    };
 }
 
 /// `n` estimates of the transmittance over `[0, t_max]` of `ray`, from a generator seeded
 /// with `seed`, summarised. The one function through which the statistical tests sample.
-pub fn sample<M: Medium + ?Sized>(
-    path: Path,
-    estimator: Estimator,
-    medium: &M,
-    ray: &Ray,
-    t_max: f32,
-    n: usize,
-    seed: u64,
-) -> Summary {
-    with_estimator!(estimator, e => sample_with(path, &e, medium, ray, t_max, n, seed))
-}
-
-/// [`sample`] for any estimator, one not in [`Estimator`] too (the power series).
-pub fn sample_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
+pub fn sample<E: TransmittanceEstimator, M: Medium + ?Sized>(
     path: Path,
     estimator: &E,
     medium: &M,
@@ -362,9 +285,9 @@ pub struct CurveSummary {
 /// `n` curves of `estimator` at `distances` (sorted, in `[0, t_max]`), summarised.
 // The arguments of `sample` plus the distances.
 #[allow(clippy::too_many_arguments)]
-pub fn sample_curve<M: Medium + ?Sized>(
+pub fn sample_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
     path: Path,
-    estimator: Estimator,
+    estimator: &E,
     medium: &M,
     ray: &Ray,
     t_max: f32,
@@ -373,9 +296,7 @@ pub fn sample_curve<M: Medium + ?Sized>(
     seed: u64,
 ) -> CurveSummary {
     match path {
-        Path::Scalar => with_estimator!(estimator, e => {
-            scalar_curve(&e, medium, ray, t_max, distances, n, seed)
-        }),
+        Path::Scalar => scalar_curve(estimator, medium, ray, t_max, distances, n, seed),
         Path::Batched => unreachable!("curves have no batched path: loop over Path::CURVES"),
     }
 }
@@ -670,139 +591,6 @@ impl CmfRoulette {
             }
         }
         (mean, second * (-2.0 * tau).exp())
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// Families of z-tests.
-
-/// The largest |z| seen by any family of this test binary (its `f64` bits: for non-negative
-/// numbers the bit patterns order as the numbers do).
-static FILE_MAX_Z: AtomicU64 = AtomicU64::new(0);
-/// How many z-tests this test binary has run.
-static FILE_Z_TESTS: AtomicU64 = AtomicU64::new(0);
-
-/// The z-tests of one `#[test]` function, thresholded for the whole file's `planned_in_file`
-/// z-tests; it checks at the end that it ran exactly its own `planned` share.
-pub struct Family {
-    name: &'static str,
-    planned: usize,
-    threshold: f64,
-    state: Mutex<FamilyState>,
-}
-
-struct FamilyState {
-    done: usize,
-    max_z: f64,
-    worst: String,
-}
-
-impl Family {
-    /// The family `name` of `planned` z-tests, in a file of `planned_in_file` in all.
-    pub fn new(name: &'static str, planned: usize, planned_in_file: usize) -> Family {
-        assert!(planned <= planned_in_file);
-        Family {
-            name,
-            planned,
-            threshold: sidak_threshold(ALPHA, planned_in_file),
-            state: Mutex::new(FamilyState {
-                done: 0,
-                max_z: 0.0,
-                worst: String::new(),
-            }),
-        }
-    }
-
-    /// The two-sided threshold on |z|.
-    pub fn threshold(&self) -> f64 {
-        self.threshold
-    }
-
-    /// Test `z`; an error describes the failure.
-    pub fn check(
-        &self,
-        label: &str,
-        z: f64,
-        detail: impl FnOnce() -> String,
-    ) -> Result<f64, String> {
-        let az = if z.is_nan() { f64::INFINITY } else { z.abs() };
-        {
-            let mut s = self.state.lock().unwrap();
-            s.done += 1;
-            if az > s.max_z || s.worst.is_empty() {
-                s.max_z = s.max_z.max(az);
-                s.worst = label.to_string();
-            }
-        }
-        FILE_Z_TESTS.fetch_add(1, Ordering::Relaxed);
-        FILE_MAX_Z.fetch_max(az.to_bits(), Ordering::Relaxed);
-        if az <= self.threshold {
-            Ok(z)
-        } else {
-            Err(format!(
-                "{}: {label}: |z| = {az:.3} > {:.3} ({})",
-                self.name,
-                self.threshold,
-                detail()
-            ))
-        }
-    }
-
-    /// z-test of a sample mean against `exact`.
-    pub fn mean(&self, label: &str, m: &Moments, exact: f64) -> Result<f64, String> {
-        let z = z_score(m, exact);
-        self.check(label, z, || {
-            format!(
-                "mean {:.7} exact {exact:.7} diff {:.3e} se {:.3e} n {}",
-                m.mean,
-                m.mean - exact,
-                m.std_error(),
-                m.n
-            )
-        })
-    }
-
-    /// z-test of the difference of two sample means against 0.
-    pub fn equal(&self, label: &str, a: &Moments, b: &Moments) -> Result<f64, String> {
-        let z = z_score_two(a, b);
-        self.check(label, z, || {
-            format!(
-                "means {:.7} and {:.7}, se {:.3e} and {:.3e}, n {} and {}",
-                a.mean,
-                b.mean,
-                a.std_error(),
-                b.std_error(),
-                a.n,
-                b.n
-            )
-        })
-    }
-
-    /// Print the family's and the file's largest |z|, and check the family ran as many
-    /// z-tests as planned.
-    pub fn finish(&self) {
-        self.report();
-        let s = self.state.lock().unwrap();
-        assert_eq!(
-            s.done, self.planned,
-            "{}: ran {} z-tests, planned {}",
-            self.name, s.done, self.planned
-        );
-    }
-
-    /// Print the family's and the file's largest |z| (`--nocapture` shows it).
-    pub fn report(&self) {
-        let s = self.state.lock().unwrap();
-        eprintln!(
-            "{}: {} z-tests, max |z| = {:.3} ({}), threshold {:.3}; file so far: {} z-tests, max |z| = {:.3}",
-            self.name,
-            s.done,
-            s.max_z,
-            s.worst,
-            self.threshold,
-            FILE_Z_TESTS.load(Ordering::Relaxed),
-            f64::from_bits(FILE_MAX_Z.load(Ordering::Relaxed)),
-        );
     }
 }
 
