@@ -25,13 +25,22 @@ mod scene;
 use curves::{Config, Figure, Rows};
 use estimators::{ESTIMATORS, Spec};
 use layout::{Table, Value};
-use nulltrack::{Ray, Vec3, reference};
+use nulltrack::{
+    Medium, PowerSeriesCmf, PowerSeriesCumulative, Ray, TransmittanceEstimator,
+    UnbiasedRayMarching, Vec3, reference,
+};
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
 use scene::MediumKind;
 use std::path::PathBuf;
 
 mod common;
+use common::marching::{
+    Stats, bumpy_grid, check_mean, debiased_deep, diagonal_ray, exact_t, mild_ramp, ray_x,
+    steep_ramp, step,
+};
 
-use common::family::Family;
+use common::{ALPHA, Family};
 
 /// A fresh folder under the system's temporary folder, removed when dropped.
 struct TempDir(PathBuf);
@@ -426,4 +435,185 @@ fn png_holds_the_pixels() {
         );
     }
     assert!(png::encode_grey(2, 2, &[0; 3]).is_err());
+}
+
+// ---------------------------------------------------------------------------------------
+// Transmittance curves of the power series and ray marching: unbiased at every distance,
+// `T(0) = 1`, and ending bitwise at the returned estimate.
+
+/// The distances of [`check_curve`]'s curves, the last replaced by `t_max`; every one but
+/// the first (where `T = 1` exactly) is z-tested.
+const CURVE_DISTANCES: [f32; 7] = [0.0, 0.1, 0.25, 0.5, 0.55, 0.8, 1.0];
+
+/// `n` curves of `e` at [`CURVE_DISTANCES`]: each is clean, starts at 1 and ends bitwise at
+/// the estimate, and its mean at each distance is z-tested against the exact `T`.
+#[allow(clippy::too_many_arguments)]
+fn check_curve<E: TransmittanceEstimator, M: Medium>(
+    family: &Family,
+    label: &str,
+    e: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    seed: u64,
+    n: usize,
+) {
+    let mut distances = CURVE_DISTANCES;
+    distances[6] = t_max;
+    let mut out = [0.0f32; 7];
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut stats: Vec<Stats> = (0..7).map(|_| Stats::default()).collect();
+    for _ in 0..n {
+        let est = e.estimate_curve(medium, ray, t_max, &distances, &mut out, &mut rng);
+        assert!(est.is_clean());
+        assert_eq!(out[6], est.value, "{label}: the curve ends at the estimate");
+        assert_eq!(out[0], 1.0, "{label}: T(0) = 1");
+        for (s, &o) in stats.iter_mut().zip(&out) {
+            s.push(o as f64, est.lookups);
+        }
+    }
+    for (d, s) in distances.iter().zip(&stats).skip(1) {
+        check_mean(
+            family,
+            &format!("{label}: T({d})"),
+            s,
+            exact_t(medium, ray, *d),
+        );
+    }
+}
+
+#[test]
+fn curves_are_unbiased_and_end_at_the_estimate() {
+    // Twelve curves below.
+    let family = Family::new(
+        "power series and ray marching curves",
+        ALPHA,
+        12 * (CURVE_DISTANCES.len() - 1),
+    );
+    let ray = ray_x();
+    for (i, (label, medium)) in [("steep ramp", steep_ramp())].iter().enumerate() {
+        let seed = 1200 + 10 * i as u64;
+        check_curve(
+            &family,
+            &format!("{label} URM"),
+            &UnbiasedRayMarching::default(),
+            medium,
+            &ray,
+            1.0,
+            seed,
+            100_000,
+        );
+        check_curve(
+            &family,
+            &format!("{label} URM plain M=1"),
+            &UnbiasedRayMarching::plain().with_comb_size(1).unwrap(),
+            &mild_ramp(),
+            &ray,
+            1.0,
+            seed + 1,
+            100_000,
+        );
+        check_curve(
+            &family,
+            &format!("{label} PS cumulative"),
+            &PowerSeriesCumulative::default(),
+            medium,
+            &ray,
+            1.0,
+            seed + 2,
+            100_000,
+        );
+        check_curve(
+            &family,
+            &format!("{label} PS CMF"),
+            &PowerSeriesCmf::default(),
+            medium,
+            &ray,
+            1.0,
+            seed + 3,
+            100_000,
+        );
+        check_curve(
+            &family,
+            &format!("{label} debiased"),
+            &debiased_deep(),
+            medium,
+            &ray,
+            1.0,
+            seed + 4,
+            100_000,
+        );
+    }
+    let (grid, diag) = (bumpy_grid(), diagonal_ray());
+    check_curve(
+        &family,
+        "grid URM",
+        &UnbiasedRayMarching::default(),
+        &grid,
+        &diag,
+        1.2,
+        1300,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "grid PS cumulative",
+        &PowerSeriesCumulative::default(),
+        &grid,
+        &diag,
+        1.2,
+        1301,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "grid PS CMF",
+        &PowerSeriesCmf::default(),
+        &grid,
+        &diag,
+        1.2,
+        1302,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "grid URM, control coordinate",
+        &UnbiasedRayMarching::default().in_control_coordinate(),
+        &grid,
+        &diag,
+        1.2,
+        1305,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "grid debiased, control coordinate",
+        &debiased_deep().in_control_coordinate(),
+        &grid,
+        &diag,
+        1.2,
+        1306,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "grid debiased",
+        &debiased_deep(),
+        &grid,
+        &diag,
+        1.2,
+        1303,
+        30_000,
+    );
+    check_curve(
+        &family,
+        "step URM",
+        &UnbiasedRayMarching::default(),
+        &step(),
+        &ray,
+        1.0,
+        1304,
+        60_000,
+    );
+    family.finish();
 }

@@ -5,15 +5,30 @@
 //!
 //! The rows are measured by the study's own code (`examples/efficiency/study.rs`), with
 //! fixed seeds; each comparison is a z-test whose standard error comes from the sample
-//! (for a variance, from the sample fourth moment: `SE(s^2) = sqrt((m4 - s^4) / n)`), at a
-//! family-wise alpha of 1e-3, Sidak-corrected over every z-test in this file.
+//! (for a variance, from the sample fourth moment: `SE(s^2) = sqrt((m4 - s^4) / n)`), at an
+//! alpha of 1e-3 per Sidak family (`common::Family`, one per `#[test]`).
+//!
+//! Also issue 7's efficiency targets for the power series and ray marching against ratio
+//! tracking, per lookup, asserted on confidence bounds, and where each placement of
+//! unbiased ray marching's combs wins.
 
 // The test uses the measurement half of the study; the rest serves the example.
 #[allow(dead_code)]
 #[path = "../examples/efficiency/study.rs"]
 mod study;
 
-use nulltrack::{Medium, reference};
+mod common;
+
+use common::CmfRoulette;
+use common::marching::{
+    Stats, exact_t, lone_voxel_grid, ray_x, sample as sample_marching, series_moments, spiky_grid,
+    steep_ramp,
+};
+use common::{Family, Path};
+use nulltrack::{
+    Aabb, DebiasedRayMarching, Loosened, Medium, PowerSeriesCmf, PowerSeriesCumulative, Procedural,
+    RatioTracking, UnbiasedRayMarching, Vec3, reference,
+};
 use study::{Budget, Case, ESTIMATORS, Engine, Field, KS, Row, T_MAX};
 
 /// Family-wise significance level of the file.
@@ -89,35 +104,14 @@ fn reference_values(case: &Case, ray: &nulltrack::Ray) -> (f64, f64) {
     }
 }
 
-/// The z-tests of the file, Sidak-corrected over all of them.
-struct Check {
-    threshold: f64,
-    failures: Vec<String>,
-    count: usize,
+/// A two-sided test of an equality: `|z|` within the family's threshold.
+fn check_equal(family: &Family, label: String, z: f64) {
+    let _ = family.check(&label, z, String::new);
 }
 
-impl Check {
-    /// A two-sided test of an equality: `|z|` must stay within the threshold.
-    fn equal(&mut self, label: String, z: f64) {
-        self.count += 1;
-        if z.is_nan() || z.abs() > self.threshold {
-            self.failures.push(format!(
-                "{label}: z = {z:.2}, threshold {:.2}",
-                self.threshold
-            ));
-        }
-    }
-
-    /// A difference the data must show: `z` must exceed the threshold.
-    fn greater(&mut self, label: String, z: f64) {
-        self.count += 1;
-        if z.is_nan() || z < self.threshold {
-            self.failures.push(format!(
-                "{label}: z = {z:.2}, needs at least {:.2}",
-                self.threshold
-            ));
-        }
-    }
+/// A difference the data must show: `z` at least the family's (two-sided) threshold.
+fn check_greater(family: &Family, label: String, z: f64) {
+    let _ = family.check_significant(&label, z, String::new);
 }
 
 #[test]
@@ -133,11 +127,11 @@ fn study_figures_match_closed_forms() {
         budget: BUDGET,
         seed: SEED,
     };
-    let mut check = Check {
-        threshold: study::sidak_z(ALPHA, MEDIA.len() * TESTS_PER_MEDIUM),
-        failures: Vec::new(),
-        count: 0,
-    };
+    let family = Family::new(
+        "study figures against closed forms",
+        ALPHA,
+        MEDIA.len() * TESTS_PER_MEDIUM,
+    );
     let (delta, ratio) = (spec("delta"), spec("ratio"));
     for name in MEDIA {
         let case = cases
@@ -161,7 +155,8 @@ fn study_figures_match_closed_forms() {
             // Delta tracking: a Bernoulli of mean T whatever the majorant.
             let d = row(delta, k);
             let exact_d = t * (1.0 - t);
-            check.equal(
+            check_equal(
+                &family,
                 format!(
                     "{name} delta k = {k}: variance {:.6e} vs T(1-T) = {exact_d:.6e}",
                     d.stats.variance
@@ -172,10 +167,17 @@ fn study_figures_match_closed_forms() {
             // Ratio tracking: Campbell's theorem with a constant majorant k mubar.
             let r = row(ratio, k);
             let exact_r = t2 * ((i2 / kb).exp() - 1.0);
-            check.equal(format!("{name} ratio k = {k}: variance {:.6e} vs T^2 (exp(I/mubar) - 1) = {exact_r:.6e}", r.stats.variance),
-                (r.stats.variance - exact_r) / r.stats.variance_se);
+            check_equal(
+                &family,
+                format!(
+                    "{name} ratio k = {k}: variance {:.6e} vs T^2 (exp(I/mubar) - 1) = {exact_r:.6e}",
+                    r.stats.variance
+                ),
+                (r.stats.variance - exact_r) / r.stats.variance_se,
+            );
             let taubar = kb * len;
-            check.equal(
+            check_equal(
+                &family,
                 format!(
                     "{name} ratio k = {k}: lookups {:.4} vs k mubar L = {taubar:.4}",
                     r.stats.mean_lookups
@@ -218,8 +220,11 @@ fn study_figures_match_closed_forms() {
         );
         // And the study sees the fall: variance x lookups at k = 1 above that at the largest k.
         let (_, p_first, se_first, _) = products[0];
-        check.greater(
-            format!("{name} ratio: variance x lookups {p_first:.6e} at k = 1 vs {p_last:.6e} at k = {k_last} (limit {limit:.6e})"),
+        check_greater(
+            &family,
+            format!(
+                "{name} ratio: variance x lookups {p_first:.6e} at k = 1 vs {p_last:.6e} at k = {k_last} (limit {limit:.6e})"
+            ),
             (p_first - p_last) / (se_first * se_first + se_last * se_last).sqrt(),
         );
         eprintln!(
@@ -230,18 +235,7 @@ fn study_figures_match_closed_forms() {
                 .collect::<Vec<_>>()
         );
     }
-    assert_eq!(
-        check.count,
-        MEDIA.len() * TESTS_PER_MEDIUM,
-        "the Sidak correction counts every z-test"
-    );
-    assert!(
-        check.failures.is_empty(),
-        "{} of {} z-tests failed:\n{}",
-        check.failures.len(),
-        check.count,
-        check.failures.join("\n")
-    );
+    family.finish();
 }
 
 #[test]
@@ -374,4 +368,242 @@ fn power_series_cmf_default_is_as_efficient_as_the_authors_definition() {
         "smallest efficiency ratio default / authors: {:.12} (tau {}, factor {})",
         worst.0, worst.1, worst.2
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Issue 7's efficiency targets for the power series and ray marching, against ratio
+// tracking, per lookup.
+
+/// Efficiency `1 / (variance * mean lookups)` with conservative bounds: the variance at its
+/// upper and lower `z` confidence limits (the standard error of a sample variance is that of
+/// the squared deviations' mean). Returns (efficiency, lower bound, upper bound); the upper
+/// bound is infinite where the variance's lower limit is not positive.
+fn efficiency(s: &Stats, z: f64) -> (f64, f64, f64) {
+    let var = s.var();
+    let mu4 = s.values.iter().map(|v| (v - s.mean).powi(4)).sum::<f64>() / s.n;
+    let var_se = ((mu4 - var * var).max(0.0) / s.n).sqrt();
+    let (upper, lower) = (var + z * var_se, var - z * var_se);
+    let upper_eff = if lower > 0.0 {
+        1.0 / (lower * s.lookups)
+    } else {
+        f64::INFINITY
+    };
+    (
+        1.0 / (var * s.lookups),
+        1.0 / (upper * s.lookups),
+        upper_eff,
+    )
+}
+
+/// The efficiency study's ramp of optical depth 5 (`ramp-5` in `examples/efficiency`):
+/// `mu` from 2.5 to 7.5 across the box, as the study's ramps run from `tau/2` to `3 tau/2`.
+fn study_ramp() -> Procedural<nulltrack::medium::Ramp> {
+    Procedural::ramp(2.5, Vec3::new(5.0, 0.0, 0.0), Aabb::unit()).unwrap()
+}
+
+/// The efficiency of every estimator beyond the seed on `ramp` (its majorant, the maximum
+/// density, as their control), relative to ratio tracking's exact efficiency with a
+/// majorant twice the maximum density; printed. Returns the lower confidence bounds of the
+/// ratios of unbiased ray marching, the cumulative and CMF power series and debiased ray
+/// marching, and the CMF's exact ratio (from its closed-form second moment).
+fn efficiency_ratios(
+    family: &Family,
+    label: &str,
+    ramp: Procedural<nulltrack::medium::Ramp>,
+    seed: u64,
+) -> [f64; 5] {
+    let ray = ray_x();
+    let loose = Loosened::new(ramp.clone(), 2.0).unwrap();
+    let t = exact_t(&ramp, &ray, 1.0);
+    let rt_lookups =
+        reference::integrate_segments(&loose, &ray, 1.0, 1e-9, |_, s| s.majorant as f64).unwrap();
+    let rt_var = reference::ratio_second_moment(&loose, &ray, 1.0, 1e-9).unwrap() - t * t;
+    let rt_eff = 1.0 / (rt_var * rt_lookups);
+    let rt = sample_marching(
+        Path::Scalar,
+        &RatioTracking::default(),
+        &loose,
+        &ray,
+        1.0,
+        200_000,
+        seed,
+    );
+    assert!((rt.lookups - rt_lookups).abs() < 0.01 * rt_lookups);
+    println!(
+        "{label}, tau = {:.2}: ratio tracking (majorant twice the maximum) efficiency {rt_eff:.4e} exact, {:.4e} measured",
+        -t.ln(),
+        efficiency(&rt, family.threshold()).0
+    );
+    let n = 200_000;
+    let report = |name: &str, s: &Stats| {
+        let (eff, lower, _) = efficiency(s, family.threshold());
+        println!(
+            "  {name:<24} var {:.4e} lookups {:>6.2} efficiency {eff:.4e}  ratio {:>7.2} (lower bound {:>7.2})",
+            s.var(),
+            s.lookups,
+            eff / rt_eff,
+            lower / rt_eff
+        );
+        lower / rt_eff
+    };
+    let urm = report(
+        "unbiased ray marching",
+        &sample_marching(
+            Path::Scalar,
+            &UnbiasedRayMarching::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            seed + 1,
+        ),
+    );
+    report(
+        "  plain roulette",
+        &sample_marching(
+            Path::Scalar,
+            &UnbiasedRayMarching::plain(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            seed + 2,
+        ),
+    );
+    let cum = report(
+        "power series cumulative",
+        &sample_marching(
+            Path::Scalar,
+            &PowerSeriesCumulative::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            seed + 3,
+        ),
+    );
+    let cmf_stats = sample_marching(
+        Path::Scalar,
+        &PowerSeriesCmf::default(),
+        &ramp,
+        &ray,
+        1.0,
+        n,
+        seed + 4,
+    );
+    let cmf = report("power series CMF", &cmf_stats);
+    let deb = report(
+        "debiased ray marching",
+        &sample_marching(
+            Path::Scalar,
+            &DebiasedRayMarching::default(),
+            &ramp,
+            &ray,
+            1.0,
+            n,
+            seed + 5,
+        ),
+    );
+    // The CMF's N is independent of its samples, so its efficiency is known exactly.
+    let (tau_c, m1, m2) = series_moments(&ramp, &ray, 1.0);
+    let (_, second) = CmfRoulette::AUTHORS.moments(tau_c, m1, m2);
+    let cmf_lookups = CmfRoulette::AUTHORS.lookups(tau_c);
+    let cmf_exact_ratio = 1.0 / ((second - t * t) * cmf_lookups) / rt_eff;
+    println!(
+        "  power series CMF, exact: variance {:.4e}, lookups {cmf_lookups:.2}, ratio {cmf_exact_ratio:.2}",
+        second - t * t
+    );
+    assert!(
+        (cmf_stats.lookups - cmf_lookups).abs() < 0.01 * cmf_lookups,
+        "CMF lookups {} against {cmf_lookups}",
+        cmf_stats.lookups
+    );
+    [urm, cum, cmf, deb, cmf_exact_ratio]
+}
+
+/// Issue 7's targets, on the efficiency study's smooth thick ramp (`ramp-5`, tau = 5):
+/// against ratio tracking with a majorant twice the maximum density, unbiased ray marching
+/// at least 50 times as efficient per lookup, the power series at least 5 times, debiased
+/// ray marching 20 times. Each target is asserted on the ratio's lower confidence bound (the
+/// variance at its upper limit at the family's Sidak threshold). The steep ramp from 0
+/// (tau = 5 too) is where the power series lose most of their lead; what holds there is
+/// asserted. And where each placement of unbiased ray marching's combs wins, as its
+/// documentation says: in length on a spiky grid under per-cell majorants, in the control
+/// coordinate on a long thin ray through one dense voxel (each claim on the winner's lower
+/// bound against the loser's upper bound).
+#[test]
+fn efficiency_targets_and_where_each_comb_placement_wins() {
+    // 4 targets on ramp-5, 3 on the steep ramp, 2 placements.
+    let family = Family::new("efficiency targets", ALPHA, 4 + 3 + 2);
+    let [urm, cum, cmf, deb, cmf_exact_ratio] = efficiency_ratios(
+        &family,
+        "the study's ramp-5, mu = 2.5 + 5x",
+        study_ramp(),
+        1610,
+    );
+    let at_least = |label: &str, ratio: f64, target: f64| {
+        family.check_bound(label, ratio >= target, || {
+            format!("lower bound {ratio:.2}x < {target}x")
+        });
+    };
+    at_least("ramp-5: unbiased ray marching", urm, 50.0);
+    at_least("ramp-5: power series, cumulative", cum, 5.0);
+    at_least("ramp-5: power series, CMF", cmf, 5.0);
+    at_least("ramp-5: debiased ray marching", deb, 20.0);
+    // The CMF's closed form, no sampling.
+    assert!(
+        cmf_exact_ratio >= 5.0,
+        "power series, CMF (exact): {cmf_exact_ratio:.2}x"
+    );
+
+    // From density 0, the series' factors X = tau_c (1 - mu / mubar) spread over
+    // [0, tau_c] instead of [0, tau_c / 3]: the power series keep only about 4x
+    // (cumulative) and 2x (CMF, exactly 1.85x with the authors' sure terms 0..=Q+1, 1.94x
+    // with 0..=Q: no sampling can fix it at this control).
+    let [urm, cum, cmf, _, cmf_exact_ratio] =
+        efficiency_ratios(&family, "steep ramp mu = 10x", steep_ramp(), 1600);
+    at_least("steep ramp: unbiased ray marching", urm, 50.0);
+    family.check_bound("steep ramp: power series, cumulative", cum > 1.0, || {
+        format!("lower bound {cum:.2}x <= 1x")
+    });
+    family.check_bound("steep ramp: power series, CMF", cmf > 1.0, || {
+        format!("lower bound {cmf:.2}x <= 1x")
+    });
+    assert!(
+        (1.84..1.86).contains(&cmf_exact_ratio),
+        "CMF exact ratio on the steep ramp {cmf_exact_ratio}"
+    );
+
+    // Where each placement wins: efficiency (lower, upper bound) of both placements.
+    let z = family.threshold();
+    let placements = |grid: &nulltrack::VoxelGrid, ray: &nulltrack::Ray, t_max: f32, seed| {
+        let by_length = nulltrack::UnbiasedRayMarching::default();
+        let n = 20_000;
+        let l = sample_marching(Path::Scalar, &by_length, grid, ray, t_max, n, seed);
+        let c = sample_marching(
+            Path::Scalar,
+            &by_length.in_control_coordinate(),
+            grid,
+            ray,
+            t_max,
+            n,
+            seed + 1,
+        );
+        (efficiency(&l, z), efficiency(&c, z))
+    };
+    let (length, control) = placements(&spiky_grid(), &ray_x(), 2.0, 1701);
+    family.check_bound(
+        "spiky grid, cell majorants: length combs beat control-coordinate combs",
+        length.1 > control.2,
+        || format!("length {length:?}, control coordinate {control:?}"),
+    );
+    let long =
+        nulltrack::Ray::new(nulltrack::Vec3::new(0.0, 0.5, 0.5), nulltrack::Vec3::X).unwrap();
+    let (length, control) = placements(&lone_voxel_grid(), &long, f32::INFINITY, 1711);
+    family.check_bound(
+        "long thin ray, one dense voxel: control-coordinate combs beat length combs",
+        control.1 > length.2,
+        || format!("length {length:?}, control coordinate {control:?}"),
+    );
+    family.finish();
 }

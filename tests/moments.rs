@@ -7,13 +7,19 @@
 //! moment). Every z-test of this file shares one Sidak correction.
 
 mod common;
+use common::marching::{
+    Stats, bumpy_grid, check_frequency, check_mean, check_second_moment, check_survival,
+    diagonal_ray, estimates, ray_x, sample as sample_marching, series_moments, steep_ramp, step,
+    survival_tests,
+};
 
 use common::{ALPHA, CmfRoulette, Family, Path, Summary};
 use nulltrack::reference::{self, homogeneous as h};
 use nulltrack::{
-    Aabb, AnyEstimator, DeltaTracking, Homogeneous, Loosened, Medium, NextFlightDeltaTracking,
-    NextFlightRatioTracking, PowerSeriesCmf, Procedural, RatioDeltaTracking, RatioTracking, Ray,
-    ResidualRatioTracking, Split, Vec3, VoxelGrid,
+    Aabb, AnyEstimator, DebiasedRayMarching, DeltaTracking, Homogeneous, Loosened, Medium,
+    NextFlightDeltaTracking, NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative,
+    Procedural, RatioDeltaTracking, RatioTracking, Ray, ResidualRatioTracking, Split, Status,
+    UnbiasedRayMarching, Vec3, VoxelGrid,
 };
 use rand::{RngExt, SeedableRng};
 
@@ -792,4 +798,497 @@ fn power_series_cmf_authors_and_literal_definitions() {
         );
     }
     finish(&family, failures);
+}
+
+// ---------------------------------------------------------------------------------------
+// The power series and ray marching: exact moments (zero variance where the comb is
+// exact, the CMF's closed-form second moment, the cumulative estimator's path, the debiased
+// cut comb) and the distributions of their random orders (roulettes and levels).
+
+/// Every estimate equals `T` to f32 precision when `mu / mubar` is constant along the ray.
+#[test]
+fn ray_marching_is_zero_variance_on_homogeneous_media() {
+    let ray = ray_x();
+    let plain = UnbiasedRayMarching::plain();
+    let (urm, deb) = (
+        UnbiasedRayMarching::default(),
+        DebiasedRayMarching::default(),
+    );
+    let (urm_c, deb_c) = (urm.in_control_coordinate(), deb.in_control_coordinate());
+    for path in Path::ALL {
+        let mut seed = 500;
+        for mu in [0.05f32, 1.0, 3.0, 12.0] {
+            for t_max in [0.25f32, 1.0, 2.5] {
+                for k in [1.0f32, 3.0, 0.5] {
+                    let fog = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
+                    let exact = (-(mu as f64) * t_max as f64).exp();
+                    seed += 1;
+                    let all = [
+                        estimates(path, &urm, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &plain, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &deb, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &urm_c, &fog, &ray, t_max, 2000, seed),
+                        estimates(path, &deb_c, &fog, &ray, t_max, 2000, seed),
+                    ];
+                    for (i, e) in all.iter().flatten().enumerate() {
+                        assert!(
+                            e.is_clean() && ((e.value as f64 - exact) / exact).abs() < 4e-6,
+                            "mu {mu} t_max {t_max} k {k} #{i} ({}): {e:?} vs {exact}",
+                            path.name()
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn power_series_cmf_second_moment_is_exact() {
+    let ray = ray_x();
+    type Case<'a> = (
+        &'a str,
+        Box<dyn Fn(Path, u64) -> (Stats, (f64, f64, f64)) + 'a>,
+    );
+    let cases: [Case; 4] = [
+        (
+            "steep ramp",
+            Box::new(|path, seed| {
+                let m = steep_ramp();
+                (
+                    sample_marching(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
+                    series_moments(&m, &ray, 1.0),
+                )
+            }),
+        ),
+        (
+            "ramp, control below",
+            Box::new(|path, seed| {
+                let m = Loosened::new(steep_ramp(), 0.5).unwrap();
+                (
+                    sample_marching(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
+                    series_moments(&m, &ray, 1.0),
+                )
+            }),
+        ),
+        (
+            "step",
+            Box::new(|path, seed| {
+                let m = step();
+                (
+                    sample_marching(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &ray,
+                        1.0,
+                        200_000,
+                        seed,
+                    ),
+                    series_moments(&m, &ray, 1.0),
+                )
+            }),
+        ),
+        (
+            "bumpy grid, diagonal",
+            Box::new(|path, seed| {
+                let m = bumpy_grid();
+                let diag = diagonal_ray();
+                (
+                    sample_marching(
+                        path,
+                        &PowerSeriesCmf::default(),
+                        &m,
+                        &diag,
+                        2.0,
+                        40_000,
+                        seed,
+                    ),
+                    series_moments(&m, &diag, 2.0),
+                )
+            }),
+        ),
+    ];
+    let family = Family::new(
+        "power series CMF second moment",
+        ALPHA,
+        Path::ALL.len() * cases.len() * 2,
+    );
+    for path in Path::ALL {
+        for (i, (label, run)) in cases.iter().enumerate() {
+            let (s, (tau_c, m1, m2)) = run(path, 600 + i as u64);
+            let (mean, second) = CmfRoulette::AUTHORS.moments(tau_c, m1, m2);
+            assert!(
+                ((mean - (-(tau_c - m1)).exp()) / mean).abs() < 1e-9,
+                "{label}: the series sums to T"
+            );
+            let label = format!("{label} [{}]", path.name());
+            check_mean(&family, &label, &s, mean);
+            check_second_moment(&family, &label, &s, second);
+        }
+    }
+    family.finish();
+    // The closed forms on the steep ramp: m1 = 5, m2 = 100/3.
+    let (tau_c, m1, m2) = series_moments(&steep_ramp(), &ray, 1.0);
+    assert!(
+        (tau_c - 10.0).abs() < 1e-9 && (m1 - 5.0).abs() < 1e-9 && (m2 - 100.0 / 3.0).abs() < 1e-5
+    );
+}
+
+/// The cumulative estimator on a homogeneous medium: `X` is a constant, so the path of
+/// weights `W_k = W_{k-1} (X/k) / a_k` with `a_k = min(1, |W_{k-1} X / k|)` is deterministic
+/// and only the stopping order `N` is random, `P(N >= k) = prod a_j`; lookups are `N + 1`.
+/// Returns `(P(N >= k), V_k = e^-tau_c sum_{j<=k} W_j)` for `k = 0..`.
+fn cumulative_path(tau_c: f64, x: f64) -> Vec<(f64, f64)> {
+    let (mut w, mut surv, mut sum) = (1.0f64, 1.0f64, 1.0f64);
+    let mut path = vec![(1.0, (-tau_c).exp())];
+    for k in 1..2000 {
+        let f = x / k as f64;
+        let a = (w * f).abs().min(1.0);
+        surv *= a;
+        if surv < 1e-40 {
+            break;
+        }
+        w *= f / a;
+        sum += w;
+        path.push((surv, sum * (-tau_c).exp()));
+    }
+    path
+}
+
+#[test]
+fn power_series_cumulative_moments_and_roulette_are_exact_on_homogeneous_media() {
+    let ray = ray_x();
+    let n = 300_000u64;
+    // Each case with its path of weights, and the orders whose P(N >= k) is tested: where
+    // the probability is neither 0 nor 1 and enough draws reach it.
+    let cases: Vec<_> = [
+        (1.0f32, 2.0f32, 1.0f32),
+        (1.0, 0.5, 1.0),
+        (2.0, 1.2, 1.5),
+        (0.4, 3.0, 1.0),
+        (3.0, 0.8, 1.0),
+    ]
+    .into_iter()
+    .map(|(mu, k, l)| {
+        let fog = Loosened::new(Homogeneous::new(mu).unwrap(), k).unwrap();
+        let seg = fog.majorants(&ray, l).next().unwrap();
+        let tau_c = seg.majorant as f64 * l as f64;
+        let x = tau_c * (1.0 - mu as f64 * (1.0 / seg.majorant as f64));
+        let path = cumulative_path(tau_c, x);
+        let tested: Vec<usize> = (1..path.len())
+            .filter(|&kk| path[kk].0 < 1.0 && path[kk].0 * n as f64 > 20.0)
+            .collect();
+        ((mu, k, l), fog, path, tested)
+    })
+    .collect();
+    let planned: usize = cases.iter().map(|c| 2 + c.3.len()).sum::<usize>() * Path::ALL.len();
+    let family = Family::new("power series cumulative, homogeneous", ALPHA, planned);
+    for (i, ((mu, k, l), fog, path, tested)) in cases.iter().enumerate() {
+        let (mu, k, l) = (*mu, *k, *l);
+        let p_eq = |n: usize| path[n].0 - path.get(n + 1).map_or(0.0, |p| p.0);
+        let mean: f64 = (0..path.len()).map(|n| p_eq(n) * path[n].1).sum();
+        let second: f64 = (0..path.len()).map(|n| p_eq(n) * path[n].1.powi(2)).sum();
+        let exact = (-(mu as f64) * l as f64).exp();
+        assert!(
+            ((mean - exact) / exact).abs() < 1e-6,
+            "case {i}: the path's mean is T"
+        );
+
+        for way in Path::ALL {
+            let e = PowerSeriesCumulative::default();
+            let (mut s, mut orders) = (Stats::default(), vec![0u64; path.len() + 2]);
+            for e in estimates(way, &e, fog, &ray, l, n as usize, 700 + i as u64) {
+                assert!(e.is_clean());
+                s.push(e.value as f64, e.lookups);
+                orders[(e.lookups as usize - 1).min(path.len() + 1)] += 1;
+            }
+            let label = format!("cumulative, mu {mu}, k {k}, l {l} [{}]", way.name());
+            check_mean(&family, &label, &s, exact);
+            check_second_moment(&family, &label, &s, second);
+            // The roulette: P(N >= k) against the path's product of acceptances.
+            for &kk in tested {
+                let hits: u64 = orders[kk..].iter().sum();
+                check_frequency(
+                    &family,
+                    &format!("{label}: P(N >= {kk})"),
+                    hits,
+                    n,
+                    path[kk].0,
+                );
+            }
+        }
+    }
+    family.finish();
+}
+
+/// Debiased ray marching's mean is exactly that of the finest comb of the cut,
+/// `B_{2^L k} = T sinh(a)/a`, `a = beta l^2 / (2 * 2^L k)`, on a linear ramp; the biased
+/// base estimator (`L = 0`) is told apart from `T`.
+#[test]
+fn debiased_ray_marching_mean_is_the_cut_comb_mean() {
+    let (ray, ramp) = (ray_x(), steep_ramp());
+    let exact = (-5.0f64).exp();
+    let b = |n: f64| {
+        let a = 10.0 / (2.0 * n);
+        exact * a.sinh() / a
+    };
+    assert_eq!(DebiasedRayMarching::default().base_samples(10.0), 10);
+    let cases = [
+        (DebiasedRayMarching::new(0.1, 0).unwrap(), 10.0),
+        (DebiasedRayMarching::new(0.1, 1).unwrap(), 20.0),
+        (DebiasedRayMarching::new(0.1, 2).unwrap(), 40.0),
+        (DebiasedRayMarching::default(), 160.0),
+        (DebiasedRayMarching::new(0.5, 3).unwrap(), 80.0),
+        (
+            DebiasedRayMarching::new(0.3, 2)
+                .unwrap()
+                .with_base_samples(3)
+                .unwrap(),
+            12.0,
+        ),
+    ];
+    // Each case's mean against its cut comb's, and the base estimator's against T.
+    let family = Family::new(
+        "debiased ray marching, cut comb means",
+        ALPHA,
+        Path::ALL.len() * (cases.len() + 1),
+    );
+    for path in Path::ALL {
+        for (i, (e, finest)) in cases.iter().enumerate() {
+            let s = sample_marching(path, e, &ramp, &ray, 1.0, 400_000, 800 + i as u64);
+            check_mean(
+                &family,
+                &format!("debiased {e:?} [{}]", path.name()),
+                &s,
+                b(*finest),
+            );
+            if i == 0 {
+                let z = (s.mean - exact) / s.se();
+                let _ = family.check_significant(
+                    &format!("plain ray marching's bias is visible [{}]", path.name()),
+                    z.abs(),
+                    || format!("z = {z}"),
+                );
+            }
+        }
+    }
+    family.finish();
+}
+
+/// `N` of unbiased ray marching from its cost on a homogeneous medium with `M = 1`.
+fn urm_orders(path: Path, e: &UnbiasedRayMarching, n: u64, seed: u64) -> Vec<u64> {
+    let fog = Homogeneous::new(1.0).unwrap();
+    let e = e.with_comb_size(1).unwrap();
+    let mut counts = vec![0u64; 80];
+    for est in estimates(path, &e, &fog, &ray_x(), 1.0, n as usize, seed) {
+        assert_eq!(est.status, Status::Complete);
+        counts[est.lookups as usize - 1] += 1;
+    }
+    counts
+}
+
+fn factorial(k: u32) -> f64 {
+    (1..=k).map(|j| j as f64).product()
+}
+
+#[test]
+fn unbiased_ray_marching_roulette_probabilities() {
+    let n = 1_000_000;
+    let aggressive = UnbiasedRayMarching::default();
+    let plain = UnbiasedRayMarching::plain();
+    // K = 0: the zero draw's 1 - p_z is the only p_z factor (it once applied twice).
+    let no_sure = UnbiasedRayMarching::new(0.9, 0, 2.0).unwrap();
+    type Formula = Box<dyn Fn(u32) -> f64>;
+    let cases: [(&str, UnbiasedRayMarching, u64, Formula); 4] = [
+        (
+            "aggressive",
+            aggressive,
+            900,
+            Box::new(|k| 0.1 * 2f64.powi(k as i32 - 1) / factorial(k)),
+        ),
+        (
+            "plain",
+            plain,
+            901,
+            Box::new(|k| {
+                if k <= 2 {
+                    1.0
+                } else {
+                    2f64.powi(k as i32 - 1) / factorial(k)
+                }
+            }),
+        ),
+        (
+            "p_z 0.5, K 1, c 3",
+            UnbiasedRayMarching::new(0.5, 1, 3.0).unwrap(),
+            902,
+            Box::new(|k| 0.5 * (2..=k).map(|j| (3.0 / j as f64).min(1.0)).product::<f64>()),
+        ),
+        (
+            "p_z 0.9, K 0, c 2",
+            no_sure,
+            903,
+            Box::new(|k| 0.1 * (1..=k).map(|j| (2.0 / j as f64).min(1.0)).product::<f64>()),
+        ),
+    ];
+    // The estimator's own survival is the formula (p_z is an f32: 1 - 0.9f32 is 0.1 to 6e-8).
+    for (label, e, _, formula) in &cases {
+        for k in 1..20 {
+            let (got, want) = (e.order_survival(k), formula(k));
+            assert!(
+                (got - want).abs() <= 1e-6 * want,
+                "{label}: P(N >= {k}) = {got}, not {want}"
+            );
+        }
+    }
+    // `urm_orders` counts orders up to 80.
+    let planned: usize = cases
+        .iter()
+        .map(|(_, _, _, f)| survival_tests(80, n, f))
+        .sum::<usize>()
+        * Path::ALL.len();
+    let family = Family::new("unbiased ray marching roulette", ALPHA, planned);
+    for (label, e, seed, formula) in &cases {
+        for path in Path::ALL {
+            let label = format!("{label} [{}]", path.name());
+            check_survival(&family, &label, &urm_orders(path, e, n, *seed), n, formula);
+        }
+    }
+    family.finish();
+
+    // Expected orders and comb sizes against the reference's numbers.
+    assert!((plain.expected_order() - 3.194_528).abs() < 1e-5);
+    assert!((aggressive.expected_order() - 0.319_452_8).abs() < 1e-6);
+    // N_CMF(5) = 13, M = round(13 / 1.3195) = 10; N_CMF(1) = 5, M = 4; N_CMF(0.01) = 1.
+    assert_eq!(aggressive.comb_size(5.0), 10);
+    assert_eq!(aggressive.comb_size(1.0), 4);
+    assert_eq!(aggressive.comb_size(0.01), 1);
+    assert_eq!(plain.comb_size(5.0), 3);
+    assert_eq!(aggressive.comb_size(1e30), 1 << 16);
+}
+
+#[test]
+fn power_series_cmf_roulette_probabilities() {
+    let cmf = PowerSeriesCmf::default();
+    let authors = CmfRoulette::AUTHORS;
+    assert_eq!(cmf.order_survival(1e6, u64::MAX), 0.0);
+    // Past 2e8 steps if the product had to reach 0 through the subnormals.
+    assert_eq!(cmf.order_survival(1e8, u64::MAX), 0.0);
+    assert_eq!(cmf.order_survival(f64::INFINITY, u64::MAX), 1.0);
+    for bad in [0.0, -1.0, f64::NAN] {
+        assert_eq!(cmf.order_survival(bad, 0), 1.0);
+        assert_eq!(cmf.order_survival(bad, u64::MAX), 0.0);
+    }
+    let n = 400_000u64;
+    let taus = [0.005f64, 0.7, 4.0, 10.0];
+    // A control twice the density: X = tau_c / 2 is never 0, so the lookups are N.
+    let fog = |tau: f64| Loosened::new(Homogeneous::new(tau as f32 / 2.0).unwrap(), 2.0).unwrap();
+    let control = |tau: f64| fog(tau).majorants(&ray_x(), 1.0).next().unwrap().majorant as f64;
+    // The counts below go up to 200 lookups.
+    let planned: usize = taus
+        .iter()
+        .map(|&tau| survival_tests(200, n, |k| authors.survival(control(tau), k as u64)))
+        .sum::<usize>()
+        * Path::ALL.len();
+    let family = Family::new("power series CMF roulette", ALPHA, planned);
+    for (i, tau) in taus.into_iter().enumerate() {
+        // The authors' sure terms: 0..=Q+1.
+        assert_eq!(cmf.quantile_order(tau), authors.quantile_order(tau));
+        assert_eq!(
+            cmf.deterministic_order(tau),
+            authors.quantile_order(tau) + 1
+        );
+        for k in 0..40 {
+            let (a, b) = (cmf.order_survival(tau, k), authors.survival(tau, k));
+            assert!((a - b).abs() <= 1e-14 * b, "tau {tau} k {k}");
+        }
+        // Far orders end at the product's underflow instead of iterating up to k.
+        assert_eq!(cmf.order_survival(tau, u64::MAX), 0.0);
+        let (fog, tau_c) = (fog(tau), control(tau));
+        for path in Path::ALL {
+            let mut counts = vec![0u64; 200];
+            for e in estimates(path, &cmf, &fog, &ray_x(), 1.0, n as usize, 1000 + i as u64) {
+                counts[e.lookups as usize] += 1;
+            }
+            let label = format!("CMF tau_c {tau} [{}]", path.name());
+            check_survival(&family, &label, &counts, n, |k| {
+                authors.survival(tau_c, k as u64)
+            });
+        }
+    }
+    family.finish();
+    // Large depths use the normal approximation of the quantile, still near it.
+    let k = cmf.quantile_order(10_000.0);
+    assert!((10_232..=10_236).contains(&k), "{k}");
+}
+
+#[test]
+fn debiased_ray_marching_level_probabilities() {
+    let n = 1_000_000u64;
+    let fog = Homogeneous::new(1.0).unwrap();
+    let cases = [
+        DebiasedRayMarching::default(),
+        DebiasedRayMarching::new(0.4, 6).unwrap(),
+    ];
+    // P(J = j) for every level j up to the cut.
+    let planned: usize = cases
+        .iter()
+        .map(|e| e.max_level() as usize + 1)
+        .sum::<usize>()
+        * Path::ALL.len();
+    let family = Family::new("debiased ray marching levels", ALPHA, planned);
+    for (i, e) in cases.into_iter().enumerate() {
+        let e = e.with_base_samples(1).unwrap();
+        for path in Path::ALL {
+            let mut counts = [0u64; 17];
+            for est in estimates(path, &e, &fog, &ray_x(), 1.0, n as usize, 1100 + i as u64) {
+                assert!(est.lookups.is_power_of_two());
+                counts[est.lookups.trailing_zeros() as usize] += 1;
+            }
+            let q = e.q() as f64;
+            for j in 0..=e.max_level() {
+                let p = if j < e.max_level() {
+                    (1.0 - q) * q.powi(j as i32)
+                } else {
+                    q.powi(j as i32)
+                };
+                assert!((e.level_probability(j) - p).abs() < 1e-12);
+                let label = format!("{e:?}: P(J = {j}) [{}]", path.name());
+                check_frequency(&family, &label, counts[j as usize], n, p);
+            }
+            assert_eq!(counts[e.max_level() as usize + 1..].iter().sum::<u64>(), 0);
+        }
+    }
+    family.finish();
+    // Cycles' defaults: 0.9 * 0.1^j, the tail 1e-4 at the cut.
+    let d = DebiasedRayMarching::default();
+    assert!(
+        (d.level_probability(0) - 0.9).abs() < 1e-7
+            && (d.level_probability(4) - 1e-4).abs() < 1e-10
+    );
+    assert_eq!(
+        (
+            d.base_samples(0.2),
+            d.base_samples(7.4),
+            d.base_samples(1e9)
+        ),
+        (1, 7, 1024)
+    );
 }

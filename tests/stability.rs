@@ -10,9 +10,12 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
 mod common;
+use common::marching::{
+    self, check_frequency, check_mean, estimates, marching_estimators, mild_ramp, ray_x, steep_ramp,
+};
 
-use common::ALPHA;
 use common::family::Family;
+use common::{ALPHA, Path};
 
 fn x_ray() -> Ray {
     Ray::new(Vec3::ZERO, Vec3::X).unwrap()
@@ -692,4 +695,383 @@ fn a_user_segment_that_is_invalid_ends_the_walk_with_a_status() {
             assert!(e.value.is_finite());
         });
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// The power series and ray marching: lost precision, bad input, caps, parameters.
+
+#[test]
+fn power_series_cumulative_reports_lost_precision() {
+    let family = Family::new(
+        "power series cumulative reports lost precision",
+        ALPHA,
+        Path::ALL.len(),
+    );
+    // tau_c = 1 against tau = mu: X = 1 - mu, the sure terms (1 - mu)^k / k! alternate and
+    // grow to about e^(mu - 1) / sqrt(2 pi mu). At mu = 30 and 40 their f64 sum loses T
+    // entirely (the estimates were garbage of magnitude 0.01 to 0.1 with T = 1e-13 and
+    // 4e-18); at mu = 10 it keeps it to 1e-11 and the estimator stays unbiased.
+    let n = 20_000;
+    let control = |mu: f32| Loosened::new(Homogeneous::new(mu).unwrap(), 1.0 / mu).unwrap();
+    for path in Path::ALL {
+        for mu in [30.0f32, 40.0] {
+            let all = estimates(
+                path,
+                &PowerSeriesCumulative::default(),
+                &control(mu),
+                &ray_x(),
+                1.0,
+                n,
+                1900,
+            );
+            let stats = batch::Stats::of(&all).unwrap();
+            assert_eq!(
+                (stats.precision_lost, stats.complete()),
+                (n as u64, 0),
+                "mu {mu} [{}]",
+                path.name()
+            );
+            assert!(all.iter().all(|e| e.value.is_finite() && !e.is_clean()));
+            // The CMF's terms grow to its last one, which dominates the sum: no cancellation.
+            let cmf = estimates(
+                path,
+                &PowerSeriesCmf::default(),
+                &control(mu),
+                &ray_x(),
+                1.0,
+                n,
+                1901,
+            );
+            assert!(
+                cmf.iter().all(|e| e.status != Status::PrecisionLost),
+                "CMF mu {mu} [{}]",
+                path.name()
+            );
+        }
+        // A thick control below the density: the CMF's sure terms (some 85) reach past
+        // tau - tau_c = 16, peak near it and cancel; every estimate says so.
+        let cmf = estimates(
+            path,
+            &PowerSeriesCmf::default(),
+            &Loosened::new(Homogeneous::new(80.0).unwrap(), 0.8).unwrap(),
+            &ray_x(),
+            1.0,
+            2000,
+            1903,
+        );
+        let stats = batch::Stats::of(&cmf).unwrap();
+        assert_eq!(
+            stats.precision_lost,
+            2000,
+            "CMF control 64 [{}]",
+            path.name()
+        );
+        let s = marching::sample(
+            path,
+            &PowerSeriesCumulative::default(),
+            &control(10.0),
+            &ray_x(),
+            1.0,
+            100_000,
+            1902,
+        );
+        check_mean(
+            &family,
+            &format!("cumulative, control 1 under density 10 [{}]", path.name()),
+            &s,
+            (-10.0f64).exp(),
+        );
+    }
+    family.finish();
+}
+
+/// A medium with an invalid segment.
+struct Broken;
+impl Medium for Broken {
+    type Majorants<'a> = std::vec::IntoIter<MajorantSegment>;
+    fn density(&self, _p: Vec3) -> f32 {
+        1.0
+    }
+    fn majorants(&self, _ray: &Ray, _t_max: f32) -> Self::Majorants<'_> {
+        vec![
+            MajorantSegment::new(0.0, 0.5, 1.0),
+            MajorantSegment::new(0.2, 1.0, f32::NAN),
+        ]
+        .into_iter()
+    }
+}
+
+/// A medium whose density is NaN on half the ray.
+struct Nan;
+impl Medium for Nan {
+    type Majorants<'a> = std::option::IntoIter<MajorantSegment>;
+    fn density(&self, p: Vec3) -> f32 {
+        if p.x < 0.5 { f32::NAN } else { 1.0 }
+    }
+    fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        Some(MajorantSegment::new(0.0, t_max, 2.0)).into_iter()
+    }
+}
+
+/// One estimate of every estimator of `common::marching::marching_estimators`.
+fn all_estimates<M: Medium>(medium: &M, ray: &Ray, t_max: f32, rng: &mut Pcg64) -> Vec<Estimate> {
+    marching_estimators()
+        .map(|e| e.estimate(medium, ray, t_max, rng))
+        .collect()
+}
+
+#[test]
+fn bad_input_is_reported_not_propagated() {
+    let ray = ray_x();
+    let mut rng = Pcg64::seed_from_u64(1400);
+    let invalid = Estimate {
+        value: 0.0,
+        lookups: 0,
+        collisions: 0,
+        majorant_violations: 0,
+        invalid_densities: 0,
+        status: Status::InvalidInput(InputError::InvalidTMax),
+    };
+    for t_max in [f32::NAN, -1.0, f32::NEG_INFINITY] {
+        for e in all_estimates(&steep_ramp(), &ray, t_max, &mut rng) {
+            assert_eq!(e, invalid, "t_max {t_max}");
+        }
+    }
+    // An unbounded medium over an infinite ray: no uniform sampling exists; reported, at
+    // no cost, never a hang.
+    for e in all_estimates(
+        &Homogeneous::new(1.0).unwrap(),
+        &ray,
+        f32::INFINITY,
+        &mut rng,
+    ) {
+        assert_eq!(e, invalid);
+    }
+    // Vacuum forever, or a ray of length 0: exactly 1 at no cost.
+    for (m, t) in [
+        (Homogeneous::new(0.0).unwrap(), f32::INFINITY),
+        (Homogeneous::new(5.0).unwrap(), 0.0),
+    ] {
+        for e in all_estimates(&m, &ray, t, &mut rng) {
+            assert_eq!((e.value, e.lookups, e.status), (1.0, 0, Status::Complete));
+        }
+    }
+    // An invalid segment.
+    for e in all_estimates(&Broken, &ray, 1.0, &mut rng) {
+        assert_eq!((e.status, e.lookups), (Status::InvalidMedium, 0));
+    }
+    // NaN densities are counted and taken as 0.
+    for e in all_estimates(&Nan, &ray, 1.0, &mut rng) {
+        assert!(e.value.is_finite() && e.status == Status::Complete, "{e:?}");
+        assert!(e.invalid_densities <= e.lookups);
+    }
+    let mut nan_seen = 0;
+    for _ in 0..200 {
+        nan_seen += all_estimates(&Nan, &ray, 1.0, &mut rng)
+            .iter()
+            .map(|e| e.invalid_densities)
+            .sum::<u32>();
+    }
+    assert!(nan_seen > 0);
+    // Curve distances: bad_t_max_and_curve_distances_are_reported_not_walked, for every
+    // estimator.
+}
+
+#[test]
+fn caps_are_reported_as_budget_exhausted() {
+    let family = Family::new(
+        "caps are reported as budget exhausted",
+        ALPHA,
+        Path::ALL.len(),
+    );
+    let ray = ray_x();
+    let mut rng = Pcg64::seed_from_u64(1500);
+    // URM: the plain roulette capped at its guaranteed order 2 goes past it with
+    // probability P(N >= 3) = 2/3.
+    let capped = UnbiasedRayMarching::plain()
+        .with_max_order(2)
+        .unwrap()
+        .with_comb_size(1)
+        .unwrap();
+    let n = 30_000;
+    for path in Path::ALL {
+        let hits = estimates(path, &capped, &mild_ramp(), &ray, 1.0, n, 1500)
+            .iter()
+            .filter(|e| {
+                assert!(e.lookups == 3 && e.value.is_finite());
+                e.status == Status::BudgetExhausted
+            })
+            .count();
+        let label = format!("URM cap 2 [{}]", path.name());
+        check_frequency(&family, &label, hits as u64, n as u64, 2.0 / 3.0);
+    }
+    // The power series with a cap of 5 samples where both take more terms surely: a control
+    // twice a homogeneous density 5, X = 5, W_k = 5^k / k! >= 1 up to k = 10, and a
+    // Poisson(10) quantile of 18.
+    let fog = Loosened::new(Homogeneous::new(5.0).unwrap(), 2.0).unwrap();
+    for e in [
+        PowerSeriesCumulative::new()
+            .with_max_order(5)
+            .unwrap()
+            .estimate(&fog, &ray, 1.0, &mut rng),
+        PowerSeriesCmf::default()
+            .with_max_order(5)
+            .unwrap()
+            .estimate(&fog, &ray, 1.0, &mut rng),
+    ] {
+        assert_eq!((e.status, e.lookups), (Status::BudgetExhausted, 5));
+    }
+    // A huge control depth: the comb sizes are capped, the CMF's order hits its cap.
+    let dense = Procedural::ramp(1e30, Vec3::ZERO, Aabb::unit()).unwrap();
+    let e = UnbiasedRayMarching::default().estimate(&dense, &ray, 1.0, &mut rng);
+    assert!(e.status == Status::Complete && e.value == 0.0 && e.lookups % (1 << 16) == 0);
+    let e = DebiasedRayMarching::default().estimate(&dense, &ray, 1.0, &mut rng);
+    assert!(e.status == Status::Complete && e.value == 0.0 && e.lookups <= 16 * 1024);
+    // (With the density at the majorant the first sample ends the series, exactly.)
+    let e = PowerSeriesCmf::default().estimate(&dense, &ray, 1.0, &mut rng);
+    assert_eq!((e.status, e.lookups, e.value), (Status::Complete, 1, 0.0));
+    let loose = Loosened::new(dense, 2.0).unwrap();
+    let e = PowerSeriesCmf::default()
+        .with_max_order(1000)
+        .unwrap()
+        .estimate(&loose, &ray, 1.0, &mut rng);
+    assert_eq!((e.status, e.lookups), (Status::BudgetExhausted, 1000));
+    family.finish();
+}
+
+#[test]
+fn parameters_are_validated() {
+    use nulltrack::error::UnitInterval;
+    let unit = |name: &'static str, value: f64, interval| ParamError::NotInUnitInterval {
+        name,
+        value,
+        interval,
+    };
+    let small =
+        |name: &'static str, value: u64, min: u64| ParamError::CountTooSmall { name, value, min };
+    let large =
+        |name: &'static str, value: u64, max: u64| ParamError::CountTooLarge { name, value, max };
+    let positive = |value: f64| ParamError::NotPositive { name: "c", value };
+    let cases: Vec<(Result<(), ParamError>, ParamError)> = vec![
+        (
+            UnbiasedRayMarching::new(1.0, 2, 2.0).map(|_| ()),
+            unit("p_z", 1.0, UnitInterval::RightOpen),
+        ),
+        (
+            UnbiasedRayMarching::new(-0.1, 2, 2.0).map(|_| ()),
+            unit("p_z", -0.1f32 as f64, UnitInterval::RightOpen),
+        ),
+        (
+            UnbiasedRayMarching::new(0.9, 2, 0.0).map(|_| ()),
+            positive(0.0),
+        ),
+        (
+            UnbiasedRayMarching::new(0.9, 2, f32::INFINITY).map(|_| ()),
+            positive(f64::INFINITY),
+        ),
+        (
+            UnbiasedRayMarching::new(0.9, 40, 2.0).map(|_| ()),
+            large("k", 40, 32),
+        ),
+        (
+            UnbiasedRayMarching::default().with_comb_size(0).map(|_| ()),
+            small("comb_size", 0, 1),
+        ),
+        (
+            UnbiasedRayMarching::default()
+                .with_max_comb_size((1 << 24) + 1)
+                .map(|_| ()),
+            large("max_comb_size", (1 << 24) + 1, 1 << 24),
+        ),
+        (
+            UnbiasedRayMarching::default().with_max_order(1).map(|_| ()),
+            small("max_order", 1, 2),
+        ),
+        (
+            UnbiasedRayMarching::default()
+                .with_max_order(65)
+                .map(|_| ()),
+            large("max_order", 65, 64),
+        ),
+        (
+            DebiasedRayMarching::new(0.0, 4).map(|_| ()),
+            unit("q", 0.0, UnitInterval::Open),
+        ),
+        (
+            DebiasedRayMarching::new(1.0, 4).map(|_| ()),
+            unit("q", 1.0, UnitInterval::Open),
+        ),
+        (
+            DebiasedRayMarching::new(0.1, 17).map(|_| ()),
+            large("max_level", 17, 16),
+        ),
+        (
+            DebiasedRayMarching::default()
+                .with_base_samples(0)
+                .map(|_| ()),
+            small("base_samples", 0, 1),
+        ),
+        (
+            DebiasedRayMarching::default()
+                .with_max_base_samples(1 << 15)
+                .map(|_| ()),
+            large("max_base_samples", 1 << 15, 1 << 14),
+        ),
+        (
+            PowerSeriesCumulative::new().with_max_order(0).map(|_| ()),
+            small("max_order", 0, 1),
+        ),
+        (
+            PowerSeriesCmf::default().with_max_order(0).map(|_| ()),
+            small("max_order", 0, 1),
+        ),
+        (
+            PowerSeriesCmf::new(0.0, 1).map(|_| ()),
+            unit("quantile", 0.0, UnitInterval::Open),
+        ),
+        (
+            PowerSeriesCmf::new(1.0, 1).map(|_| ()),
+            unit("quantile", 1.0, UnitInterval::Open),
+        ),
+        (
+            PowerSeriesCmf::new(-0.5, 1).map(|_| ()),
+            unit("quantile", -0.5, UnitInterval::Open),
+        ),
+    ];
+    for (got, want) in cases {
+        assert_eq!(got, Err(want));
+    }
+    // NaN is no probability (and compares unequal to itself, hence the match).
+    assert!(matches!(
+        UnbiasedRayMarching::new(f32::NAN, 2, 2.0),
+        Err(ParamError::NotInUnitInterval { name: "p_z", .. })
+    ));
+    assert!(matches!(
+        PowerSeriesCmf::new(f64::NAN, 1),
+        Err(ParamError::NotInUnitInterval {
+            name: "quantile",
+            ..
+        })
+    ));
+    let d = UnbiasedRayMarching::default();
+    assert_eq!(
+        (d.p_z(), d.k(), d.c(), d.max_order(), d.is_plain()),
+        (0.9, 2, 2.0, 32, false)
+    );
+    assert!(UnbiasedRayMarching::plain().is_plain());
+    assert_eq!(UnbiasedRayMarching::new(0.9, 2, 2.0).unwrap(), d);
+    let d = DebiasedRayMarching::default();
+    assert_eq!((d.q(), d.max_level()), (0.1, 4));
+    assert_eq!(DebiasedRayMarching::new(0.1, 4).unwrap(), d);
+    assert_eq!(PowerSeriesCumulative::default().max_order(), 1 << 24);
+    assert_eq!(
+        PowerSeriesCumulative::new(),
+        PowerSeriesCumulative::default()
+    );
+    let d = PowerSeriesCmf::default();
+    assert_eq!(
+        (d.quantile(), d.extra_sure_terms(), d.max_order()),
+        (0.99, 1, 1 << 24)
+    );
+    assert_eq!(PowerSeriesCmf::new(0.99, 1).unwrap(), d);
 }

@@ -14,13 +14,17 @@
 //! description.
 
 mod common;
+use common::marching::{
+    self, blob, bumpy_grid, check_mean, diagonal_ray, estimates, exact_t, hole, marching_variants,
+    mild_ramp, ray_x, sample as sample_marching, spiky_grid, steep_ramp, steeper_ramp,
+};
 
 use common::family::Family;
-use common::{Moments, Path};
+use common::{ALPHA, Moments, Path};
 use nulltrack::batch::{self, Stats};
 use nulltrack::{
     Aabb, AnyEstimator, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, Ray, Split,
-    Vec3, VoxelGrid, reference,
+    UnbiasedRayMarching, Vec3, VoxelGrid, reference,
 };
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
@@ -537,6 +541,230 @@ fn wavefronts_are_unbiased() {
         let s = Stats::of(&est).unwrap();
         assert_eq!(s.not_clean, 0, "{what}: {:?}", s.first_bad_status);
         let _ = family.mean(&what, &value_moments(&s), exact);
+    }
+    family.finish();
+}
+
+// ---------------------------------------------------------------------------------------
+// The power series and ray marching on fixed media that exercise their higher-order
+// terms (linear ramps, one-point combs, a blob, a step, a hole, a control below the density,
+// voxel grids), every variant of `common::marching::marching_variants` on both paths.
+
+fn check_all_estimators<M: Medium>(
+    family: &Family,
+    label: &str,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: usize,
+    seed: u64,
+) {
+    let exact = exact_t(medium, ray, t_max);
+    check_all_estimators_against(family, label, medium, ray, t_max, n, seed, exact);
+}
+
+#[allow(clippy::too_many_arguments)]
+/// Every variant of [`marching_variants`] on both paths against `exact`: one z-test each.
+fn check_all_estimators_against<M: Medium>(
+    family: &Family,
+    label: &str,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: usize,
+    seed: u64,
+    exact: f64,
+) {
+    for path in Path::ALL {
+        for (i, (name, e)) in marching_variants().into_iter().enumerate() {
+            let s = sample_marching(path, &e, medium, ray, t_max, n, seed + i as u64);
+            check_mean(
+                family,
+                &format!("{label}: {name} [{}]", path.name()),
+                &s,
+                exact,
+            );
+        }
+    }
+}
+
+#[test]
+fn unbiased_on_ramps() {
+    let family = Family::new(
+        "unbiased on ramps",
+        ALPHA,
+        5 * marching_variants().len() * Path::ALL.len(),
+    );
+    let ray = ray_x();
+    check_all_estimators(&family, "mild ramp", &mild_ramp(), &ray, 1.0, 100_000, 10);
+    check_all_estimators(&family, "steep ramp", &steep_ramp(), &ray, 1.0, 100_000, 20);
+    check_all_estimators(
+        &family,
+        "steeper ramp",
+        &steeper_ramp(),
+        &ray,
+        1.0,
+        100_000,
+        30,
+    );
+    // Past the box: the segments are clipped to it, so t_max = infinity is fine.
+    check_all_estimators(
+        &family,
+        "steep ramp, t_max = inf",
+        &steep_ramp(),
+        &ray,
+        f32::INFINITY,
+        50_000,
+        40,
+    );
+    // Half-way: the estimate over a part of the box.
+    check_all_estimators(
+        &family,
+        "steep ramp, t_max = 0.6",
+        &steep_ramp(),
+        &ray,
+        0.6,
+        50_000,
+        50,
+    );
+    family.finish();
+}
+
+#[test]
+fn unbiased_on_blob_step_hole() {
+    let family = Family::new(
+        "unbiased on blob step hole",
+        ALPHA,
+        3 * marching_variants().len() * Path::ALL.len(),
+    );
+    let ray = ray_x();
+    check_all_estimators(&family, "Gaussian blob", &blob(), &ray, 1.0, 100_000, 200);
+    check_all_estimators(&family, "step", &marching::step(), &ray, 1.0, 100_000, 210);
+    check_all_estimators(&family, "hole", &hole(), &ray, 1.0, 100_000, 220);
+    family.finish();
+}
+
+/// A control (the majorant) that does not bound the density: the power series and ray
+/// marching stay unbiased.
+#[test]
+fn unbiased_with_a_control_below_the_density() {
+    let family = Family::new(
+        "unbiased with a control below the density",
+        ALPHA,
+        2 * marching_variants().len() * Path::ALL.len(),
+    );
+    let ray = ray_x();
+    let low = Loosened::new(steep_ramp(), 0.5).unwrap();
+    check_all_estimators(
+        &family,
+        "ramp, control half its max",
+        &low,
+        &ray,
+        1.0,
+        100_000,
+        300,
+    );
+    let low_blob = Loosened::new(blob(), 0.3).unwrap();
+    check_all_estimators(
+        &family,
+        "blob, control 0.3 of its peak",
+        &low_blob,
+        &ray,
+        1.0,
+        100_000,
+        310,
+    );
+    family.finish();
+}
+
+#[test]
+fn unbiased_on_voxel_grids() {
+    let family = Family::new(
+        "unbiased on voxel grids",
+        ALPHA,
+        4 * marching_variants().len() * Path::ALL.len(),
+    );
+    let (ray, diag) = (ray_x(), diagonal_ray());
+    let bumpy = bumpy_grid();
+    assert!(
+        bumpy.majorants(&diag, 2.0).count() > 16,
+        "the diagonal ray crosses many cells"
+    );
+    // The piecewise-cubic reference agrees with adaptive quadrature on the smooth grid.
+    let tau = reference::voxel_optical_depth(&bumpy, &diag, 2.0).unwrap();
+    let quad = reference::optical_depth(&bumpy, &diag, 2.0, 1e-8).unwrap();
+    assert!((tau - quad).abs() < 1e-6 * tau, "{tau} vs {quad}");
+    check_all_estimators(&family, "bumpy grid", &bumpy, &ray, 1.0, 40_000, 400);
+    check_all_estimators(
+        &family,
+        "bumpy grid, diagonal",
+        &bumpy,
+        &diag,
+        2.0,
+        40_000,
+        410,
+    );
+    let spiky = spiky_grid();
+    let exact = (-reference::voxel_optical_depth(&spiky, &ray, 1.0).unwrap()).exp();
+    check_all_estimators_against(&family, "spiky grid", &spiky, &ray, 1.0, 30_000, 420, exact);
+    let exact = (-reference::voxel_optical_depth(&spiky, &diag, 2.0).unwrap()).exp();
+    let global = spiky.with_majorant_resolution([1, 1, 1]).unwrap();
+    check_all_estimators_against(
+        &family,
+        "spiky grid, global majorant",
+        &global,
+        &diag,
+        2.0,
+        30_000,
+        430,
+        exact,
+    );
+    family.finish();
+}
+
+/// One-point combs (`M = 1`) on linear ramps: every `X_i` is a single uniform sample, so the
+/// pivoted means of every order carry weight; the plain roulette takes `N >= 2` always.
+/// A recurrence that skips a sample or divides by the roulette weight fails here.
+#[test]
+fn unbiased_ray_marching_with_one_point_combs() {
+    let family = Family::new(
+        "unbiased ray marching with one point combs",
+        ALPHA,
+        Path::ALL.len() * 3 * 2,
+    );
+    let ray = ray_x();
+    let thin = Procedural::ramp(0.0, Vec3::new(4.0, 0.0, 0.0), Aabb::unit()).unwrap();
+    for path in Path::ALL {
+        // The third, with no sure order (K = 0), was biased (z = 565 on the ramp 0..4).
+        for (i, e) in [
+            UnbiasedRayMarching::default(),
+            UnbiasedRayMarching::plain(),
+            UnbiasedRayMarching::new(0.9, 0, 2.0).unwrap(),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let e = e.with_comb_size(1).unwrap();
+            let seed = 100 + 10 * i as u64;
+            let p = path.name();
+            check_mean(
+                &family,
+                &format!("mild ramp M = 1 ({i}) [{p}]"),
+                &sample_marching(path, &e, &mild_ramp(), &ray, 1.0, 400_000, seed),
+                exact_t(&mild_ramp(), &ray, 1.0),
+            );
+            check_mean(
+                &family,
+                &format!("ramp 0..4 M = 1 ({i}) [{p}]"),
+                &sample_marching(path, &e, &thin, &ray, 1.0, 400_000, seed + 1),
+                exact_t(&thin, &ray, 1.0),
+            );
+        }
+        // The plain roulette with M = 1 has exact lookups N + 1 >= 3.
+        let e = UnbiasedRayMarching::plain().with_comb_size(1).unwrap();
+        for est in estimates(path, &e, &mild_ramp(), &ray, 1.0, 1000, 7) {
+            assert!(est.lookups >= 3, "{est:?} ({})", path.name());
+        }
     }
     family.finish();
 }

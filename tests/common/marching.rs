@@ -6,7 +6,8 @@
 use super::Path;
 use super::family::Family;
 use nulltrack::{
-    Aabb, DebiasedRayMarching, Estimate, Medium, Procedural, Ray, TransmittanceEstimator, Vec3,
+    Aabb, AnyEstimator, DebiasedRayMarching, Estimate, Medium, PowerSeriesCmf,
+    PowerSeriesCumulative, Procedural, Ray, TransmittanceEstimator, UnbiasedRayMarching, Vec3,
     VoxelGrid, batch, reference,
 };
 use rand::SeedableRng;
@@ -173,6 +174,19 @@ pub fn check_survival(
     }
 }
 
+/// `tau_c`, `m1 = tau_c - tau` and `m2 = tau_c integral (mubar - mu)^2 / mubar` by quadrature.
+pub fn series_moments<M: Medium>(medium: &M, ray: &Ray, t_max: f32) -> (f64, f64, f64) {
+    let tau_c =
+        reference::integrate_segments(medium, ray, t_max, 1e-9, |_, s| s.majorant as f64).unwrap();
+    let tau = reference::optical_depth(medium, ray, t_max, 1e-8).unwrap();
+    let i2 = reference::integrate_segments(medium, ray, t_max, 1e-7, |mu, s| {
+        let m = s.majorant as f64;
+        if m > 0.0 { (m - mu).powi(2) / m } else { 0.0 }
+    })
+    .unwrap();
+    (tau_c, tau_c - tau, tau_c * i2)
+}
+
 // ---------------------------------------------------------------------------------------
 // Media
 
@@ -278,4 +292,41 @@ pub fn exact_t<M: Medium>(medium: &M, ray: &Ray, t_max: f32) -> f64 {
 /// Deep enough that the cut's bias `T - B_{256 k}` is below 1e-6 relative on these media.
 pub fn debiased_deep() -> DebiasedRayMarching {
     DebiasedRayMarching::new(0.1, 8).unwrap()
+}
+
+/// The variants every unbiasedness test of this family runs, with their labels: unbiased
+/// ray marching (default, plain roulette, control coordinate), the power series
+/// (cumulative, CMF), and debiased ray marching cut deep enough to be unbiased to the tests'
+/// resolution (also in the control coordinate).
+pub fn marching_variants() -> [(&'static str, AnyEstimator); 7] {
+    let (urm, deb) = (UnbiasedRayMarching::default(), debiased_deep());
+    [
+        ("URM", urm.into()),
+        ("URM plain", UnbiasedRayMarching::plain().into()),
+        ("PS cumulative", PowerSeriesCumulative::default().into()),
+        ("PS CMF", PowerSeriesCmf::default().into()),
+        ("debiased (cut 8)", deb.into()),
+        (
+            "URM, control coordinate",
+            urm.in_control_coordinate().into(),
+        ),
+        (
+            "debiased (cut 8), control coordinate",
+            deb.in_control_coordinate().into(),
+        ),
+    ]
+}
+
+/// The estimators of `nulltrack::track::marching` with their defaults: the power series and
+/// ray marching, the estimators of [`AnyEstimator::all`] that walk no null collisions.
+pub fn marching_estimators() -> impl Iterator<Item = AnyEstimator> {
+    AnyEstimator::all().into_iter().filter(|e| {
+        matches!(
+            e,
+            AnyEstimator::PowerSeriesCumulative(_)
+                | AnyEstimator::PowerSeriesCmf(_)
+                | AnyEstimator::UnbiasedRayMarching(_)
+                | AnyEstimator::DebiasedRayMarching(_)
+        )
+    })
 }
