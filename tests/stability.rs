@@ -182,35 +182,32 @@ fn density_equal_to_majorant_makes_ratio_tracking_binary() {
 
 #[test]
 fn zero_density_is_transparent_for_every_estimator() {
-    let family = Family::new("zero density is transparent for every estimator", ALPHA, 2);
     let m = Procedural::new(3.0, |_: Vec3| 0.0).unwrap();
     let ray = x_ray();
-    for_each_estimator(|name, run| {
-        let e = run(&m, &ray, 2.0, 10);
-        assert_eq!(e.status, Status::Complete, "{name}");
-        // The next-flight estimators are unbiased but not exact in vacuum.
-        if !name.starts_with("next-flight") {
-            assert_eq!(e.value, 1.0, "{name}");
+    // The next-flight estimators and the power series are unbiased but not exact in vacuum
+    // (a random number of terms of `X = tau_c` sums to 1 only in mean): their means are
+    // tested; every other estimator gives exactly 1.
+    let exact = |e: &AnyEstimator| {
+        !matches!(
+            e,
+            AnyEstimator::NextFlightDelta(_)
+                | AnyEstimator::NextFlightRatio(_)
+                | AnyEstimator::PowerSeriesCumulative(_)
+                | AnyEstimator::PowerSeriesCmf(_)
+        )
+    };
+    let inexact = AnyEstimator::all().iter().filter(|e| !exact(e)).count();
+    let family = Family::new("zero density is transparent", ALPHA, inexact);
+    for (i, e) in AnyEstimator::all().into_iter().enumerate() {
+        let one = e.estimate(&m, &ray, 2.0, &mut Pcg64::seed_from_u64(10));
+        assert_eq!(one.status, Status::Complete, "{e}");
+        if exact(&e) {
+            assert_eq!(one.value, 1.0, "{e}");
+        } else {
+            let s = sample(&e, &m, &ray, 2.0, 100_000, 17 + i as u64);
+            assert_mean(&family, &s, 1.0, &format!("{e} in vacuum"));
         }
-    });
-    let nfd = sample(
-        &NextFlightDeltaTracking::default(),
-        &m,
-        &ray,
-        2.0,
-        100_000,
-        17,
-    );
-    assert_mean(&family, &nfd, 1.0, "next-flight delta in vacuum");
-    let nfr = sample(
-        &NextFlightRatioTracking::default(),
-        &m,
-        &ray,
-        2.0,
-        100_000,
-        18,
-    );
-    assert_mean(&family, &nfr, 1.0, "next-flight ratio in vacuum");
+    }
     family.finish();
 }
 
@@ -314,15 +311,26 @@ fn infinite_t_max_is_clipped_to_the_medium_bounds() {
 #[test]
 fn unbounded_homogeneous_medium_gives_zero_in_finite_time() {
     let ray = x_ray();
+    // The trackers walk to T = 0 in finite time; the power series and ray marching sample
+    // points uniformly over the ray, which an infinite ray does not allow: they report the
+    // ray's t_max, at no cost.
+    let marching: Vec<AnyEstimator> = marching_estimators().collect();
     for k in [1.0f32, 2.0, 16.0] {
         let m = Loosened::new(Homogeneous::new(0.3).unwrap(), k).unwrap();
-        for_each_estimator(|name, run| {
+        for e in AnyEstimator::all() {
             for seed in 0..100 {
-                let e = run(&m, &ray, f32::INFINITY, seed);
-                assert_eq!(e.value, 0.0, "{name} k {k}");
-                assert_eq!(e.status, Status::Complete, "{name} k {k}");
+                let x = e.estimate(&m, &ray, f32::INFINITY, &mut Pcg64::seed_from_u64(seed));
+                if marching.contains(&e) {
+                    assert_eq!(
+                        (x.status, x.value, x.lookups),
+                        (Status::InvalidInput(InputError::InvalidTMax), 0.0, 0),
+                        "{e} k {k}"
+                    );
+                } else {
+                    assert_eq!((x.status, x.value), (Status::Complete, 0.0), "{e} k {k}");
+                }
             }
-        });
+        }
     }
     let vacuum = Homogeneous::new(0.0).unwrap();
     for_each_estimator(|name, run| {
