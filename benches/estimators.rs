@@ -37,18 +37,16 @@ fn estimators(c: &mut Criterion) {
             .warm_up_time(Duration::from_millis(300))
             .measurement_time(Duration::from_millis(700))
             .sample_size(20);
-        for spec in study::ESTIMATORS {
-            let estimator = (spec.make)();
+        for spec in study::ESTIMATORS.iter() {
             for k in study::KS {
                 let mut seed = study::row_seed(1, case.name, spec.name, k);
                 // A row the study could not run is a setup error, reported before timing.
-                estimator
-                    .measure(Engine::lanes(), case, k, &ray, BATCH, seed)
+                spec.measure(Engine::lanes(), case, k, &ray, BATCH, seed)
                     .expect("the study's rows are valid");
                 group.bench_function(BenchmarkId::new(spec.name, format!("k={k}")), |b| {
                     b.iter(|| {
                         seed = seed.wrapping_add(1);
-                        black_box(estimator.measure(Engine::lanes(), case, k, &ray, BATCH, seed))
+                        black_box(spec.measure(Engine::lanes(), case, k, &ray, BATCH, seed))
                     })
                 });
             }

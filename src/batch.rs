@@ -34,8 +34,9 @@
 //!
 //! # Determinism
 //!
-//! Every estimate draws from its own random stream, [`EstimateRng::new`]`(seed, ray, sample)`
-//! (xoshiro128++ seeded from a hash of the three), never from a lane's or a thread's: ray
+//! Every estimate draws from its own random stream,
+//! [`EstimateRng::new`](crate::simd::EstimateRng::new)`(seed, ray, sample)` (xoshiro128++
+//! seeded from a hash of the three), never from a lane's or a thread's: ray
 //! `i` of [`estimate_batch`] uses `(seed, i, 0)`, sample `j` of [`estimate_stats`] uses
 //! `(seed, 0, j)`. Lanes do not interact, batches are fixed, and [`Stats`] are reduced in
 //! index order within a batch and then over batches in order (Chan et al.'s pairwise
@@ -59,9 +60,10 @@
 
 use crate::error::InputError;
 use crate::simd::fearless_simd::Level;
-use crate::simd::{EstimateRng, ray_key, seed_key, stream_state};
 use crate::{Estimate, Medium, Ray, Status, TransmittanceEstimator};
 use rayon::prelude::*;
+
+pub use crate::track::walk::{Job, Jobs, scalar_jobs};
 use std::fmt;
 
 /// Estimates per rayon task. Fixed, so that the work's cut, and with it the reduction's
@@ -129,152 +131,6 @@ impl Engine {
 impl Default for Engine {
     fn default() -> Engine {
         Engine::lanes()
-    }
-}
-
-/// A run of estimates for [`TransmittanceEstimator::estimate_jobs`]: job `i` (for `i` below
-/// [`len`](Self::len)) is a ray, a `t_max` and the estimate's random stream.
-#[derive(Clone, Copy, Debug)]
-pub struct Jobs<'a> {
-    source: Source<'a>,
-    first: u64,
-    len: usize,
-    level: Level,
-}
-
-#[derive(Clone, Copy, Debug)]
-enum Source<'a> {
-    /// Job `i` is ray `first + i` of a wavefront, sample 0.
-    Rays {
-        rays: &'a [Ray],
-        t_max: &'a [f32],
-        seed_key: u64,
-    },
-    /// Job `i` is sample `first + i` of one segment (ray 0).
-    Samples { ray: Ray, t_max: f32, ray_key: u64 },
-}
-
-/// One job of a [`Jobs`]: estimate the transmittance over `[0, t_max]` of `ray` with the
-/// random stream [`rng`](Self::rng).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Job {
-    /// The ray.
-    pub ray: Ray,
-    /// The end of the segment (may be NaN or negative: the estimate then reports
-    /// `Status::InvalidInput`, as [`estimate`](TransmittanceEstimator::estimate) does).
-    pub t_max: f32,
-    stream: [u32; 4],
-}
-
-impl Job {
-    /// The estimate's random stream (a fresh copy each call).
-    pub fn rng(&self) -> EstimateRng {
-        EstimateRng::from_state(self.stream)
-    }
-
-    #[inline(always)]
-    pub(crate) fn stream(&self) -> [u32; 4] {
-        self.stream
-    }
-}
-
-impl<'a> Jobs<'a> {
-    /// The jobs `first..first + rays.len()` of a wavefront, `rays[i]` over `[0, t_max[i]]`.
-    fn rays(rays: &'a [Ray], t_max: &'a [f32], first: u64, seed: u64, level: Level) -> Jobs<'a> {
-        Jobs {
-            source: Source::Rays {
-                rays,
-                t_max,
-                seed_key: seed_key(seed),
-            },
-            first,
-            len: rays.len().min(t_max.len()),
-            level,
-        }
-    }
-
-    /// Samples `first..first + len` of one segment.
-    fn samples(ray: Ray, t_max: f32, first: u64, len: usize, seed: u64, level: Level) -> Jobs<'a> {
-        Jobs {
-            source: Source::Samples {
-                ray,
-                t_max,
-                ray_key: ray_key(seed_key(seed), 0),
-            },
-            first,
-            len,
-            level,
-        }
-    }
-
-    /// The number of jobs.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// `true` when there is no job.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    /// The SIMD level the batch runs at.
-    pub fn level(&self) -> Level {
-        self.level
-    }
-
-    /// The one segment every job estimates, when they all estimate the same
-    /// ([`estimate_stats`]'s jobs).
-    pub fn common_segment(&self) -> Option<(Ray, f32)> {
-        match self.source {
-            Source::Samples { ray, t_max, .. } => Some((ray, t_max)),
-            Source::Rays { .. } => None,
-        }
-    }
-
-    /// Job `i`.
-    ///
-    /// # Panics
-    ///
-    /// When `i >= self.len()`.
-    #[inline(always)]
-    pub fn get(&self, i: usize) -> Job {
-        assert!(i < self.len, "job {i} of a batch of {}", self.len);
-        let index = self.first + i as u64;
-        match self.source {
-            Source::Rays {
-                rays,
-                t_max,
-                seed_key,
-            } => Job {
-                ray: rays[i],
-                t_max: t_max[i],
-                stream: stream_state(ray_key(seed_key, index), 0),
-            },
-            Source::Samples {
-                ray,
-                t_max,
-                ray_key,
-            } => Job {
-                ray,
-                t_max,
-                stream: stream_state(ray_key, index),
-            },
-        }
-    }
-}
-
-/// The scalar engine: one [`estimate`](TransmittanceEstimator::estimate) per job, with the
-/// job's own stream, into `out` (as long as `jobs`). The default of
-/// [`TransmittanceEstimator::estimate_jobs`].
-pub fn scalar_jobs<E: TransmittanceEstimator + ?Sized, M: Medium + ?Sized>(
-    estimator: &E,
-    medium: &M,
-    jobs: &Jobs<'_>,
-    out: &mut [Estimate],
-) {
-    for (i, o) in out.iter_mut().enumerate().take(jobs.len()) {
-        let job = jobs.get(i);
-        *o = estimator.estimate(medium, &job.ray, job.t_max, &mut job.rng());
     }
 }
 

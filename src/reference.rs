@@ -14,6 +14,7 @@
 //! of a few lookups per voxel crossed. The [`homogeneous`] module has the closed forms of
 //! the estimators' second moments in a homogeneous medium.
 
+use crate::track::walk::{Invalid, segments};
 use crate::{MajorantSegment, Medium, Ray, VoxelGrid};
 use glam::DVec3;
 use std::fmt;
@@ -117,9 +118,9 @@ pub fn integrate_segments<M: Medium + ?Sized>(
 }
 
 /// The sum of `piece(segment, t0, t1)` over the non-empty parts `[t0, t1]` of `medium`'s
-/// majorant segments within `[0, t_max]`, in order; errors with
-/// [`ReferenceError::InvalidMedium`] on an invalid segment or one that starts before the
-/// last ended.
+/// majorant segments within `[0, t_max]`, in order (the estimators' walk,
+/// [`segments`]); errors with [`ReferenceError::InvalidMedium`] on an invalid segment or
+/// one that starts before the last ended.
 fn over_segments<M: Medium + ?Sized>(
     medium: &M,
     ray: &Ray,
@@ -127,16 +128,8 @@ fn over_segments<M: Medium + ?Sized>(
     mut piece: impl FnMut(&MajorantSegment, f32, f32) -> Result<f64, ReferenceError>,
 ) -> Result<f64, ReferenceError> {
     let mut total = 0.0;
-    let mut covered = 0.0f32;
-    for seg in medium.majorants(ray, t_max) {
-        if !seg.is_valid() || seg.t_min < covered {
-            return Err(ReferenceError::InvalidMedium);
-        }
-        let (t0, t1) = (seg.t_min, seg.t_max.min(t_max));
-        if !(t1 > t0) {
-            continue;
-        }
-        covered = t1;
+    for part in segments(medium, ray, t_max) {
+        let (seg, t0, t1) = part.map_err(|Invalid| ReferenceError::InvalidMedium)?;
         total += piece(&seg, t0, t1)?;
     }
     Ok(total)

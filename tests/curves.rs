@@ -193,7 +193,7 @@ fn image_file_reads_back_to_the_same_values_and_layout() {
     let exact = cloud::exact_image(&grid, &camera, &|_| {}).unwrap();
     let mut t = Table::new("image", 24, 16);
     t.channels.insert("exact".into(), exact);
-    for spec in ESTIMATORS {
+    for spec in ESTIMATORS.iter() {
         let (img, _) = cloud::render(&grid, &camera, spec, 3, 5, 1, &|_| {}).unwrap();
         t.channels.insert(spec.name.into(), img);
         t.set(&format!("{}.spp", spec.name), Value::I32(3));

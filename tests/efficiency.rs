@@ -259,8 +259,8 @@ fn measure_is_the_same_on_one_thread_and_on_three() {
         .iter()
         .filter(|c| c.name == "spiky-grid" || c.name == "sin2-0.5")
     {
-        for spec in ESTIMATORS {
-            let e = (spec.make)();
+        for spec in ESTIMATORS.iter() {
+            let e = spec;
             let a = one
                 .install(|| e.measure(Engine::lanes(), case, 4.0, &ray, n, 7))
                 .expect("stats");

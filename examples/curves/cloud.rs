@@ -1,13 +1,16 @@
 //! The equal-time picture: the transmittance from a pinhole camera through a voxel cloud,
 //! one image per estimator, each given the same wall time.
 
-use nulltrack::{Aabb, Estimate, ParamError, Ray, Vec3, VoxelGrid, reference};
+use nulltrack::{
+    Aabb, AnyEstimator, Estimate, ParamError, Ray, TransmittanceEstimator, Vec3, VoxelGrid,
+    reference,
+};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 use std::time::Instant;
 
-use crate::estimators::{Spec, Walk, stream_seed};
+use crate::estimators::{Spec, stream_seed};
 
 /// Keeps the images' random streams apart from the figures'.
 pub const IMAGE_SALT: u64 = 2;
@@ -235,7 +238,7 @@ impl RenderStats {
 /// The mean of `spp` estimates at pixel `index`, from the pixel's own generator.
 fn pixel(
     grid: &VoxelGrid,
-    walker: &dyn Walk,
+    walker: &AnyEstimator,
     ray: &Ray,
     far: f32,
     spp: u32,
@@ -265,8 +268,7 @@ pub fn render(
     stride: usize,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(Vec<f32>, RenderStats), String> {
-    let walker = (spec.make)();
-    let walker = walker.as_ref();
+    let walker = &spec.estimator;
     let (w, h) = (camera.width, camera.height);
     let mut out = vec![0.0f32; w * h];
     let stats = out

@@ -2,7 +2,7 @@
 //! scene, each giving a whole transmittance curve, and their running averages, beside the
 //! exact curve.
 
-use nulltrack::{Loosened, reference};
+use nulltrack::{Loosened, TransmittanceEstimator, reference};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
@@ -132,7 +132,7 @@ pub fn compute(
 
     let mut estimators = Vec::with_capacity(specs.len());
     for &spec in specs {
-        let walker = (spec.make)();
+        let walker = spec.estimator;
         let mut walks = vec![0.0f32; config.walks * width];
         let (lookups, violations, failed) = walks
             .par_chunks_mut(width)
@@ -140,7 +140,8 @@ pub fn compute(
             .map(|(i, row)| {
                 let seed = stream_seed(config.seed, spec.name, CURVE_SALT, i as u64);
                 let mut rng = Pcg64::seed_from_u64(seed);
-                let e = walker.curve(&medium, &ray, config.t_max, &distances, row, &mut rng);
+                let e =
+                    walker.estimate_curve(&medium, &ray, config.t_max, &distances, row, &mut rng);
                 progress(1);
                 (
                     e.lookups as u64,

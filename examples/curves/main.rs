@@ -106,12 +106,7 @@ struct Args {
 }
 
 fn parse_estimator(s: &str) -> Result<&'static Spec, String> {
-    estimators::find(s.trim()).ok_or_else(|| {
-        format!(
-            "unknown estimator {s:?}; the estimators are {}",
-            estimators::names().join(", ")
-        )
-    })
+    estimators::find(s.trim())
 }
 
 fn parse_positive(s: &str, what: &str) -> Result<f64, String> {
@@ -379,7 +374,7 @@ fn figures(
                 });
             }
             if e.violations > 0 {
-                let consequence = if e.spec.needs_bound {
+                let consequence = if e.spec.needs_bound() {
                     "it is biased there (too bright)"
                 } else {
                     "it stays unbiased there, with more variance"

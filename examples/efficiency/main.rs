@@ -309,7 +309,7 @@ fn main() -> Result<(), AppError> {
         .into_iter()
         .cloned()
         .collect();
-    let specs: Vec<&Spec> = pick(ESTIMATORS, |s| s.name, &args.estimators, "estimator")?;
+    let specs: Vec<&Spec> = pick(&ESTIMATORS, |s| s.name, &args.estimators, "estimator")?;
     make_dir(&args.out)?;
     if let Some(d) = &args.docs {
         make_dir(d)?;

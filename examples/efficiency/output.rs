@@ -212,7 +212,7 @@ pub fn relative_table(cases: &[Case], rows: &[Row], k: f32, eff: impl Fn(&Row) -
     out.push_str("\n|---|");
     out.push_str(&"---:|".repeat(cases.len()));
     out.push('\n');
-    for spec in ESTIMATORS {
+    for spec in ESTIMATORS.iter() {
         let _ = write!(out, "| {} |", spec.name);
         for c in cases {
             let find = |name: &str| {

@@ -10,13 +10,12 @@ use nulltrack::batch::{self, BatchError};
 use nulltrack::medium::{Ramp, Sin2};
 use nulltrack::reference::{self, ReferenceError};
 use nulltrack::{
-    Aabb, DebiasedRayMarching, DeltaTracking, InputError, Loosened, MajorantSegment, Medium,
-    NextFlightDeltaTracking, NextFlightRatioTracking, ParamError, PowerSeriesCmf,
-    PowerSeriesCumulative, Procedural, RatioDeltaTracking, RatioTracking, Ray,
-    ResidualRatioTracking, TransmittanceEstimator, UnbiasedRayMarching, Vec3, VoxelGrid,
+    Aabb, AnyEstimator, InputError, Loosened, MajorantSegment, Medium, ParamError, Procedural, Ray,
+    TransmittanceEstimator, Vec3, VoxelGrid,
 };
 use rayon::prelude::*;
 use std::fmt;
+use std::sync::LazyLock;
 use std::time::Instant;
 
 /// The length of the study's segment: the ray crosses the unit box from `x = 0` to `x = 1`.
@@ -345,38 +344,6 @@ pub fn cases(ray: &Ray) -> Result<Vec<Case>, StudyError> {
 // Estimators
 // ---------------------------------------------------------------------------------------
 
-/// An estimator as the study runs it. [`TransmittanceEstimator`] is generic over the medium
-/// and the generator, hence not object-safe; this trait fixes the media to the study's and
-/// keeps the walk itself monomorphic (the dispatch happens once per call, not per estimate).
-pub trait Measure: Send + Sync {
-    /// [`measure`] on `case` loosened by `k`.
-    fn measure(
-        &self,
-        engine: Engine,
-        case: &Case,
-        k: f32,
-        ray: &Ray,
-        n: u64,
-        seed: u64,
-    ) -> Result<Stats, StudyError>;
-}
-
-impl<E: TransmittanceEstimator + Send> Measure for E {
-    fn measure(
-        &self,
-        engine: Engine,
-        case: &Case,
-        k: f32,
-        ray: &Ray,
-        n: u64,
-        seed: u64,
-    ) -> Result<Stats, StudyError> {
-        with_loosened!(&case.field, k, |m| measure(
-            engine, self, &m, ray, T_MAX, n, seed
-        ))
-    }
-}
-
 /// Which closed form of the variance an estimator has on the study's media.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Closed {
@@ -402,9 +369,13 @@ pub enum Family {
     Series,
 }
 
-/// One row of the estimator table.
+/// An estimator of the study, with what the study knows of it. The estimators are
+/// [`AnyEstimator::all`], in the order of the charts' legends; [`describe`]'s match,
+/// exhaustive on the enum, is where a new estimator gets its title, family and closed form.
 pub struct Spec {
-    /// Name in the CSV, on the command line and in the bench ids.
+    /// The estimator, with its default parameters.
+    pub estimator: AnyEstimator,
+    /// [`AnyEstimator::name`]: the name in the CSV, on the command line and in the bench ids.
     pub name: &'static str,
     /// Name in words, for the charts.
     pub title: &'static str,
@@ -412,36 +383,67 @@ pub struct Spec {
     pub family: Family,
     /// The variance's closed form, if any.
     pub closed: Closed,
-    /// The estimator with the parameters the study uses.
-    pub make: fn() -> Box<dyn Measure>,
 }
 
-macro_rules! spec {
-    ($name:literal, $title:literal, $family:ident, $closed:ident, $make:expr) => {
-        Spec {
-            name: $name,
-            title: $title,
-            family: Family::$family,
-            closed: Closed::$closed,
-            make: || Box::new($make),
-        }
-    };
+impl Spec {
+    /// [`measure`] on `case` loosened by `k`, the medium's type known at compile time (one
+    /// dispatch per call on the medium and one per batch on the estimator, none per
+    /// estimate).
+    pub fn measure(
+        &self,
+        engine: Engine,
+        case: &Case,
+        k: f32,
+        ray: &Ray,
+        n: u64,
+        seed: u64,
+    ) -> Result<Stats, StudyError> {
+        with_loosened!(&case.field, k, |m| measure(
+            engine,
+            &self.estimator,
+            &m,
+            ray,
+            T_MAX,
+            n,
+            seed
+        ))
+    }
 }
 
-/// Every estimator of the study, in the order of the charts' legends. Adding one is one line.
+/// The title, family and closed form of `e`.
 #[rustfmt::skip]
-pub static ESTIMATORS: &[Spec] = &[
-    spec!("delta", "delta tracking", Tracker, Delta, DeltaTracking::default()),
-    spec!("ratio", "ratio tracking", Tracker, Ratio, RatioTracking::default()),
-    spec!("ratio-delta", "ratio, then delta below 0.1", Tracker, Unknown, RatioDeltaTracking::default()),
-    spec!("residual-ratio", "residual ratio tracking", Tracker, Residual, ResidualRatioTracking::default()),
-    spec!("next-flight-delta", "next-flight delta tracking", Tracker, Unknown, NextFlightDeltaTracking::default()),
-    spec!("next-flight-ratio", "next-flight ratio tracking", Tracker, Unknown, NextFlightRatioTracking::default()),
-    spec!("power-series-cumulative", "power series, cumulative", Series, Unknown, PowerSeriesCumulative::default()),
-    spec!("power-series-cmf", "power series, CMF", Series, Unknown, PowerSeriesCmf::default()),
-    spec!("unbiased-ray-marching", "unbiased ray marching", Series, Unknown, UnbiasedRayMarching::default()),
-    spec!("debiased-ray-marching", "debiased ray marching", Series, Unknown, DebiasedRayMarching::default()),
-];
+fn describe(e: &AnyEstimator) -> (&'static str, Family, Closed) {
+    use {Closed::*, Family::*};
+    match e {
+        AnyEstimator::Delta(_) => ("delta tracking", Tracker, Delta),
+        AnyEstimator::Ratio(_) => ("ratio tracking", Tracker, Ratio),
+        AnyEstimator::RatioDelta(_) => ("ratio, then delta below 0.1", Tracker, Unknown),
+        AnyEstimator::ResidualRatio(_) => ("residual ratio tracking", Tracker, Residual),
+        AnyEstimator::NextFlightDelta(_) => ("next-flight delta tracking", Tracker, Unknown),
+        AnyEstimator::NextFlightRatio(_) => ("next-flight ratio tracking", Tracker, Unknown),
+        AnyEstimator::PowerSeriesCumulative(_) => ("power series, cumulative", Series, Unknown),
+        AnyEstimator::PowerSeriesCmf(_) => ("power series, CMF", Series, Unknown),
+        AnyEstimator::UnbiasedRayMarching(_) => ("unbiased ray marching", Series, Unknown),
+        AnyEstimator::DebiasedRayMarching(_) => ("debiased ray marching", Series, Unknown),
+    }
+}
+
+/// Every estimator of the study, in [`AnyEstimator::all`]'s order.
+pub static ESTIMATORS: LazyLock<Vec<Spec>> = LazyLock::new(|| {
+    AnyEstimator::all()
+        .into_iter()
+        .map(|estimator| {
+            let (title, family, closed) = describe(&estimator);
+            Spec {
+                estimator,
+                name: estimator.name(),
+                title,
+                family,
+                closed,
+            }
+        })
+        .collect()
+});
 
 /// The closed-form variance of `closed` on `case` loosened by `k`, where known.
 pub fn closed_variance(
@@ -906,18 +908,17 @@ impl Runner<'_> {
     /// the run itself is timed on the pool.
     pub fn row(&self, spec: &Spec, case: &Case, k: f32, ray: &Ray) -> Result<Row, StudyError> {
         let (pool, engine, budget) = (self.pool, self.engine, self.budget);
-        let estimator = (spec.make)();
         let seed = row_seed(self.seed, case.name, spec.name, k);
         let n = if budget.min_samples == budget.max_samples {
             budget.max_samples
         } else {
-            let pilot = pool
-                .install(|| estimator.measure(engine, case, k, ray, PILOT, mix(seed ^ 0x9170)))?;
+            let pilot =
+                pool.install(|| spec.measure(engine, case, k, ray, PILOT, mix(seed ^ 0x9170)))?;
             budget.samples(&pilot, case.exact)
         };
         let timed = || -> Result<(Stats, f64), StudyError> {
             let start = Instant::now();
-            let stats = pool.install(|| estimator.measure(engine, case, k, ray, n, seed))?;
+            let stats = pool.install(|| spec.measure(engine, case, k, ray, n, seed))?;
             Ok((stats, start.elapsed().as_secs_f64()))
         };
         let (stats, mut total) = timed()?;

@@ -20,7 +20,7 @@ pub use rng::EstimateRng;
 pub use vec3x16::{Vec3x16, density_per_lane};
 
 pub use real::{Mask, Real};
-pub(crate) use rng::{LaneRng, ray_key, seed_key, stream_state, survival, uniform};
+pub(crate) use rng::{LaneRng, Word, ray_key, seed_key, stream_state, survival, uniform};
 
 pub(crate) use gather::gather_pairs;
 pub(crate) use real::{Lanewise, lanewise, settle};

@@ -12,8 +12,9 @@
 //! three rounds of SplitMix64's finaliser over the key, which is a bijection on each round's
 //! input, so distinct keys give unrelated starting points.
 
+use super::Real;
 use core::convert::Infallible;
-use fearless_simd::{Select, Simd, mask32x16, u32x16};
+use fearless_simd::{Bytes, Select, Simd, SimdBase, SimdInt, f32x16, i32x16, mask32x16, u32x16};
 
 /// SplitMix64's output function (Steele, Lea and Flood 2014): a bijective 64-bit mixer.
 #[inline(always)]
@@ -179,38 +180,88 @@ impl<S: Simd> LaneRng<S> {
     }
 }
 
-/// The walk's uniform in `[0, 1)` from a word, as the scalar driver's `uniform`: the top 24
-/// bits, exact in `f32`.
-#[inline(always)]
-pub(crate) fn uniform<S: Simd>(bits: u32x16<S>) -> fearless_simd::f32x16<S> {
-    use fearless_simd::{Bytes, SimdInt, i32x16};
-    // Below 2^24, so the signed conversion (native on every instruction set) is exact.
-    (bits >> 8)
-        .bitcast::<i32x16<S>>()
-        .to_float::<fearless_simd::f32x16<S>>()
-        * (1.0 / 16_777_216.0)
+/// A random word per lane, `u32` for the scalar walks and `u32x16` for the lanes, so that
+/// the walks' draws ([`uniform`], [`survival`]) are written once for both.
+pub(crate) trait Word: Copy {
+    /// The lanes' numbers.
+    type Real: Real;
+    /// `self >> 8` as a number (exact: below `2^24`).
+    fn top24(self) -> Self::Real;
+    /// `256 - (self & 255)` as a number (exact).
+    fn low8_complement(self) -> Self::Real;
+    /// Where `self >> 8` is [`LAST_CELL`].
+    fn in_last_cell(self) -> <Self::Real as Real>::Mask;
+    /// `ln v` of a [`survival`] draw `v` (a normal number in `(0, 1]`): `f32::ln`, and
+    /// [`ln_normal`](super::math::ln_normal) on the lanes.
+    fn ln(v: Self::Real) -> Self::Real;
 }
 
-/// The flight's survival draw `v` in `(0, 1]` from a word, as the scalar driver's
-/// `survival`: `1 - u`, refined by the low 8 bits in the last cell of `u`.
+/// The top 24 bits of the draw whose `1 - u` is `2^-24`.
+pub(crate) const LAST_CELL: u32 = (1 << 24) - 1;
+
+impl Word for u32 {
+    type Real = f32;
+    #[inline(always)]
+    fn top24(self) -> f32 {
+        (self >> 8) as f32
+    }
+    #[inline(always)]
+    fn low8_complement(self) -> f32 {
+        (256 - (self & 255)) as f32
+    }
+    #[inline(always)]
+    fn in_last_cell(self) -> bool {
+        self >> 8 == LAST_CELL
+    }
+    #[inline(always)]
+    fn ln(v: f32) -> f32 {
+        v.ln()
+    }
+}
+
+impl<S: Simd> Word for u32x16<S> {
+    type Real = f32x16<S>;
+    #[inline(always)]
+    fn top24(self) -> f32x16<S> {
+        // Below 2^24, so the signed conversion (native on every instruction set) is exact.
+        (self >> 8).bitcast::<i32x16<S>>().to_float::<f32x16<S>>()
+    }
+    #[inline(always)]
+    fn low8_complement(self) -> f32x16<S> {
+        let low = u32x16::splat(self.simd, 256) - (self & u32x16::splat(self.simd, 255));
+        low.bitcast::<i32x16<S>>().to_float::<f32x16<S>>()
+    }
+    #[inline(always)]
+    fn in_last_cell(self) -> mask32x16<S> {
+        (self >> 8).simd_eq(u32x16::splat(self.simd, LAST_CELL))
+    }
+    #[inline(always)]
+    fn ln(v: f32x16<S>) -> f32x16<S> {
+        super::math::ln_normal(v)
+    }
+}
+
+/// A uniform in `[0, 1)` from the top 24 bits of a word: every value is exact in `f32`, so
+/// `1 - u` is in `(0, 1]` and its logarithm is finite.
 #[inline(always)]
-pub(crate) fn survival<S: Simd>(bits: u32x16<S>) -> fearless_simd::f32x16<S> {
-    use fearless_simd::{Bytes, SimdBase, SimdInt, i32x16};
-    let simd = bits.simd;
-    let to_f32 = |x: u32x16<S>| {
-        x.bitcast::<i32x16<S>>()
-            .to_float::<fearless_simd::f32x16<S>>()
-    };
-    let coarse = fearless_simd::f32x16::splat(simd, 1.0) - uniform(bits);
-    // Both below 2^24: exact through the signed conversion.
-    let low = u32x16::splat(simd, 256) - (bits & u32x16::splat(simd, 255));
-    let fine = to_f32(low) * (1.0 / 4_294_967_296.0);
-    (bits >> 8)
-        .simd_eq(u32x16::splat(
-            simd,
-            crate::track::null_collision::scalar_walk::LAST_CELL,
-        ))
-        .select(fine, coarse)
+pub(crate) fn uniform<W: Word>(bits: W) -> W::Real {
+    let top = bits.top24();
+    top * top.splat_like(1.0 / 16_777_216.0)
+}
+
+/// The survival draw `v = 1 - u` in `(0, 1]` of a free flight `-ln(v) / rate`, from one
+/// word: `1 - u` with `u` from its top 24 bits, except in the last cell (`u = 1 - 2^-24`,
+/// probability `2^-24`), where the low 8 bits refine `v` to `(256 - low) 2^-32`. Without the
+/// refinement no flight could exceed `16.6 / rate`, so a segment of majorant depth above
+/// 16.6 could never be crossed without a tentative collision (with a tight majorant, delta
+/// and ratio tracking would return 0 where `T` is up to `6e-8`); with it flights reach
+/// `22.2 / rate` (`T` below `2.3e-10` per segment). Every other draw is the plain `1 - u`.
+#[inline(always)]
+pub(crate) fn survival<W: Word>(bits: W) -> W::Real {
+    let u = uniform(bits);
+    let coarse = u.splat_like(1.0) - u;
+    let fine = bits.low8_complement() * u.splat_like(1.0 / 4_294_967_296.0);
+    W::Real::select(bits.in_last_cell(), fine, coarse)
 }
 
 #[cfg(test)]
@@ -250,23 +301,7 @@ mod tests {
         dispatch!(Level::baseline(), simd => lanes_match_scalar(simd));
     }
 
-    /// Words drawn in order, for feeding chosen bits to the scalar draws.
-    struct Words(std::vec::IntoIter<u32>);
-
-    impl rand::TryRng for Words {
-        type Error = Infallible;
-        fn try_next_u32(&mut self) -> Result<u32, Infallible> {
-            Ok(self.0.next().expect("enough words"))
-        }
-        fn try_next_u64(&mut self) -> Result<u64, Infallible> {
-            unreachable!("the survival draw takes one word")
-        }
-        fn try_fill_bytes(&mut self, _: &mut [u8]) -> Result<(), Infallible> {
-            unreachable!("the survival draw takes one word")
-        }
-    }
-
-    /// The lanes' survival draw is the scalar driver's, word for word, and the last cell's
+    /// The lanes' survival draw is the scalar walk's, word for word, and the last cell's
     /// refinement reaches `2^-32`.
     fn survival_matches_scalar<S: Simd>(simd: S) {
         let edges = [
@@ -289,19 +324,16 @@ mod tests {
             .copied()
             .chain((0..4 * 16 - edges.len()).map(|_| r.next_word()))
             .collect();
-        let mut scalar = Words(words.clone().into_iter());
         for chunk in words.chunks(16) {
             let bits = u32x16::simd_from(simd, <[u32; 16]>::try_from(chunk).unwrap());
             let v: [f32; 16] = survival(bits).into();
             for (l, &w) in chunk.iter().enumerate() {
-                let s = crate::track::null_collision::scalar_walk::survival(&mut scalar);
+                let s = survival(w);
                 assert_eq!(v[l].to_bits(), s.to_bits(), "word {w:#x}");
                 assert!(s > 0.0 && s <= 1.0, "word {w:#x}: {s}");
             }
         }
-        let one = |w: u32| {
-            crate::track::null_collision::scalar_walk::survival(&mut Words(vec![w].into_iter()))
-        };
+        let one = survival::<u32>;
         assert_eq!(one(0), 1.0);
         assert_eq!(one(0xFFFF_FEFF), 2.0 / 16_777_216.0);
         assert_eq!(one(0xFFFF_FF00), 1.0 / 16_777_216.0);

@@ -1,11 +1,11 @@
 //! [`AnyEstimator`]: every estimator of the crate as one value, chosen at run time.
 
+use super::walk::Jobs;
 use super::{
     DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking,
     PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
     ResidualRatioTracking, TransmittanceEstimator, UnbiasedRayMarching,
 };
-use crate::batch::Jobs;
 use crate::{Medium, Ray};
 use rand::Rng;
 use std::fmt;

@@ -25,6 +25,7 @@
 mod any;
 pub(crate) mod marching;
 pub(crate) mod null_collision;
+pub(crate) mod walk;
 
 pub use any::{AnyEstimator, UnknownEstimator};
 pub use marching::{
@@ -160,16 +161,21 @@ pub trait TransmittanceEstimator: Sync {
     fn estimate_jobs<M: Medium + ?Sized>(
         &self,
         medium: &M,
-        jobs: &crate::batch::Jobs<'_>,
+        jobs: &walk::Jobs<'_>,
         out: &mut [Estimate],
     ) {
-        crate::batch::scalar_jobs(self, medium, jobs, out)
+        walk::scalar_jobs(self, medium, jobs, out)
     }
 }
 
-/// Implements [`TransmittanceEstimator`] for a driver tracker.
-macro_rules! driven_estimator {
-    ($t:ty) => {
+/// Implements [`TransmittanceEstimator`] and [`LaneJobs`](walk::LaneJobs) for `$t` from
+/// its family's three functions: `$estimate(e, medium, ray, t_max, curve, rng)` (the scalar
+/// estimate, with its curve when `curve` is `Some((distances, out))`),
+/// `$jobs(e, medium, jobs, out)` (the batch, documented by `$jobs_doc`) and
+/// `$lanes(simd, e, medium, jobs, out)` (the batch on the lanes of `simd`, which
+/// [`walk::dispatch`] calls once per batch).
+macro_rules! family_estimator {
+    ($t:ty, $estimate:path, $jobs:path, $lanes:path, $jobs_doc:literal) => {
         impl $crate::TransmittanceEstimator for $t {
             #[inline]
             fn estimate<M: $crate::Medium + ?Sized, R: rand::Rng + ?Sized>(
@@ -179,7 +185,7 @@ macro_rules! driven_estimator {
                 t_max: f32,
                 rng: &mut R,
             ) -> $crate::Estimate {
-                $crate::track::null_collision::scalar_walk::run(self, medium, ray, t_max, rng, None)
+                $estimate(self, medium, ray, t_max, None, rng)
             }
 
             #[inline]
@@ -192,27 +198,48 @@ macro_rules! driven_estimator {
                 out: &mut [f32],
                 rng: &mut R,
             ) -> $crate::Estimate {
-                $crate::track::null_collision::scalar_walk::run(
-                    self,
-                    medium,
-                    ray,
-                    t_max,
-                    rng,
-                    Some((distances, out)),
-                )
+                $estimate(self, medium, ray, t_max, Some((distances, out)), rng)
             }
 
-            /// On 16 SIMD lanes (see [`batch`](crate::batch)).
+            #[doc = $jobs_doc]
             #[inline]
             fn estimate_jobs<M: $crate::Medium + ?Sized>(
                 &self,
                 medium: &M,
-                jobs: &$crate::batch::Jobs<'_>,
+                jobs: &$crate::track::walk::Jobs<'_>,
                 out: &mut [$crate::Estimate],
             ) {
-                $crate::track::null_collision::lane_walk::run_jobs(self, medium, jobs, out)
+                $jobs(self, medium, jobs, out)
             }
         }
+
+        impl $crate::track::walk::LaneJobs for $t {
+            #[inline(always)]
+            fn lane_jobs<S: $crate::simd::fearless_simd::Simd, M: $crate::Medium + ?Sized>(
+                &self,
+                simd: S,
+                medium: &M,
+                jobs: &$crate::track::walk::Jobs<'_>,
+                out: &mut [$crate::Estimate],
+            ) {
+                $lanes(simd, self, medium, jobs, out)
+            }
+        }
+    };
+}
+pub(crate) use family_estimator;
+
+/// Implements [`TransmittanceEstimator`] and [`LaneJobs`](walk::LaneJobs) for a
+/// null-collision tracker.
+macro_rules! driven_estimator {
+    ($t:ty) => {
+        $crate::track::family_estimator!(
+            $t,
+            $crate::track::null_collision::scalar_walk::run,
+            $crate::track::walk::dispatch,
+            $crate::track::null_collision::lane_walk::run_lanes,
+            "On 16 SIMD lanes (see [`batch`](crate::batch))."
+        );
     };
 }
 pub(crate) use driven_estimator;

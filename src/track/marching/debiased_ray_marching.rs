@@ -1,10 +1,11 @@
 use super::{
-    BLOCK, ControlTable, Densities, Marching, comb_sums, decision, finish, fold, lane_sum,
+    BLOCK, ControlTable, Densities, Marching, comb_sums, decision, fold, lane_sum,
     marching_estimator, transparent,
 };
 use crate::error::{UnitInterval, count, in_unit_interval};
+use crate::simd::uniform;
 use crate::track::Estimate;
-use crate::track::null_collision::scalar_walk::uniform;
+use crate::track::walk::finish;
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
 
@@ -329,7 +330,7 @@ impl Marching for DebiasedRayMarching {
             h: table.extent() / ((k as u64) << level) as f64,
             pmf: self.level_probability(level),
         };
-        let u = uniform(rng) as f64;
+        let u = uniform(rng.next_u32()) as f64;
         let curve = curve.as_mut().map(|(d, o)| (*d, &mut **o));
         // Two calls, so that the common one sees accumulators of a constant length.
         let value = if sums.n <= BLOCK {
@@ -350,7 +351,7 @@ impl Marching for DebiasedRayMarching {
             let (acc, scratch) = heap.split_at_mut(sums.n);
             march_comb(table, dens, &sums, u, acc, scratch, &mut est, curve, t_max)
         };
-        finish(&mut est, value);
+        finish(&mut est, value as f32);
         est
     }
 }

@@ -55,11 +55,11 @@ pub use debiased_ray_marching::DebiasedRayMarching;
 pub use power_series::{PowerSeriesCmf, PowerSeriesCumulative};
 pub use unbiased_ray_marching::UnbiasedRayMarching;
 
-use crate::batch::Jobs;
 use crate::error::InputError;
-use crate::simd::Vec3x16;
-use crate::track::null_collision::scalar_walk::{check_distances, sanitise};
-use crate::track::{Estimate, Status, TransmittanceEstimator};
+use crate::track::walk::{
+    self, Along, Density, Invalid, Jobs, LaneJobs, RayLanes, check_input, sanitise, segments,
+};
+use crate::track::{Estimate, Status};
 use crate::{Medium, Ray};
 use fearless_simd::{
     Select, Simd, SimdBase, SimdFrom, SimdMask, SimdNarrow, SimdWiden, f32x16, f64x8, mask32x16,
@@ -130,16 +130,8 @@ impl ControlTable {
         t_max: f32,
         by_length: bool,
     ) -> Result<(), Status> {
-        let mut covered = 0.0f32;
-        for seg in medium.majorants(ray, t_max) {
-            if !seg.is_valid() || seg.t_min < covered {
-                return Err(Status::InvalidMedium);
-            }
-            let (t0, t1) = (seg.t_min, seg.t_max.min(t_max));
-            if !(t1 > t0) {
-                continue;
-            }
-            covered = t1;
+        for piece in segments(medium, ray, t_max) {
+            let (seg, t0, t1) = piece.map_err(|Invalid| Status::InvalidMedium)?;
             if seg.majorant == 0.0 {
                 continue;
             }
@@ -232,7 +224,7 @@ fn to_distance(c: &ControlSegment, s: f64) -> f32 {
 }
 
 /// A uniform in `[0, 1)` with 53 random bits, for the roulettes' decisions: `P(u < p)` is
-/// then `p` to `2^-53`, where the 24-bit [`uniform`](crate::track::null_collision::scalar_walk::uniform) would round
+/// then `p` to `2^-53`, where the 24-bit [`uniform`](crate::simd::uniform) would round
 /// a probability such as `c / k` by up to `2^-24`, a bias of the weights `1 / p`.
 #[inline(always)]
 pub(crate) fn decision<R: rand::Rng + ?Sized>(rng: &mut R) -> f64 {
@@ -333,7 +325,7 @@ impl<M: Medium + ?Sized> Densities for ScalarDensities<'_, M> {
 
     #[inline(always)]
     fn one(&self, t: f32) -> (f32, bool) {
-        sanitise(self.medium.density(self.ray.at(t)))
+        sanitise(self.ray.density(self.medium, t, true))
     }
 }
 
@@ -344,8 +336,7 @@ impl<M: Medium + ?Sized> Densities for ScalarDensities<'_, M> {
 pub(crate) struct LaneDensities<'a, S: Simd, M: ?Sized> {
     medium: &'a M,
     ray: Ray,
-    origin: Vec3x16<S>,
-    dir: Vec3x16<S>,
+    lanes: RayLanes<S>,
 }
 
 impl<'a, S: Simd, M: Medium + ?Sized> LaneDensities<'a, S, M> {
@@ -354,8 +345,7 @@ impl<'a, S: Simd, M: Medium + ?Sized> LaneDensities<'a, S, M> {
         LaneDensities {
             medium,
             ray: *ray,
-            origin: Vec3x16::splat(simd, ray.origin()),
-            dir: Vec3x16::splat(simd, ray.dir()),
+            lanes: RayLanes::splat(simd, ray),
         }
     }
 
@@ -363,25 +353,20 @@ impl<'a, S: Simd, M: Medium + ?Sized> LaneDensities<'a, S, M> {
     /// used lanes whose density was invalid.
     #[inline(always)]
     fn lanes(&self, t: f32x16<S>, used: u64) -> (f32x16<S>, u32) {
-        let simd = self.origin.x.simd;
-        let p = Vec3x16 {
-            x: self.origin.x + self.dir.x * t,
-            y: self.origin.y + self.dir.y * t,
-            z: self.origin.z + self.dir.z * t,
-        };
+        let simd = t.simd;
         let used = mask32x16::from_bitmask(simd, used);
-        let raw = self.medium.density_lanes(&p, used);
+        let raw = self.lanes.density(self.medium, t, used);
         // As `sanitise`: in [0, inf), else 0 and reported.
-        let valid = raw.simd_ge(0.0) & raw.simd_lt(f32::INFINITY);
-        let d = (valid & used).select(raw, f32x16::splat(simd, 0.0));
-        (d, (!valid.to_bitmask() & used.to_bitmask()) as u32)
+        let bad = raw.invalid() & used;
+        let d = (used & !bad).select(raw, f32x16::splat(simd, 0.0));
+        (d, bad.to_bitmask() as u32)
     }
 }
 
 impl<S: Simd, M: Medium + ?Sized> Densities for LaneDensities<'_, S, M> {
     #[inline(always)]
     fn block(&self, t: &[f32; BLOCK], n: usize, out: &mut [f32; BLOCK]) -> u32 {
-        let simd = self.origin.x.simd;
+        let simd = self.lanes.origin.x.simd;
         let (d, bad) = self.lanes(f32x16::simd_from(simd, *t), (1u64 << n) - 1);
         *out = d.into();
         bad
@@ -389,7 +374,7 @@ impl<S: Simd, M: Medium + ?Sized> Densities for LaneDensities<'_, S, M> {
 
     #[inline(always)]
     fn one(&self, t: f32) -> (f32, bool) {
-        sanitise(self.medium.density(self.ray.at(t)))
+        sanitise(self.ray.density(self.medium, t, true))
     }
 
     /// [`comb_point`]'s products and sums on two `f64x8` (IEEE operations, correctly
@@ -406,7 +391,7 @@ impl<S: Simd, M: Medium + ?Sized> Densities for LaneDensities<'_, S, M> {
         n: usize,
         acc: &mut [f64; BLOCK],
     ) -> u32 {
-        let simd = self.origin.x.simd;
+        let simd = self.lanes.origin.x.simd;
         let splat = |x: f64| f64x8::splat(simd, x);
         // `j + l` is exact, so the offset is added once, as in `Comb::at`.
         let lo = splat(j as f64) + f64x8::simd_from(simd, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
@@ -615,14 +600,7 @@ fn prepare_into<M: Medium + ?Sized>(
     curve: Option<(&[f32], usize)>,
     by_length: bool,
 ) -> Result<(), Estimate> {
-    if !(t_max >= 0.0) {
-        return Err(Estimate::invalid(InputError::InvalidTMax));
-    }
-    if let Some((distances, out_len)) = curve
-        && !check_distances(distances, out_len, t_max)
-    {
-        return Err(Estimate::invalid(InputError::InvalidCurveDistances));
-    }
+    check_input(t_max, curve).map_err(Estimate::invalid)?;
     table
         .fill(medium, ray, t_max, by_length)
         .map_err(|status| Estimate {
@@ -658,16 +636,6 @@ pub(crate) fn transparent(out: Option<&mut [f32]>) -> Estimate {
     Estimate {
         value: 1.0,
         ..Estimate::empty()
-    }
-}
-
-/// Set `value` and flag an estimate that is not finite as `Overflow` (unless another status
-/// was already set).
-#[inline(always)]
-pub(crate) fn finish(est: &mut Estimate, value: f64) {
-    est.value = value as f32;
-    if !est.value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
-        est.status = Status::Overflow;
     }
 }
 
@@ -746,52 +714,24 @@ pub(crate) fn estimate<E: Marching, M: Medium + ?Sized, R: Rng + ?Sized>(
 }
 
 /// The batched form of a [`Marching`] estimator: each job on its own stream, as
-/// [`scalar_jobs`](crate::batch::scalar_jobs) runs it, with its blocks of lookups on 16
+/// [`scalar_jobs`](walk::scalar_jobs) runs it, with its blocks of lookups on 16
 /// lanes at the jobs' SIMD level, dispatched here once per batch. When every job estimates
 /// the same segment ([`Jobs::common_segment`]) its [`ControlTable`] is built once: the
 /// [`Medium`] contract makes the segments the same every time.
 pub(crate) fn marching_jobs<E, M>(e: &E, medium: &M, jobs: &Jobs<'_>, out: &mut [Estimate])
 where
-    E: Marching + TransmittanceEstimator,
+    E: Marching + LaneJobs,
     M: Medium + ?Sized,
 {
     if !E::LANES {
-        return crate::batch::scalar_jobs(e, medium, jobs, out);
+        return walk::scalar_jobs(e, medium, jobs, out);
     }
-    let level = jobs.level();
-    // The levels `track::null_collision::lane_walk::run_jobs` compiles (SSE4.2 runs the SSE2 code).
-    #[cfg(target_arch = "x86_64")]
-    {
-        if let Some(t) = level.as_avx512() {
-            return t.vectorize(
-                #[inline(always)]
-                || lane_jobs(t, e, medium, jobs, out),
-            );
-        }
-        if let Some(t) = level.as_avx2() {
-            return t.vectorize(
-                #[inline(always)]
-                || lane_jobs(t, e, medium, jobs, out),
-            );
-        }
-        match level
-            .as_sse2()
-            .or(fearless_simd::Level::baseline().as_sse2())
-        {
-            Some(t) => t.vectorize(
-                #[inline(always)]
-                || lane_jobs(t, e, medium, jobs, out),
-            ),
-            // x86-64 always has SSE2; this is only for completeness.
-            None => crate::batch::scalar_jobs(e, medium, jobs, out),
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    fearless_simd::dispatch!(level, simd => lane_jobs(simd, e, medium, jobs, out))
+    walk::dispatch(e, medium, jobs, out)
 }
 
+/// The jobs of a batch on the lanes of `simd` ([`LaneJobs::lane_jobs`]).
 #[inline(always)]
-fn lane_jobs<S: Simd, E: Marching, M: Medium + ?Sized>(
+pub(crate) fn lane_jobs<S: Simd, E: Marching, M: Medium + ?Sized>(
     simd: S,
     e: &E,
     medium: &M,
@@ -828,54 +768,17 @@ fn lane_jobs<S: Simd, E: Marching, M: Medium + ?Sized>(
     }
 }
 
-/// Implements [`TransmittanceEstimator`] for a [`Marching`]
-/// estimator.
+/// Implements [`TransmittanceEstimator`] and [`LaneJobs`] for a [`Marching`] estimator.
 macro_rules! marching_estimator {
     ($t:ty) => {
-        impl $crate::TransmittanceEstimator for $t {
-            #[inline]
-            fn estimate<M: $crate::Medium + ?Sized, R: rand::Rng + ?Sized>(
-                &self,
-                medium: &M,
-                ray: &$crate::Ray,
-                t_max: f32,
-                rng: &mut R,
-            ) -> $crate::Estimate {
-                $crate::track::marching::estimate(self, medium, ray, t_max, None, rng)
-            }
-
-            #[inline]
-            fn estimate_curve<M: $crate::Medium + ?Sized, R: rand::Rng + ?Sized>(
-                &self,
-                medium: &M,
-                ray: &$crate::Ray,
-                t_max: f32,
-                distances: &[f32],
-                out: &mut [f32],
-                rng: &mut R,
-            ) -> $crate::Estimate {
-                $crate::track::marching::estimate(
-                    self,
-                    medium,
-                    ray,
-                    t_max,
-                    Some((distances, out)),
-                    rng,
-                )
-            }
-
-            /// Each job on its own stream, its independent lookups 16 at a time on SIMD
-            /// lanes (see [`batch`](crate::batch)).
-            #[inline]
-            fn estimate_jobs<M: $crate::Medium + ?Sized>(
-                &self,
-                medium: &M,
-                jobs: &$crate::batch::Jobs<'_>,
-                out: &mut [$crate::Estimate],
-            ) {
-                $crate::track::marching::marching_jobs(self, medium, jobs, out)
-            }
-        }
+        $crate::track::family_estimator!(
+            $t,
+            $crate::track::marching::estimate,
+            $crate::track::marching::marching_jobs,
+            $crate::track::marching::lane_jobs,
+            "Each job on its own stream, its independent lookups 16 at a time on SIMD lanes \
+             (see [`batch`](crate::batch))."
+        );
     };
 }
 pub(crate) use marching_estimator;

@@ -1,11 +1,11 @@
 //! Georgiev et al. 2019's power-series estimators of transmittance.
 
 use super::{
-    BLOCK, ControlTable, Densities, Marching, count_lookups, decision, finish, marching_estimator,
-    prepare,
+    BLOCK, ControlTable, Densities, Marching, count_lookups, decision, marching_estimator, prepare,
 };
 use crate::error::at_least_one;
-use crate::track::null_collision::scalar_walk::uniform;
+use crate::simd::uniform;
+use crate::track::walk::finish;
 use crate::track::{DEFAULT_MAX_COLLISIONS, Estimate, Status};
 use crate::{Medium, ParamError, Ray};
 use rand::{Rng, SeedableRng};
@@ -128,7 +128,7 @@ fn draw<D: Densities, R: Rng + ?Sized>(
     est: &mut Estimate,
 ) -> f64 {
     let tau_c = table.depth();
-    let (t, c) = table.locate(uniform(rng) as f64 * tau_c);
+    let (t, c) = table.locate(uniform(rng.next_u32()) as f64 * tau_c);
     let (d, invalid) = dens.one(t);
     count_lookups(est, 1, invalid as u32);
     sample_factor(tau_c, d as f64 * c.inv)
@@ -169,7 +169,7 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
     };
     let mut est = Estimate::empty();
     let value = one(table, &mut est);
-    finish(&mut est, value);
+    finish(&mut est, value as f32);
     if let Some((distances, out)) = curve {
         for (&d, o) in distances.iter().zip(out.iter_mut()) {
             if d >= t_max {
@@ -493,7 +493,7 @@ impl PowerSeriesCmf {
         while k <= sure {
             let n = (sure - k + 1).min(BLOCK as u64) as usize;
             for l in 0..n {
-                let (tl, c) = table.locate(uniform(rng) as f64 * tau_c);
+                let (tl, c) = table.locate(uniform(rng.next_u32()) as f64 * tau_c);
                 t[l] = tl;
                 inv[l] = c.inv;
             }

@@ -1,9 +1,10 @@
 use super::{
-    BLOCK, ControlTable, Densities, Marching, comb_sums, decision, finish, lane_sum,
-    marching_estimator, transparent,
+    BLOCK, ControlTable, Densities, Marching, comb_sums, decision, lane_sum, marching_estimator,
+    transparent,
 };
 use crate::error::{UnitInterval, count, in_unit_interval};
-use crate::track::null_collision::scalar_walk::uniform;
+use crate::simd::uniform;
+use crate::track::walk::finish;
 use crate::track::{Estimate, Status};
 use crate::{Medium, ParamError, Ray};
 use rand::Rng;
@@ -481,7 +482,7 @@ impl Marching for UnbiasedRayMarching {
                 table,
                 dens,
                 m,
-                uniform(rng) as f64,
+                uniform(rng.next_u32()) as f64,
                 &mut est,
                 #[inline(always)]
                 |q, s| {
@@ -495,7 +496,7 @@ impl Marching for UnbiasedRayMarching {
         let mut w = [0.0f64; MAX_ORDER_LIMIT as usize + 1];
         self.weights(n, &mut w);
         let value = pivot_estimate(&x[..=order], &w[..=order]);
-        finish(&mut est, value);
+        finish(&mut est, value as f32);
         if let Some((distances, out)) = curve.as_mut() {
             for (q, (&d, o)) in distances.iter().zip(out.iter_mut()).enumerate() {
                 *o = if d >= t_max {

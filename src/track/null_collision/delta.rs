@@ -1,4 +1,4 @@
-use super::scalar_walk::{Collision, Depths, RateKind, Tracker};
+use super::{Collision, Depths, RateKind, Tracker};
 use crate::ParamError;
 use crate::error::at_least_one;
 use crate::simd::{Real, lanewise};

@@ -1,70 +1,32 @@
-//! The SIMD walk: the scalar driver's walk on 16 lanes at once, each lane an independent
+//! The SIMD walk: the scalar walk's steps on 16 lanes at once, each lane an independent
 //! estimate, refilled with the next job as soon as it finishes.
 //!
-//! The lanes run the trackers' own collision rules ([`Tracker::collide`], [`Tracker::value`])
-//! on `f32x16`, and everything the scalar [`run`](super::scalar_walk::run) does per collision is
-//! done per lane with masks: the flight draw, the segment test, the budget, the lookup
-//! ([`Medium::density_lanes`]), sanitising, counting and the decision draw. What happens at
-//! most once per segment (fetching the next segment from the lane's own iterator, the
-//! depths of vacuum and tail segments) and once per estimate (finishing, refilling) is
-//! scalar work on the lanes that need it, the "slow path" of a step.
+//! The steps are the scalar walk's own, written once over [`Real`](crate::simd::Real)
+//! ([`step`](super::step)): the segments to sample ([`sample`]), the flight ([`flight`]),
+//! the tentative collision with its lookup ([`Medium::density_lanes`]), sanitising, the
+//! bound's test and the tracker's rule ([`collide`]), the depths across a segment
+//! ([`Depths::across`]); the segment walk is every walk's ([`Clip`]). What differs is the
+//! control flow: where the scalar walk branches, the lanes mask (the flight's segment test,
+//! the budget, the counts), and what happens at most once per segment (fetching the next
+//! segment from the lane's own iterator, the depths of vacuum and tail segments) and once
+//! per estimate (finishing, refilling) is scalar work on the lanes that need it, the "slow
+//! path" of a step.
 //!
 //! Each lane draws from its estimate's own xoshiro128++ stream ([`LaneRng`]) in the scalar
-//! driver's order (a flight word, then a decision word at a collision), so a lane computes
-//! the same walk as the scalar driver given that stream, apart from the rounding of the
+//! walk's order (a flight word, then a decision word at a collision), so a lane computes
+//! the same walk as the scalar walk given that stream, apart from the rounding of the
 //! vectorised `ln` and `exp` ([`math`](crate::simd::math)). Lanes never interact, so an
 //! estimate does not depend on which lane ran it, on the other jobs, or on the thread.
 
-use super::scalar_walk::{Collision, Depths, RateKind, Tracker, depth_of, set_value, unusable};
-use crate::batch::Jobs;
-use crate::error::InputError;
-use crate::simd::math::ln_normal;
-use crate::simd::{LaneRng, Lanewise, Vec3x16, survival, uniform};
-use crate::track::{Estimate, Status, TransmittanceEstimator};
+use super::{Depths, Sampled, Tracker, collide, flight, sample};
+use crate::simd::{LaneRng, Lanewise, Vec3x16, uniform};
+use crate::track::walk::{Clip, Jobs, RayLanes, check_t_max, finish};
+use crate::track::{Estimate, Status};
 use crate::{MajorantSegment, Medium};
-use fearless_simd::{Select, Simd, SimdBase, SimdFrom, SimdMask, f32x16, mask32x16, u32x16};
+use fearless_simd::{Select, Simd, SimdBase, SimdMask, f32x16, mask32x16, u32x16};
 
 /// The number of lanes.
 const L: usize = 16;
-
-/// Run `jobs` on 16 lanes at the SIMD level the jobs ask for, into `out`.
-pub(crate) fn run_jobs<E, M>(e: &E, medium: &M, jobs: &Jobs<'_>, out: &mut [Estimate])
-where
-    E: Tracker + TransmittanceEstimator,
-    M: Medium + ?Sized,
-{
-    let level = jobs.level();
-    // One monomorphisation per level that can run here (fearless_simd's `dispatch!` would
-    // also compile SSE4.2, which gains this walk nothing over SSE2).
-    #[cfg(target_arch = "x86_64")]
-    {
-        if let Some(t) = level.as_avx512() {
-            return t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            );
-        }
-        if let Some(t) = level.as_avx2() {
-            return t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            );
-        }
-        match level
-            .as_sse2()
-            .or(fearless_simd::Level::baseline().as_sse2())
-        {
-            Some(t) => t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            ),
-            // x86-64 always has SSE2; this is only for completeness.
-            None => crate::batch::scalar_jobs(e, medium, jobs, out),
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    fearless_simd::dispatch!(level, simd => run_lanes(simd, e, medium, jobs, out))
-}
 
 /// The majorant segments of the one segment all jobs share ([`Jobs::common_segment`]),
 /// walked once and kept for every lane: `majorants` is deterministic (the [`Medium`]
@@ -90,8 +52,7 @@ struct Side<'m, M: Medium + ?Sized + 'm> {
     /// Each lane's own walk (when segments are not shared, or past `SHARED_MAX`).
     iters: [Option<M::Majorants<'m>>; L],
     job: [usize; L],
-    covered: [f32; L],
-    t_max: [f32; L],
+    clip: [Clip; L],
     stopped: [bool; L],
     status: [Status; L],
 }
@@ -109,8 +70,7 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
             position: [0; L],
             iters: core::array::from_fn(|_| None),
             job: [0; L],
-            covered: [0.0; L],
-            t_max: [0.0; L],
+            clip: [Clip::new(0.0); L],
             stopped: [false; L],
             status: [Status::Complete; L],
         }
@@ -164,23 +124,23 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
     ) -> bool {
         let job = jobs.get(j);
         self.job[l] = j;
-        if !(job.t_max >= 0.0) {
+        if check_t_max(job.t_max).is_err() {
             return false;
         }
         let (o, d) = (job.ray.origin(), job.ray.dir());
-        (v.origin.x[l], v.origin.y[l], v.origin.z[l]) = (o.x, o.y, o.z);
-        (v.dir.x[l], v.dir.y[l], v.dir.z[l]) = (d.x, d.y, d.z);
+        let ray = &mut v.ray;
+        (ray.origin.x[l], ray.origin.y[l], ray.origin.z[l]) = (o.x, o.y, o.z);
+        (ray.dir.x[l], ray.dir.y[l], ray.dir.z[l]) = (d.x, d.y, d.z);
         let stream = job.stream();
         for (w, word) in stream.into_iter().enumerate() {
             v.rng.s[w][l] = word;
         }
-        v.depth_rate[l] = 0.0;
-        v.depth_control[l] = 0.0;
+        v.depths.rate[l] = 0.0;
+        v.depths.control[l] = 0.0;
         v.collisions[l] = 0;
         v.invalid[l] = 0;
         v.violations[l] = 0;
-        self.t_max[l] = job.t_max;
-        self.covered[l] = 0.0;
+        self.clip[l] = Clip::new(job.t_max);
         self.stopped[l] = false;
         self.status[l] = Status::Complete;
         if self.shared.is_some() {
@@ -211,29 +171,26 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
             let Some(seg) = self.next_segment(medium, l) else {
                 return false;
             };
-            if unusable(&seg, self.covered[l]) {
+            let Ok(piece) = self.clip[l].clip(&seg) else {
                 self.status[l] = Status::InvalidMedium;
                 return false;
-            }
-            let (t0, t1) = (seg.t_min, seg.t_max.min(self.t_max[l]));
-            if !(t1 > t0) {
+            };
+            let Some((t0, t1)) = piece else {
                 continue;
-            }
-            self.covered[l] = t1;
-            let rate = E::RATE.rate(&seg);
-            if !self.stopped[l] && rate > 0.0 {
+            };
+            if let Some(p) = sample::<E>(&seg, t0, t1, self.stopped[l]) {
                 v.s[l] = 0.0;
-                v.t0[l] = t0;
-                v.len[l] = t1 - t0;
-                v.majorant[l] = seg.majorant;
-                v.control[l] = seg.control;
-                v.residual[l] = seg.residual;
-                v.rate[l] = rate;
-                v.inv_rate[l] = 1.0 / rate;
+                let q = &mut v.seg;
+                (q.t0[l], q.len[l], q.rate[l], q.inv_rate[l]) = (p.t0, p.len, p.rate, p.inv_rate);
+                (q.majorant[l], q.control[l], q.residual[l]) = (p.majorant, p.control, p.residual);
                 return true;
             }
-            v.depth_rate[l] += depth_of(rate, t1 - t0);
-            v.depth_control[l] += depth_of(seg.control, t1 - t0);
+            let at = Depths {
+                rate: v.depths.rate[l],
+                control: v.depths.control[l],
+            }
+            .across(E::RATE.rate(&seg), seg.control, t1 - t0);
+            (v.depths.rate[l], v.depths.control[l]) = (at.rate, at.control);
         }
     }
 
@@ -248,7 +205,7 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
             invalid_densities: v.invalid[l],
             status: self.status[l],
         };
-        set_value(&mut est, value);
+        finish(&mut est, value);
         est
     }
 }
@@ -265,31 +222,16 @@ fn lanes_of(mut bits: u64) -> impl Iterator<Item = usize> {
     })
 }
 
-/// `depth_of` per lane.
-#[inline(always)]
-fn depth_lanes<S: Simd>(density: f32x16<S>, len: f32x16<S>) -> f32x16<S> {
-    density
-        .simd_eq(0.0)
-        .select(f32x16::splat(density.simd, 0.0), density * len)
-}
-
 /// The lanes' vector state: the segment being sampled, the depths at its start, the ray,
 /// the random streams, the counts and the tracker's state.
 #[derive(Clone, Copy)]
 struct Vectors<S: Simd, T: Copy> {
     /// Distance into the segment.
     s: f32x16<S>,
-    len: f32x16<S>,
-    t0: f32x16<S>,
-    majorant: f32x16<S>,
-    control: f32x16<S>,
-    residual: f32x16<S>,
-    rate: f32x16<S>,
-    inv_rate: f32x16<S>,
-    depth_rate: f32x16<S>,
-    depth_control: f32x16<S>,
-    origin: Vec3x16<S>,
-    dir: Vec3x16<S>,
+    seg: Sampled<f32x16<S>>,
+    /// At the segment's start.
+    depths: Depths<f32x16<S>>,
+    ray: RayLanes<S>,
     rng: LaneRng<S>,
     collisions: u32x16<S>,
     invalid: u32x16<S>,
@@ -321,7 +263,7 @@ struct Schedule {
 /// The slow path is a separate function, so that the steps' loop has no call in it and
 /// keeps the lanes' state in registers.
 #[inline(always)]
-fn run_lanes<S: Simd, E: Tracker, M: Medium + ?Sized>(
+pub(crate) fn run_lanes<S: Simd, E: Tracker, M: Medium + ?Sized>(
     simd: S,
     e: &E,
     medium: &M,
@@ -333,17 +275,23 @@ fn run_lanes<S: Simd, E: Tracker, M: Medium + ?Sized>(
     let origin = Vec3x16::splat(simd, glam::Vec3::ZERO);
     let mut v = Vectors {
         s: zero,
-        len: zero,
-        t0: zero,
-        majorant: zero,
-        control: zero,
-        residual: zero,
-        rate: zero,
-        inv_rate: zero,
-        depth_rate: zero,
-        depth_control: zero,
-        origin,
-        dir: origin,
+        seg: Sampled {
+            t0: zero,
+            len: zero,
+            majorant: zero,
+            control: zero,
+            residual: zero,
+            rate: zero,
+            inv_rate: zero,
+        },
+        depths: Depths {
+            rate: zero,
+            control: zero,
+        },
+        ray: RayLanes {
+            origin,
+            dir: origin,
+        },
         rng: LaneRng { s: [u0; 4] },
         collisions: u0,
         invalid: u0,
@@ -396,16 +344,9 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
     let mut active = mask32x16::from_bitmask(simd, active);
     let Vectors {
         s,
-        len,
-        t0,
-        majorant,
-        control,
-        residual,
-        rate,
-        inv_rate,
-        depth_rate,
-        origin,
-        dir,
+        seg,
+        depths,
+        ray,
         mut rng,
         mut collisions,
         mut invalid,
@@ -424,16 +365,10 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
     // waiting behind them in the out-of-order window. `rng` is one flight ahead; the stream
     // as the scalar driver would have it after this step (`rng_here`) is what parking and
     // the exit keep, so a lane's draws are unchanged.
-    // A nested function rather than a closure, which is not always inlined (and SIMD code
-    // that is not inlined into the dispatched walk loses its target features).
-    #[inline(always)]
-    fn flight<S: Simd>(rng: &mut LaneRng<S>, s: f32x16<S>, inv_rate: f32x16<S>) -> f32x16<S> {
-        s - ln_normal(survival(rng.next())) * inv_rate
-    }
-    let mut s_next = flight(&mut rng, s, inv_rate);
+    let mut s_next = flight(s, rng.next(), seg.inv_rate);
     loop {
         let s_here = s_next;
-        let inside = s_here.simd_lt(len);
+        let inside = s_here.simd_lt(seg.len);
         let live = active & inside;
         let out_of_budget = live & collisions.simd_ge(budget);
         let hit = live & !out_of_budget;
@@ -444,35 +379,25 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
             zero
         };
         let rng_here = rng;
-        s_next = flight(&mut rng, s_here, inv_rate);
-        let t = t0 + s_here;
-        let p = Vec3x16 {
-            x: origin.x + dir.x * t,
-            y: origin.y + dir.y * t,
-            z: origin.z + dir.z * t,
-        };
-        let raw = medium.density_lanes(&p, hit);
-        let bad = invalid_lanes(raw);
-        let density = bad.select(zero, raw);
-        let violated = match E::RATE {
-            RateKind::Majorant => density.simd_gt(majorant),
-            RateKind::Residual => SimdBase::abs(density - control).simd_gt(residual),
-        };
+        s_next = flight(s_here, rng.next(), seg.inv_rate);
+        let found = collide(
+            e,
+            &mut state,
+            medium,
+            &ray,
+            &seg,
+            depths.rate,
+            s_here,
+            decision,
+            hit,
+        );
         // Rare for a medium that keeps its contract, so a branch that is almost never taken
         // costs less than counting in every step.
-        if (hit & (bad | violated)).any_true() {
-            invalid = (hit & bad).select(invalid + u1, invalid);
-            violations = (hit & violated).select(violations + u1, violations);
+        if (hit & (found.invalid | found.violated)).any_true() {
+            invalid = (hit & found.invalid).select(invalid + u1, invalid);
+            violations = (hit & found.violated).select(violations + u1, violations);
         }
-        let c = Collision {
-            density,
-            majorant,
-            control,
-            residual,
-            u: decision,
-            depth: depth_rate + rate * s_here,
-        };
-        let done = e.collide(&mut state, &c, hit);
+        let done = found.done;
         let left = active & !inside;
         // Branch-free bookkeeping: which lanes stop is random, so a branch on it would be
         // mispredicted at every stop; only the exit is a branch.
@@ -501,31 +426,6 @@ fn steps<S: Simd, E: Tracker, M: Medium + ?Sized>(
             };
         }
     }
-}
-
-/// Per lane, whether a density is invalid: NaN, infinite or negative (`-0` is valid), the
-/// complement of `d >= 0 && d < inf`. On AVX-512 one classification instead of two
-/// comparisons and their AND.
-#[inline(always)]
-fn invalid_lanes<S: Simd>(d: f32x16<S>) -> mask32x16<S> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        fearless_simd::kernel!(
-            #[inline(always)]
-            fn classify(
-                token: Avx512,
-                d: core::arch::x86_64::__m512,
-            ) -> core::arch::x86_64::__mmask16 {
-                // The classes quiet NaN (0x01), +inf (0x08), -inf (0x10), negative finite
-                // nonzero (0x40, subnormals included) and signalling NaN (0x80).
-                core::arch::x86_64::_mm512_fpclass_ps_mask::<0xD9>(d)
-            }
-        );
-        if let Some(t) = d.simd.level().as_avx512() {
-            return mask32x16::simd_from(d.simd, classify(t, d.into()));
-        }
-    }
-    !(d.simd_ge(0.0) & d.simd_lt(f32::INFINITY))
 }
 
 /// The scalar work of the lanes that need it after a run of steps: close their segments,
@@ -573,11 +473,11 @@ fn slow_path_body<'m, S: Simd, E: Tracker, M: Medium + ?Sized>(
         // The scalar driver adds the segment's depths after its collision loop, however the
         // loop ended.
         let m = mask32x16::from_bitmask(simd, attention);
-        v.depth_rate = m.select(v.depth_rate + depth_lanes(v.rate, v.len), v.depth_rate);
-        v.depth_control = m.select(
-            v.depth_control + depth_lanes(v.control, v.len),
-            v.depth_control,
-        );
+        let after = v.depths.across(v.seg.rate, v.seg.control, v.seg.len);
+        v.depths = Depths {
+            rate: m.select(after.rate, v.depths.rate),
+            control: m.select(after.control, v.depths.control),
+        };
         for l in lanes_of(events.over) {
             side.status[l] = Status::BudgetExhausted;
             side.stopped[l] = true;
@@ -593,11 +493,7 @@ fn slow_path_body<'m, S: Simd, E: Tracker, M: Medium + ?Sized>(
         sched.active &= !finished;
     }
     if finished != 0 {
-        let at = Depths {
-            rate: v.depth_rate,
-            control: v.depth_control,
-        };
-        let value: [f32; L] = e.value(&v.state, at).into();
+        let value: [f32; L] = e.value(&v.state, v.depths).into();
         for l in lanes_of(finished) {
             out[side.job[l]] = side.estimate(l, value[l], v);
         }
@@ -611,7 +507,7 @@ fn slow_path_body<'m, S: Simd, E: Tracker, M: Medium + ?Sized>(
             let j = sched.next_job;
             sched.next_job += 1;
             if !side.start(medium, l, j, jobs, v) {
-                out[j] = Estimate::invalid(InputError::InvalidTMax);
+                out[j] = Estimate::invalid(crate::error::InputError::InvalidTMax);
                 continue;
             }
             if side.advance::<E, S, _>(medium, l, v) {
@@ -619,8 +515,8 @@ fn slow_path_body<'m, S: Simd, E: Tracker, M: Medium + ?Sized>(
                 break;
             }
             let at = Depths {
-                rate: v.depth_rate[l],
-                control: v.depth_control[l],
+                rate: v.depths.rate[l],
+                control: v.depths.control[l],
             };
             out[j] = side.estimate(l, e.value(&e.start(1.0f32), at), v);
         }

@@ -1,4 +1,4 @@
-use super::scalar_walk::{Collision, Depths, RateKind, Tracker};
+use super::{Collision, Depths, RateKind, Tracker};
 use crate::ParamError;
 use crate::error::{UnitInterval, at_least_one, in_unit_interval};
 use crate::simd::{Real, lanewise, settle};
