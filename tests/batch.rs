@@ -1,7 +1,9 @@
-//! The batch API and its SIMD lanes: determinism across thread counts, the statistics of
-//! every estimator on the batched path, agreement with the scalar path, the vectorised
-//! `ln`/`exp`/`sin` error bounds, the random streams, the lane-wise densities, and the
-//! reporting of budgets, overflows and invalid input.
+//! The batch API and its SIMD lanes, every estimator of `AnyEstimator::all`: determinism
+//! (bitwise whatever the thread count, AVX2 and AVX-512 alike, each estimate from its own
+//! stream), agreement of the scalar, batched and SSE2 paths, the lane-wise densities, long
+//! segment lists, and the reporting of budgets, overflows and invalid input as on the
+//! scalar path. (Unbiasedness through the batch API is tested in `unbiased.rs`, its second
+//! moments in `moments.rs`, the vector math and the random streams in `simd.rs`.)
 //!
 //! Statistical checks are z-tests with sigma from the sample variance, in Sidak families
 //! (`common::family::Family`) of alpha 1e-3, one per `#[test]`; every case has a fixed
@@ -10,7 +12,6 @@
 use common::family::Family;
 use common::{ALPHA, Moments};
 use nulltrack::batch::{self, Engine, Stats};
-use nulltrack::reference::{self, homogeneous as closed};
 use nulltrack::simd::fearless_simd::{Level, Simd, SimdMask, dispatch, mask32x16};
 use nulltrack::simd::{EstimateRng, Vec3x16};
 use nulltrack::*;
@@ -37,15 +38,6 @@ fn lookup_moments(s: &Stats) -> Moments {
     }
 }
 
-/// `batch::Stats`' moments of the square of the value.
-fn square_moments(s: &Stats) -> Moments {
-    Moments {
-        n: s.n,
-        mean: s.second_moment,
-        variance: s.second_moment_variance,
-    }
-}
-
 // ---------------------------------------------------------------------------------------
 // The media of the statistical tests.
 
@@ -68,122 +60,6 @@ fn voxel() -> VoxelGrid {
 
 fn voxel_ray() -> Ray {
     Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
-}
-
-// ---------------------------------------------------------------------------------------
-// (c) Second moments on the batched path.
-
-fn check_second_moment(family: &Family, what: &str, s: &Stats, exact: f64) {
-    let _ = family.mean(&format!("{what}: E[X^2]"), &square_moments(s), exact);
-}
-
-#[test]
-fn second_moments_on_the_batched_path() {
-    /// `N` estimates over `[0, t_max]` of `ray`, from the seed of the case `what`.
-    fn stats<E: TransmittanceEstimator, M: Medium + ?Sized>(
-        e: &E,
-        m: &M,
-        ray: &Ray,
-        t_max: f32,
-        what: &str,
-    ) -> Stats {
-        batch::estimate_stats(e, m, ray, t_max, N, common::seed_of(what)).unwrap()
-    }
-    const N: u64 = 200_000;
-    let family = Family::new("second moments through the batch API", ALPHA, 9);
-    let ray = x_ray();
-    // mu = 1, mubar = 2, L = 1: the reference notes' closed forms.
-    let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
-    let cases: [(&str, f64, Stats); 5] = [
-        (
-            "ratio",
-            closed::ratio_second_moment(1.0, 2.0, 1.0),
-            stats(&RatioTracking::default(), &fog, &ray, 1.0, "m2 ratio"),
-        ),
-        (
-            "delta",
-            closed::delta_second_moment(1.0, 2.0, 1.0),
-            stats(&DeltaTracking::default(), &fog, &ray, 1.0, "m2 delta"),
-        ),
-        (
-            "next-flight ratio",
-            closed::next_flight_ratio_second_moment(1.0, 2.0, 1.0),
-            stats(
-                &NextFlightRatioTracking::default(),
-                &fog,
-                &ray,
-                1.0,
-                "m2 nfr",
-            ),
-        ),
-        (
-            "next-flight delta",
-            closed::next_flight_delta_second_moment(1.0, 2.0, 1.0),
-            stats(
-                &NextFlightDeltaTracking::default(),
-                &fog,
-                &ray,
-                1.0,
-                "m2 nfd",
-            ),
-        ),
-        (
-            "ratio-delta (0.1)",
-            closed::ratio_delta_moment(1.0, 2.0, 1.0, 0.1, 2),
-            stats(&RatioDeltaTracking::default(), &fog, &ray, 1.0, "m2 rd"),
-        ),
-    ];
-    for (name, exact, s) in &cases {
-        check_second_moment(
-            &family,
-            &format!("{name}, homogeneous mu 1 mubar 2"),
-            s,
-            *exact,
-        );
-    }
-    // Residual ratio tracking with control 0.5 and residual majorant 1 (0.173774).
-    let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
-    check_second_moment(
-        &family,
-        "residual, control 0.5, residual majorant 1",
-        &stats(
-            &ResidualRatioTracking::default(),
-            &split,
-            &ray,
-            1.0,
-            "m2 res",
-        ),
-        closed::residual_second_moment(1.0, 0.5, 1.0, 1.0),
-    );
-    // Ratio tracking's second moment on inhomogeneous media, by quadrature.
-    let m = Loosened::new(sin2(), 2.0).unwrap();
-    check_second_moment(
-        &family,
-        "ratio, sin2 k=2",
-        &stats(&RatioTracking::default(), &m, &ray, 1.0, "m2 sin2"),
-        reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
-    );
-    let (v, vr) = (voxel(), voxel_ray());
-    check_second_moment(
-        &family,
-        "ratio, voxel",
-        &stats(&RatioTracking::default(), &v, &vr, 2.0, "m2 voxel"),
-        reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
-    );
-    let sp = Split::new(sin2(), 1.5, 1.5).unwrap();
-    check_second_moment(
-        &family,
-        "residual, split sin2",
-        &stats(
-            &ResidualRatioTracking::default(),
-            &sp,
-            &ray,
-            1.0,
-            "m2 split",
-        ),
-        reference::residual_second_moment(&sp, &ray, 1.0, 1e-8).unwrap(),
-    );
-    family.finish();
 }
 
 // ---------------------------------------------------------------------------------------

@@ -13,7 +13,9 @@ use common::marching::{
     survival_tests,
 };
 
-use common::{ALPHA, CmfRoulette, Family, Path, Summary};
+use common::{ALPHA, CmfRoulette, Family, Moments, Path, Summary};
+use nulltrack::TransmittanceEstimator;
+use nulltrack::batch::{self, Stats as BatchStats};
 use nulltrack::reference::{self, homogeneous as h};
 use nulltrack::{
     Aabb, AnyEstimator, DebiasedRayMarching, DeltaTracking, Homogeneous, Loosened, Medium,
@@ -798,6 +800,151 @@ fn power_series_cmf_authors_and_literal_definitions() {
         );
     }
     finish(&family, failures);
+}
+
+// ---------------------------------------------------------------------------------------
+// Second moments through the batch API's own statistics (`batch::Stats::second_moment`
+// and its variance), at the batch API's fixed media.
+
+fn check_batch_second_moment(family: &Family, what: &str, s: &BatchStats, exact: f64) {
+    let _ = family.mean(&format!("{what}: E[X^2]"), &square_moments(s), exact);
+}
+
+#[test]
+fn second_moments_through_the_batch_api_statistics() {
+    /// `N` estimates over `[0, t_max]` of `ray`, from the seed of the case `what`.
+    fn stats<E: TransmittanceEstimator, M: Medium + ?Sized>(
+        e: &E,
+        m: &M,
+        ray: &Ray,
+        t_max: f32,
+        what: &str,
+    ) -> BatchStats {
+        batch::estimate_stats(e, m, ray, t_max, N, common::seed_of(what)).unwrap()
+    }
+    const N: u64 = 200_000;
+    let family = Family::new("second moments through the batch API", ALPHA, 9);
+    let ray = x_axis();
+    // mu = 1, mubar = 2, L = 1: the reference notes' closed forms.
+    let fog = Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap();
+    let cases: [(&str, f64, BatchStats); 5] = [
+        (
+            "ratio",
+            h::ratio_second_moment(1.0, 2.0, 1.0),
+            stats(&RatioTracking::default(), &fog, &ray, 1.0, "m2 ratio"),
+        ),
+        (
+            "delta",
+            h::delta_second_moment(1.0, 2.0, 1.0),
+            stats(&DeltaTracking::default(), &fog, &ray, 1.0, "m2 delta"),
+        ),
+        (
+            "next-flight ratio",
+            h::next_flight_ratio_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &NextFlightRatioTracking::default(),
+                &fog,
+                &ray,
+                1.0,
+                "m2 nfr",
+            ),
+        ),
+        (
+            "next-flight delta",
+            h::next_flight_delta_second_moment(1.0, 2.0, 1.0),
+            stats(
+                &NextFlightDeltaTracking::default(),
+                &fog,
+                &ray,
+                1.0,
+                "m2 nfd",
+            ),
+        ),
+        (
+            "ratio-delta (0.1)",
+            h::ratio_delta_moment(1.0, 2.0, 1.0, 0.1, 2),
+            stats(&RatioDeltaTracking::default(), &fog, &ray, 1.0, "m2 rd"),
+        ),
+    ];
+    for (name, exact, s) in &cases {
+        check_batch_second_moment(
+            &family,
+            &format!("{name}, homogeneous mu 1 mubar 2"),
+            s,
+            *exact,
+        );
+    }
+    // Residual ratio tracking with control 0.5 and residual majorant 1 (0.173774).
+    let split = Split::new(Homogeneous::new(1.0).unwrap(), 0.5, 1.0).unwrap();
+    check_batch_second_moment(
+        &family,
+        "residual, control 0.5, residual majorant 1",
+        &stats(
+            &ResidualRatioTracking::default(),
+            &split,
+            &ray,
+            1.0,
+            "m2 res",
+        ),
+        h::residual_second_moment(1.0, 0.5, 1.0, 1.0),
+    );
+    // Ratio tracking's second moment on inhomogeneous media, by quadrature.
+    let m = Loosened::new(batch_sin2(), 2.0).unwrap();
+    check_batch_second_moment(
+        &family,
+        "ratio, sin2 k=2",
+        &stats(&RatioTracking::default(), &m, &ray, 1.0, "m2 sin2"),
+        reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
+    );
+    let (v, vr) = (batch_voxel(), batch_voxel_ray());
+    check_batch_second_moment(
+        &family,
+        "ratio, voxel",
+        &stats(&RatioTracking::default(), &v, &vr, 2.0, "m2 voxel"),
+        reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
+    );
+    let sp = Split::new(batch_sin2(), 1.5, 1.5).unwrap();
+    check_batch_second_moment(
+        &family,
+        "residual, split sin2",
+        &stats(
+            &ResidualRatioTracking::default(),
+            &sp,
+            &ray,
+            1.0,
+            "m2 split",
+        ),
+        reference::residual_second_moment(&sp, &ray, 1.0, 1e-8).unwrap(),
+    );
+    family.finish();
+}
+
+/// The batch API's fixed media: `sin2` with a = 0.5, b = 2.5, c = 5 under majorant 3.
+fn batch_sin2() -> Procedural<nulltrack::medium::Sin2> {
+    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
+}
+
+/// A 16^3 grid with a 4^3 majorant grid.
+fn batch_voxel() -> VoxelGrid {
+    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
+        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
+    })
+    .unwrap()
+    .with_majorant_resolution([4, 4, 4])
+    .unwrap()
+}
+
+fn batch_voxel_ray() -> Ray {
+    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
+}
+
+/// `batch::Stats`' moments of the square of the value.
+fn square_moments(s: &BatchStats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.second_moment,
+        variance: s.second_moment_variance,
+    }
 }
 
 // ---------------------------------------------------------------------------------------
