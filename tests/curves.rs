@@ -1,7 +1,11 @@
-//! The `curves` example's data: its EXR files read back to the same values and layout, its
-//! running averages converge on the exact curve, and its outputs do not depend on the
-//! number of threads. The example's own modules are included, so these tests check the code
-//! that writes the files, not a copy of it.
+//! Transmittance curves. The `curves` example's data: its EXR files read back to the same
+//! values and layout, its running averages converge on the exact curve, and its outputs do
+//! not depend on the number of threads (the example's own modules are included, so these
+//! tests check the code that writes the files, not a copy of it). And the curves of the
+//! power series and ray marching: unbiased at every distance and ending bitwise at the
+//! estimate. (The trackers' curves on a user's medium are in `user_medium.rs`.)
+//!
+//! Statistics: one Sidak family (`common::Family`, alpha 1e-3) per `#[test]`.
 
 #[allow(dead_code)]
 #[path = "../examples/curves/cloud.rs"]

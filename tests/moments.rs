@@ -4,7 +4,10 @@
 //!
 //! A second moment is tested like a mean: the sample mean of `X^2` against the exact value,
 //! with sigma from the sample variance of `X^2` (every estimator here has a finite fourth
-//! moment). Every z-test of this file shares one Sidak correction.
+//! moment). Also the exact moments of the power series and ray marching and the
+//! distributions of their random orders (roulette survival, debiased levels) as
+//! frequencies against probabilities. One Sidak family (`common::Family`, alpha 1e-3) per
+//! `#[test]`.
 
 mod common;
 use common::marching::{

@@ -1,11 +1,13 @@
 //! Unbiasedness of every estimator on random media and random rays: the sample mean of the
 //! estimates against the exact transmittance, by z-test with sigma from the sample variance,
 //! in Sidak families (`common::family::Family`) of alpha 1e-3: one per medium kind and one
-//! per fixed-media test.
+//! per fixed-media test. Also every estimator through the batch API on fixed media, and
+//! the power series and ray marching (with their variants) on media that exercise their
+//! higher-order terms.
 //!
 //! Each medium kind is a property test over random parameters and rays. Every case runs
 //! every estimator under majorants loosened by each `k` in [`KS`], and the estimators that
-//! need no bounding majorant (ratio, residual ratio, next-flight ratio) also under the
+//! need no bounding majorant (all but the delta-tracking family) also under the
 //! non-bounding factors [`KS_NON_BOUNDING`], over a ray shortened to optical depth at most
 //! [`TAU_NON_BOUNDING`] so that their variance stays moderate (ratio tracking's
 //! `Var = T^2 (exp(integral mu^2/mubar) - 1)` is at most `T^2 (e^(tau/k) - 1)`).
