@@ -97,7 +97,13 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
             let mut out = [f32::NAN; 4];
             let mut rng = Pcg64::seed_from_u64(seed);
             let c = e.estimate_curve(m, ray, t_max, &d, &mut out, &mut rng);
-            if c.status != Status::Overflow {
+            // The power series and ray marching return an invalid medium before walking,
+            // without writing `out` (the trackers write it up to where the walk ended):
+            // there, the estimate itself says there is no curve.
+            let unwritten = !tracker && c.status == Status::InvalidMedium;
+            if unwritten {
+                prop_assert!(c.value == 0.0 && c.lookups == 0, "{name}: {c:?}");
+            } else if c.status != Status::Overflow {
                 prop_assert!(out.iter().all(|x| x.is_finite()), "{name}: {out:?} {c:?}");
             }
             if c.status == Status::Complete {
