@@ -239,7 +239,7 @@ from_concrete!(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::batch::{estimate_batch, estimate_stats};
+    use crate::simd::fearless_simd::Level;
     use crate::{Aabb, Loosened, Procedural, Vec3, VoxelGrid};
     use rand::SeedableRng;
     use rand_pcg::Pcg64;
@@ -340,8 +340,26 @@ mod tests {
             )
     }
 
+    /// Asserts that `any`'s [`estimate_jobs`](TransmittanceEstimator::estimate_jobs) of
+    /// `jobs` on `medium` is bitwise `concrete`'s.
+    fn check_jobs<E: TransmittanceEstimator, M: Medium>(
+        concrete: &E,
+        any: &AnyEstimator,
+        medium: &M,
+        jobs: &Jobs,
+    ) {
+        let mut a = vec![Estimate::empty(); jobs.len()];
+        let mut b = a.clone();
+        concrete.estimate_jobs(medium, jobs, &mut a);
+        any.estimate_jobs(medium, jobs, &mut b);
+        for (i, (a, b)) in a.iter().zip(&b).enumerate() {
+            assert!(same(a, b), "{any} job {i}: {a:?} against {b:?}");
+        }
+    }
+
     /// Asserts that `any` gives bitwise what `concrete` gives from the same seeds, on the
-    /// scalar path, the curve and the batch API, on a medium whose majorant is loose (every
+    /// scalar path, the curve and the batch API's jobs (a wavefront, and samples of one
+    /// segment, at the best SIMD level), on a medium whose majorant is loose (every
     /// estimator walks several steps) and on a voxel grid under its majorant grid (many
     /// segments).
     fn check_same<E: TransmittanceEstimator>(concrete: E, any: AnyEstimator) {
@@ -380,7 +398,7 @@ mod tests {
                 "{any} curve {seed}"
             );
         }
-        // The batch API: lanes where the estimator has them.
+        // The batch API's jobs: lanes where the estimator has them.
         let rays: Vec<Ray> = (0..300)
             .map(|i| {
                 let y = 0.05 + 0.9 * (i as f32 / 300.0);
@@ -388,16 +406,10 @@ mod tests {
             })
             .collect();
         let t_max: Vec<f32> = (0..300).map(|i| 0.2 + (i % 7) as f32 * 0.15).collect();
-        let a = estimate_batch(&concrete, &grid, &rays, &t_max, 11).unwrap();
-        let b = estimate_batch(&any, &grid, &rays, &t_max, 11).unwrap();
-        assert_eq!(a.len(), b.len());
-        for (i, (a, b)) in a.iter().zip(&b).enumerate() {
-            assert!(same(a, b), "{any} batch ray {i}: {a:?} against {b:?}");
-        }
-        let a = estimate_stats(&concrete, &ramp, &ray, 1.0, 5000, 3).unwrap();
-        let b = estimate_stats(&any, &ramp, &ray, 1.0, 5000, 3).unwrap();
-        assert_eq!(a.mean.to_bits(), b.mean.to_bits(), "{any} stats");
-        assert_eq!(a, b, "{any} stats");
+        let wave = Jobs::rays(&rays, &t_max, 0, 11, Level::new());
+        check_jobs(&concrete, &any, &grid, &wave);
+        let samples = Jobs::samples(ray, 1.0, 0, 5000, 3, Level::new());
+        check_jobs(&concrete, &any, &ramp, &samples);
     }
 
     #[test]
