@@ -650,7 +650,7 @@ fn test_rays(nodes: &Nodes) -> Vec<(Ray, f32)> {
 
 #[test]
 fn every_estimator_is_unbiased() {
-    let fam = Family::new("vdb unbiased", PLANNED, PLANNED);
+    let fam = Family::new("vdb unbiased", common::ALPHA, PLANNED);
     let nodes = cloud();
     let g = nodes.grid();
     let o = nodes.oracle();

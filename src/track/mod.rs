@@ -84,7 +84,8 @@ pub enum Status {
     /// is not a sample of the estimator.
     BudgetExhausted,
     /// The estimate overflowed `f32` (a ratio-family weight exploding under a majorant far
-    /// below the density); `value` is not finite.
+    /// below the density, or a power series whose terms grow to about `e^(tau - tau_c)`
+    /// under a control far below it); `value` is not finite.
     Overflow,
     /// The input was rejected before any walk; `value` is 0 and the cost is 0.
     InvalidInput(InputError),

@@ -95,9 +95,12 @@ impl Series {
         bound <= (1.0 / 16_777_216.0) * self.sum.abs().max(scale1)
     }
 
-    /// `e^-tau * sum`.
+    /// `e^-tau * sum` (0 for a sum of exactly 0, whatever the scale).
     #[inline(always)]
     pub(crate) fn value(&self, tau: f64) -> f64 {
+        if self.sum == 0.0 {
+            return 0.0;
+        }
         self.sum * (self.scale - tau).exp()
     }
 

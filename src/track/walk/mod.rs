@@ -217,11 +217,18 @@ impl<S: Simd> Along<f32x16<S>> for RayLanes<S> {
 }
 
 /// Store the walk's final value, reporting `Status::Overflow` where it is not finite
-/// (unless the walk already reported something else).
+/// (unless the walk already reported that its input or medium was invalid). A value beyond
+/// `f32` overrides `PrecisionLost` too: a power series under a control far below the
+/// density can both lose precision and leave `f32`'s range.
 #[inline(always)]
 pub(crate) fn finish(est: &mut Estimate, value: f32) {
     est.value = value;
-    if !value.is_finite() && matches!(est.status, Status::Complete | Status::BudgetExhausted) {
+    if !value.is_finite()
+        && matches!(
+            est.status,
+            Status::Complete | Status::BudgetExhausted | Status::PrecisionLost
+        )
+    {
         est.status = Status::Overflow;
     }
 }
