@@ -180,16 +180,20 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
                 continue;
             }
             let mut part = Estimate::empty();
-            *o = match prepare(medium, ray, d, None, false) {
-                Ok(table) => one(&table, &mut part) as f32,
-                Err(e) => {
-                    part.status = e.status;
-                    0.0
+            match prepare(medium, ray, d, None, false) {
+                Ok(table) => {
+                    let value = one(&table, &mut part);
+                    finish(&mut part, value as f32);
                 }
+                Err(e) => part.status = e.status,
             };
+            *o = part.value;
             est.lookups = est.lookups.saturating_add(part.lookups);
             est.invalid_densities = est.invalid_densities.saturating_add(part.invalid_densities);
-            if est.status == Status::Complete && part.status != Status::Complete {
+            // The first point that did not complete gives the curve's status, except that a
+            // value beyond f32 anywhere makes it Overflow (as `finish` does for the estimate).
+            let overflow = part.status == Status::Overflow && est.status == Status::PrecisionLost;
+            if (est.status == Status::Complete && part.status != Status::Complete) || overflow {
                 est.status = part.status;
             }
         }
