@@ -24,7 +24,10 @@
 //! To regenerate (only for an intended change): run
 //! `cargo test --release --test value_stability`; on a mismatch the failure prints the
 //! lines that differ and then the whole table as it is now, ready to paste over [`PINNED`].
-//! The table was generated from main at 137d217, known-good, and holds unchanged at 7aed4ca.
+//! The table was generated from main at 137d217, known-good, and holds unchanged at 7aed4ca;
+//! the power-series-cmf lines on sin2 and the voxel grid were regenerated when the CMF took
+//! the authors' sure terms `0..=Q+1` (branch parity, 60dc57c), which changes its walks
+//! wherever the control is above the density.
 
 use fearless_simd::Level;
 use nulltrack::batch::{self, Engine};
@@ -360,18 +363,18 @@ power-series-cmf homogeneous lanes-best 3f630d38:1 3f5527ad:1 3f481be0:1 3f3bdc7
 power-series-cmf homogeneous lanes-sse2 3f630d38:1 3f5527ad:1 3f481be0:1 3f3bdc7c:1 3f305cff:1 3f2591a9:1 3f1b6f75:1 3f11ec08:1 3f08fda9:1 3f009b3b:1 3ef17858:1 3ee2b0e3:1 3ed4d100:1 3ec7ca80:1 3ebb9018:1 3eb01547:1 3ea54e55:1 3e9b3040:1 3e91b0b1:1
 power-series-cmf homogeneous batch-scalar 3f630d38:1 3f5527ad:1 3f481be0:1 3f3bdc7c:1 3f305cff:1 3f2591a9:1 3f1b6f75:1 3f11ec08:1 3f08fda9:1 3f009b3b:1 3ef17858:1 3ee2b0e3:1 3ed4d100:1 3ec7ca80:1 3ebb9018:1 3eb01547:1 3ea54e55:1 3e9b3040:1 3e91b0b1:1
 power-series-cmf homogeneous stats-best 3fda053cc0000000 3ff0000000000000
-power-series-cmf sin2 scalar 3e1754e5:11 3dd42031:9 3e204a69:9 3d801ed7:9
-power-series-cmf sin2 curve 3e9381d8:21 3f800000 3f2af6f8 3eafd8e1 3e9381d8
-power-series-cmf sin2 lanes-best 3f5f5e0e:3 3f0a6b6f:3 3f1cf495:4 3eb4e982:5 3ec47e7c:6 3ecdd76c:6 3e240cc8:7 3ea865bb:7 3e870d57:7 3dcfc0ae:13 3e27da31:8 3d9cc97f:13 3cd6c346:10 3d8254df:11 3c89ac3f:11 3debf83a:10 3e1109fe:11 3d2f825c:12 3dd9d00a:12
-power-series-cmf sin2 lanes-sse2 3f5f5e0e:3 3f0a6b6f:3 3f1cf495:4 3eb4e982:5 3ec47e7c:6 3ecdd76c:6 3e240cc8:7 3ea865bb:7 3e870d57:7 3dcfc0ae:13 3e27da31:8 3d9cc97f:13 3cd6c346:10 3d8254df:11 3c89ac3c:11 3debf83a:10 3e1109fe:11 3d2f825c:12 3dd9d00c:12
-power-series-cmf sin2 batch-scalar 3f5f5e0e:3 3f0a6b6f:3 3f1cf495:4 3eb4e982:5 3ec47e7c:6 3ecdd76b:6 3e240cc8:7 3ea865bb:7 3e870d57:7 3dcfc0ad:13 3e27da30:8 3d9cc97f:13 3cd6c347:10 3d8254df:11 3c89ac3c:11 3debf83b:10 3e110a00:11 3d2f825a:12 3dd9d00a:12
-power-series-cmf sin2 stats-best 3fbb82ecdc000000 4023400000000000
-power-series-cmf voxel scalar 3e0ac7b0:11 3e96bfac:9 3d96f003:9 3dec3b9b:9
-power-series-cmf voxel curve 3e3a3632:21 3f800000 3f4d2c5b 3e98c1ba 3e3a3632
-power-series-cmf voxel lanes-best 3eff7686:7 3ebe2ec1:5 3ee80877:5 3eb03da2:6 3ed076dd:6 3e5c06a0:6 3e8bf7c0:7 3e31c29d:7 3e39c489:7 3e5b28fc:7 3e7b45a5:9 3e5bdd4d:13 3e84cff6:8 3ea70d74:10 3e3d7592:8 3de09a03:9 3de4a04e:9 3e4b1c09:11 3e3688ee:10
-power-series-cmf voxel lanes-sse2 3eff7686:7 3ebe2ec1:5 3ee80877:5 3eb03da2:6 3ed076dd:6 3e5c06a0:6 3e8bf7c0:7 3e31c29d:7 3e39c489:7 3e5b28fc:7 3e7b45a5:9 3e5bdd4d:13 3e84cff6:8 3ea70d74:10 3e3d7592:8 3de09a03:9 3de4a04e:9 3e4b1c09:11 3e3688ee:10
-power-series-cmf voxel batch-scalar 3eff7686:7 3ebe2ec1:5 3ee80877:5 3eb03da2:6 3ed076dd:6 3e5c06a0:6 3e8bf7c0:7 3e31c29d:7 3e39c489:7 3e5b28fc:7 3e7b45a5:9 3e5bdd4d:13 3e84cff6:8 3ea70d74:10 3e3d7592:8 3de09a03:9 3de4a04e:9 3e4b1c09:11 3e3688ee:10
-power-series-cmf voxel stats-best 3fc359064799999a 402319999999999a
+power-series-cmf sin2 scalar 3e1754cd:11 3dd42057:10 3e204a6e:10 3d801edf:10
+power-series-cmf sin2 curve 3e9381d9:23 3f800000 3f2af73c 3eafd969 3e9381d9
+power-series-cmf sin2 lanes-best 3f5f7615:4 3f0a7327:5 3f1cf4df:5 3eb4e988:6 3ec47e76:6 3ecdd775:8 3e23fb41:8 3ea865c8:8 3e870d6e:8 3dcfbc4a:9 3e27da39:9 3d9cc97f:10 3cd6c346:11 3d8254dd:10 3c89ac3f:11 3debf86d:11 3e110a01:14 3d2f825c:13 3dd9d010:14
+power-series-cmf sin2 lanes-sse2 3f5f7615:4 3f0a7327:5 3f1cf4df:5 3eb4e988:6 3ec47e76:6 3ecdd775:8 3e23fb41:8 3ea865c8:8 3e870d6e:8 3dcfbc4a:9 3e27da39:9 3d9cc97f:10 3cd6c346:11 3d8254dd:10 3c89ac3c:11 3debf86d:11 3e110a01:14 3d2f825c:13 3dd9d012:14
+power-series-cmf sin2 batch-scalar 3f5f7615:4 3f0a7327:5 3f1cf4df:5 3eb4e988:6 3ec47e76:6 3ecdd774:8 3e23fb41:8 3ea865c7:8 3e870d6e:8 3dcfbc48:9 3e27da39:9 3d9cc97f:10 3cd6c347:11 3d8254dd:10 3c89ac3c:11 3debf86e:11 3e110a03:14 3d2f825b:13 3dd9d010:14
+power-series-cmf sin2 stats-best 3fbb82eac2000000 4024f33333333333
+power-series-cmf voxel scalar 3e0ac6e7:11 3e96c0f4:10 3d96f01b:10 3dec3c5a:10
+power-series-cmf voxel curve 3e3a374f:23 3f800000 3f4d1228 3e98c297 3e3a374f
+power-series-cmf voxel lanes-best 3eff4815:5 3ebe2f86:6 3ee8097c:6 3eb03f53:9 3ed080b1:7 3e5c0791:8 3e8bf5a0:8 3e31c2cd:8 3e39c514:8 3e5b2aa8:13 3e7b46a7:10 3e5bd61d:10 3e84d0ce:10 3ea70c44:9 3e3d76bb:10 3de09717:9 3de4a028:9 3e4b1bf5:11 3e3688d8:12
+power-series-cmf voxel lanes-sse2 3eff4815:5 3ebe2f86:6 3ee8097c:6 3eb03f53:9 3ed080b1:7 3e5c0791:8 3e8bf5a0:8 3e31c2cd:8 3e39c514:8 3e5b2aa8:13 3e7b46a7:10 3e5bd61d:10 3e84d0ce:10 3ea70c44:9 3e3d76bb:10 3de09717:9 3de4a028:9 3e4b1bf5:11 3e3688d8:12
+power-series-cmf voxel batch-scalar 3eff4815:5 3ebe2f86:6 3ee8097c:6 3eb03f53:9 3ed080b1:7 3e5c0791:8 3e8bf5a0:8 3e31c2cd:8 3e39c514:8 3e5b2aa8:13 3e7b46a7:10 3e5bd61d:10 3e84d0ce:10 3ea70c44:9 3e3d76bb:10 3de09717:9 3de4a028:9 3e4b1bf5:11 3e3688d8:12
+power-series-cmf voxel stats-best 3fc35912d0666666 4024cccccccccccd
 unbiased-ray-marching homogeneous scalar 3ed029e6:4 3ed029e6:12 3ed029e6:4 3ed029e6:4
 unbiased-ray-marching homogeneous curve 3ed029e6:4 3f800000 3f233b99 3f025813 3ed029e6
 unbiased-ray-marching homogeneous lanes-best 3f630d38:2 3f5527ad:2 3f481be0:2 3f3bdc7c:2 3f305cff:2 3f2591a9:3 3f1b6f75:3 3f11ec08:3 3f08fda9:3 3f009b3b:3 3ef17858:4 3ee2b0e3:4 3ed4d100:4 3ec7ca80:20 3ebb9018:4 3eb01547:4 3ea54e55:5 3e9b3040:5 3e91b0b1:20
