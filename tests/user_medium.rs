@@ -259,6 +259,12 @@ fn every_curve_is_unbiased_and_ends_at_the_estimate() {
                     c.walk_mismatches, 0,
                     "{label}: the curve's walk is not estimate's walk"
                 );
+                if !common::curve_costs_more(&est) {
+                    assert_eq!(
+                        c.extra_lookups, 0,
+                        "{label}: the curve cost more than the walk"
+                    );
+                }
                 for ((d, p), e) in distances.iter().zip(&c.points).zip(&exact) {
                     if let Err(err) = family.mean(&format!("{label} at {d}"), p, *e) {
                         failures.push(err);
@@ -292,6 +298,9 @@ fn curve_reaches_an_infinite_t_max() {
         );
         assert_eq!(c.estimate.not_clean, 0);
         assert_eq!(c.walk_mismatches, 0, "{}", est.name());
+        if !common::curve_costs_more(&est) {
+            assert_eq!(c.extra_lookups, 0, "{}", est.name());
+        }
         if c.last_mismatches != 0 {
             broken.push(format!(
                 "{}: {} of 100 curves not written at inf",
