@@ -6,7 +6,7 @@
 mod common;
 
 use common::{ALPHA, Family, Path};
-use nulltrack::{AnyEstimator, MajorantSegment, Medium, Ray, Vec3};
+use nulltrack::{AnyEstimator, MajorantSegment, Medium, Ray, TransmittanceEstimator, Vec3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -255,14 +255,12 @@ fn every_curve_is_unbiased_and_ends_at_the_estimate() {
                     c.last_mismatches, 0,
                     "{label}: the curve at t_max is not the estimate"
                 );
-                assert_eq!(
-                    c.walk_mismatches, 0,
-                    "{label}: the curve's walk is not estimate's walk"
-                );
-                if !common::curve_costs_more(&est) {
+                if curve_costs_more(&est) {
+                    same_value_as_the_walk(&est, &m, &ray, t_max, &distances, &label);
+                } else {
                     assert_eq!(
-                        c.extra_lookups, 0,
-                        "{label}: the curve cost more than the walk"
+                        c.walk_mismatches, 0,
+                        "{label}: the curve's walk is not estimate's walk"
                     );
                 }
                 for ((d, p), e) in distances.iter().zip(&c.points).zip(&exact) {
@@ -297,9 +295,10 @@ fn curve_reaches_an_infinite_t_max() {
             common::seed_of("user medium/infinite curve"),
         );
         assert_eq!(c.estimate.not_clean, 0);
-        assert_eq!(c.walk_mismatches, 0, "{}", est.name());
-        if !common::curve_costs_more(&est) {
-            assert_eq!(c.extra_lookups, 0, "{}", est.name());
+        if curve_costs_more(&est) {
+            same_value_as_the_walk(&est, &m, &ray, f32::INFINITY, &distances, est.name());
+        } else {
+            assert_eq!(c.walk_mismatches, 0, "{}", est.name());
         }
         if c.last_mismatches != 0 {
             broken.push(format!(
@@ -310,4 +309,37 @@ fn curve_reaches_an_infinite_t_max() {
         }
     }
     assert!(broken.is_empty(), "{}", broken.join("\n"));
+}
+
+/// `true` for the estimators whose curve runs more than the estimate's walk: the power
+/// series run their series afresh over `[0, d]` for each distance and count those lookups
+/// too, as they document, so only the value at `t_max` is the walk's.
+fn curve_costs_more(e: &AnyEstimator) -> bool {
+    matches!(
+        e,
+        AnyEstimator::PowerSeriesCumulative(_) | AnyEstimator::PowerSeriesCmf(_)
+    )
+}
+
+/// For such an estimator: the curve's returned value is bitwise the estimate's from the same
+/// generator state, and its lookups are at least the walk's, on 200 walks.
+fn same_value_as_the_walk<M: Medium>(
+    e: &AnyEstimator,
+    m: &M,
+    ray: &Ray,
+    t_max: f32,
+    distances: &[f32],
+    label: &str,
+) {
+    let mut rng = Pcg64::seed_from_u64(common::seed_of(label));
+    let mut out = vec![0.0f32; distances.len()];
+    for i in 0..200 {
+        let plain = e.estimate(m, ray, t_max, &mut rng.clone());
+        let c = e.estimate_curve(m, ray, t_max, distances, &mut out, &mut rng);
+        assert_eq!(plain.value.to_bits(), c.value.to_bits(), "{label} #{i}");
+        assert!(
+            c.lookups >= plain.lookups,
+            "{label} #{i}: {c:?} vs {plain:?}"
+        );
+    }
 }

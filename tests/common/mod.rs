@@ -205,15 +205,6 @@ impl Path {
     }
 }
 
-/// `true` for the estimators whose curve runs more than the estimate's walk (the power
-/// series run their series afresh over `[0, d]` for each distance, and count its lookups).
-pub fn curve_costs_more(e: &AnyEstimator) -> bool {
-    matches!(
-        e,
-        AnyEstimator::PowerSeriesCumulative(_) | AnyEstimator::PowerSeriesCmf(_)
-    )
-}
-
 /// A case label for `e`: its stable name, with its parameters where they are not the
 /// default ones (so that two variants of one estimator get two seeds).
 pub fn label(e: &AnyEstimator) -> String {
@@ -286,13 +277,9 @@ pub struct CurveSummary {
     /// Walks whose curve value at the last distance, when that distance is `t_max`, is not
     /// bitwise the returned estimate's value.
     pub last_mismatches: u64,
-    /// Walks whose returned value differs bitwise from `estimate`'s with the same generator
-    /// state, or that report fewer lookups: the curve must come from the very same walk.
+    /// Walks whose returned estimate differs from `estimate` with the same generator state:
+    /// the curve must be a by-product of the very same walk.
     pub walk_mismatches: u64,
-    /// Walks whose curve reports more lookups than `estimate` with the same generator
-    /// state: 0 where the curve is a by-product of the walk; the power series run their
-    /// series afresh for each distance and count those lookups too (as they document).
-    pub extra_lookups: u64,
 }
 
 /// `n` curves of `estimator` at `distances` (sorted, in `[0, t_max]`), summarised.
@@ -327,7 +314,7 @@ fn scalar_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
     let mut points = vec![Welford::new(); distances.len()];
     let mut out = vec![f32::NAN; distances.len()];
     let mut acc = Accumulator::default();
-    let (mut last_mismatches, mut walk_mismatches, mut extra_lookups) = (0, 0, 0);
+    let (mut last_mismatches, mut walk_mismatches) = (0, 0);
     let ends_at_t_max = distances.last() == Some(&t_max);
     for _ in 0..n {
         let replay = rng.clone();
@@ -340,10 +327,8 @@ fn scalar_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
             last_mismatches += 1;
         }
         let plain = e.estimate(medium, ray, t_max, &mut replay.clone());
-        if plain.value.to_bits() != est.value.to_bits() || est.lookups < plain.lookups {
+        if plain.value.to_bits() != est.value.to_bits() || plain.lookups != est.lookups {
             walk_mismatches += 1;
-        } else if est.lookups > plain.lookups {
-            extra_lookups += 1;
         }
     }
     CurveSummary {
@@ -351,7 +336,6 @@ fn scalar_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
         estimate: acc.summary(),
         last_mismatches,
         walk_mismatches,
-        extra_lookups,
     }
 }
 
