@@ -111,9 +111,6 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
             let unwritten = !tracker && c.status == Status::InvalidMedium;
             if unwritten {
                 prop_assert!(c.value == 0.0 && c.lookups == 0, "{name}: {c:?}");
-            } else if !tracker && c.status == Status::PrecisionLost {
-                // The KNOWN BUG above, on the curve.
-                prop_assert!(out.iter().all(|x| !x.is_nan()), "{name}: {out:?} {c:?}");
             } else if c.status != Status::Overflow {
                 prop_assert!(out.iter().all(|x| x.is_finite()), "{name}: {out:?} {c:?}");
             }
