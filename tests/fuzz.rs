@@ -83,14 +83,6 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
         }
         match est.status {
             Status::Overflow => prop_assert!(!est.value.is_finite(), "{name}: {est:?}"),
-            // KNOWN BUG, reported: the power series under a control far below the density
-            // (k = 0.05 on a hostile medium) can overflow e^(scale - tau) in Series::value
-            // and return -inf reported as PrecisionLost instead of Overflow. The status
-            // says the value is not an estimate; it must still not be NaN. Remove this arm
-            // when the estimator reports Overflow there.
-            Status::PrecisionLost if !tracker => {
-                prop_assert!(!est.value.is_nan(), "{name}: {est:?}")
-            }
             _ => prop_assert!(est.value.is_finite(), "{name}: {est:?}"),
         }
         if tracker && est.status == Status::BudgetExhausted {
