@@ -113,15 +113,6 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
         Ok(())
     }
     for e in AnyEstimator::all() {
-        // KNOWN BUGS, reported to the lead: PowerSeriesCumulative under a control 20x below
-        // a hostile density returns -inf as PrecisionLost instead of Overflow
-        // (Hostile(6.2352796, 4), ray (5.4995084, 8.93131, 0) + t (0, 0, 1e-30), t_max
-        // 0.08665303, k 0.05, seed 0), and its curve can hold -inf while the estimate is
-        // Complete (Hostile(1e-30, 4), ray (0.9302956, 9.181965, 0) + t (-0.42158762,
-        // -0.69271886, 0.3544677), t_max 7.8104434, k 0.05). Fuzzed again when fixed.
-        if matches!(e, AnyEstimator::PowerSeriesCumulative(_)) {
-            continue;
-        }
         let (e, tracker) = with_budget(e);
         one(e.name(), &e, tracker, m, ray, t_max, seed)?;
     }

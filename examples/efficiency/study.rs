@@ -290,7 +290,7 @@ pub fn spiky_grid() -> Result<VoxelGrid, StudyError> {
 
 /// The study's media: ramps and `sin^2` media of optical depth about 0.5, 2 and 8 along the
 /// study ray (smooth, thin to thick), a ramp of optical depth 5 (the medium of the
-/// beyond-the-seed estimators' efficiency targets, also checked in `tests/beyond.rs`), and
+/// beyond-the-seed estimators' efficiency targets, also checked in `tests/efficiency.rs`), and
 /// the spiky grid with its global majorant and with its majorant grid.
 pub fn cases(ray: &Ray) -> Result<Vec<Case>, StudyError> {
     let mut out = Vec::new();

@@ -244,7 +244,7 @@ impl DensityField for Sin2 {
     }
 
     /// The scalar formula with [`math::sin`] for `f32::sin`: within 4 ulps of `density` on
-    /// the probe points of `tests/batch.rs` (from `sin`'s 2.1 ulp, at most about 13 ulps
+    /// the probe points of `tests/simd.rs` (from `sin`'s 2.1 ulp, at most about 13 ulps
     /// anywhere), and never above `a + b` (`math::sin` stays in `[-1, 1]`).
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {
@@ -293,7 +293,7 @@ impl DensityField for Gaussian {
     }
 
     /// The scalar formula with [`math::exp`] for `f32::exp`: within 1 ulp of `density` on
-    /// the probe points of `tests/batch.rs` (from `exp`'s 1.02 ulp, at most 3 ulps
+    /// the probe points of `tests/simd.rs` (from `exp`'s 1.02 ulp, at most 3 ulps
     /// anywhere).
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, _active: mask32x16<S>) -> f32x16<S> {

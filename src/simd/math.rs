@@ -12,7 +12,7 @@
 //! Errors against the exact value (the `f64` function of the same `f32` input), in units in
 //! the last place of the exact result rounded to `f32` (subnormal results: in units of the
 //! subnormal spacing), measured over **every** `f32` of each range, on AVX-512 (fused
-//! multiply-add) and on SSE2 (not fused). `tests/batch.rs` re-checks the bounds on samples
+//! multiply-add) and on SSE2 (not fused). `tests/simd.rs` re-checks the bounds on samples
 //! of each range at every level on every run (`exhaustive_math_bounds`, ignored by default,
 //! repeats the exhaustive scan):
 //!

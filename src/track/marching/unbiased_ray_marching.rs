@@ -223,9 +223,10 @@ impl UnbiasedRayMarching {
     /// so the points crowd where the majorant is high and avoid thin cells. It wins when a
     /// long, thin ray holds a short dense part that the length combs would rarely hit; it
     /// loses on continuous densities under a majorant grid, where `mu / mubar` jumps at every
-    /// cell boundary and a comb's error at a jump is of first order. Measured
-    /// (`cargo test --release --test beyond efficiency -- --nocapture`, efficiency against
-    /// ratio tracking on the same medium): on a spiky 32^3 grid under its 16^3 majorant
+    /// cell boundary and a comb's error at a jump is of first order. Measured (efficiency
+    /// against ratio tracking on the same medium; `tests/efficiency.rs`,
+    /// `efficiency_targets_and_where_each_comb_placement_wins`, asserts both wins on
+    /// confidence bounds): on a spiky 32^3 grid under its 16^3 majorant
     /// grid, 2804 times in length against 4.2 times in the control coordinate; on a long
     /// thin ray through one dense voxel, 124 times against 566 times; under one global
     /// majorant the two coincide (30576 and 30832 times).
