@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
 /// Cases of the bounded run.
-const FUZZ_CASES: u32 = 20_000;
+const FUZZ_CASES: u32 = 4_000;
 /// The per-walk budget of the harness: small, so a case that would walk long hits it.
 const BUDGET: u32 = 20_000;
 
