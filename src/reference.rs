@@ -14,7 +14,7 @@
 //! of a few lookups per voxel crossed. The [`homogeneous`] module has the closed forms of
 //! the estimators' second moments in a homogeneous medium.
 
-use crate::track::walk::{Invalid, segments};
+use crate::track::walk::{Invalid, check_t_max, segments};
 use crate::{MajorantSegment, Medium, Ray, VoxelGrid};
 use glam::DVec3;
 use std::fmt;
@@ -43,6 +43,16 @@ impl fmt::Display for ReferenceError {
 
 impl std::error::Error for ReferenceError {}
 
+/// The input checks: `t_max` as the estimators check it, and the tolerance finite and
+/// positive.
+fn check(t_max: f32, tol: Option<f64>) -> Result<(), ReferenceError> {
+    match (check_t_max(t_max), tol) {
+        (Err(_), _) => Err(ReferenceError::InvalidInput),
+        (Ok(()), Some(tol)) if !(tol > 0.0 && tol.is_finite()) => Err(ReferenceError::InvalidInput),
+        _ => Ok(()),
+    }
+}
+
 /// The optical depth `integral_0^t_max density(ray(t)) dt`, to absolute tolerance `tol`
 /// where it is computed by quadrature.
 pub fn optical_depth<M: Medium + ?Sized>(
@@ -51,9 +61,7 @@ pub fn optical_depth<M: Medium + ?Sized>(
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
-        return Err(ReferenceError::InvalidInput);
-    }
+    check(t_max, Some(tol))?;
     if let Some(tau) = medium.optical_depth(ray, t_max) {
         return Ok(tau);
     }
@@ -87,9 +95,7 @@ pub fn integrate_segments<M: Medium + ?Sized>(
     tol: f64,
     f: impl Fn(f64, &MajorantSegment) -> f64,
 ) -> Result<f64, ReferenceError> {
-    if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
-        return Err(ReferenceError::InvalidInput);
-    }
+    check(t_max, Some(tol))?;
     over_segments(medium, ray, t_max, |seg, t0, t1| {
         let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, seg);
         let mut budget = MAX_EVALUATIONS;
@@ -301,9 +307,7 @@ pub fn residual_second_moment<M: Medium + ?Sized>(
 /// assert!((tau - 0.5).abs() < 1e-15);
 /// ```
 pub fn voxel_optical_depth(grid: &VoxelGrid, ray: &Ray, t_max: f32) -> Result<f64, ReferenceError> {
-    if !(t_max >= 0.0) {
-        return Err(ReferenceError::InvalidInput);
-    }
+    check(t_max, None)?;
     Ok(VoxelPath::new(grid, ray).integrate(0.0, t_max as f64, |mu| mu))
 }
 
@@ -364,9 +368,7 @@ fn voxel_integrate_segments<M: Medium + ?Sized>(
     t_max: f32,
     f: impl Fn(f64, &MajorantSegment) -> f64,
 ) -> Result<f64, ReferenceError> {
-    if !(t_max >= 0.0) {
-        return Err(ReferenceError::InvalidInput);
-    }
+    check(t_max, None)?;
     let path = VoxelPath::new(grid, ray);
     over_segments(medium, ray, t_max, |seg, t0, t1| {
         let (t0, t1) = (t0 as f64, t1 as f64);

@@ -10,9 +10,10 @@
 //! seed, so a failure replays.
 
 use common::family::Family;
-use common::{ALPHA, Moments};
+use common::{ALPHA, Erased, Moments};
+use common::lanes::{density_lanes_at, levels};
 use nulltrack::batch::{self, Engine, Stats};
-use nulltrack::simd::fearless_simd::{Level, Simd, SimdMask, dispatch, mask32x16};
+use nulltrack::simd::fearless_simd::{Level, SimdMask, dispatch, mask32x16};
 use nulltrack::simd::{EstimateRng, Vec3x16};
 use nulltrack::*;
 use rand::Rng;
@@ -69,7 +70,9 @@ fn voxel_ray() -> Ray {
 fn scalar_and_batched_paths_agree() {
     let n = 60_000;
     let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
     let (v, vr) = (voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let sse2 = Engine::Lanes(Level::baseline());
     let family = Family::new(
         "scalar, batched and SSE2 paths agree",
@@ -128,7 +131,9 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
         Engine::Lanes(Level::new()),
     );
     let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
     let (v, vr) = (voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let rays = vec![vr; 3000];
     let t = vec![2.0f32; rays.len()];
     for e in AnyEstimator::all() {
@@ -155,6 +160,7 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
 #[test]
 fn same_seed_same_walks() {
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();
+    let m = Erased::new(&m);
     let rays = vec![x_ray(); 3000];
     let t = vec![1.0f32; rays.len()];
     for e in AnyEstimator::all() {
@@ -235,7 +241,9 @@ fn estimate_bits(e: &[Estimate]) -> Vec<(u32, u32, u32, u32, u32, Status)> {
 #[test]
 fn bitwise_the_same_whatever_the_thread_count() {
     let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
     let (v, vr) = (voxel(), voxel_ray());
+    let v = Erased::new(&v);
     // Not a multiple of the batch size.
     let n = 3 * batch::BATCH as u64 + 123;
     for e in AnyEstimator::all() {
@@ -285,6 +293,7 @@ fn bitwise_the_same_whatever_the_thread_count() {
 #[test]
 fn estimates_depend_on_their_own_stream_only() {
     let (v, vr) = (voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let mut rays = vec![vr; 200];
     let t = vec![2.0f32; rays.len()];
     let e = NextFlightRatioTracking::default();
@@ -315,32 +324,8 @@ fn estimates_depend_on_their_own_stream_only() {
 // ---------------------------------------------------------------------------------------
 // (e) The SIMD levels (the vector math and the random streams are tested in tests/simd.rs).
 
-/// The SIMD levels this CPU runs: the best, AVX2 where it is not the best, and SSE2 (no
-/// fused multiply-add).
-fn levels() -> Vec<Level> {
-    let mut v = vec![Level::new()];
-    if Level::new().as_avx512().is_some()
-        && let Some(t) = Level::new().as_avx2()
-    {
-        v.push(Level::Avx2(t));
-    }
-    v.push(Level::baseline());
-    v
-}
-
 // ---------------------------------------------------------------------------------------
 // (f) Lane-wise densities against the scalar `density`.
-
-fn density_lanes_at<S: Simd, M: Medium>(simd: S, m: &M, pts: &[Vec3]) -> Vec<f32> {
-    let mut out = Vec::with_capacity(pts.len());
-    for chunk in pts.chunks(16) {
-        let p = Vec3x16::from_fn(simd, |l| chunk.get(l).copied().unwrap_or(Vec3::ZERO));
-        let all = mask32x16::from_bitmask(simd, (1 << chunk.len()) - 1);
-        let d: [f32; 16] = m.density_lanes(&p, all).into();
-        out.extend_from_slice(&d[..chunk.len()]);
-    }
-    out
-}
 
 /// Points in and around the unit cube, on voxel centres and boundaries, and NaN.
 fn probe_points() -> Vec<Vec3> {
@@ -370,7 +355,7 @@ fn probe_points() -> Vec<Vec3> {
 fn lanes_match<M: Medium>(name: &str, m: &M, max_ulps: u32) {
     let pts = probe_points();
     for level in levels() {
-        let lanes = dispatch!(level, simd => density_lanes_at(simd, m, &pts));
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, m, &pts, u16::MAX));
         let mut worst = 0u32;
         for (p, &d) in pts.iter().zip(&lanes) {
             let s = m.density(*p);
@@ -766,7 +751,7 @@ fn a_long_axis_clamps_its_index_within_the_axis() {
         assert!((1.0..=2.0).contains(&d), "scalar density {d} at {p}");
     }
     for level in levels() {
-        let lanes = dispatch!(level, simd => density_lanes_at(simd, &grid, &pts));
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, &grid, &pts, u16::MAX));
         for (p, &d) in pts.iter().zip(&lanes) {
             assert_eq!(d.to_bits(), grid.density(*p).to_bits(), "{level:?} at {p}");
         }

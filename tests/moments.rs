@@ -816,14 +816,15 @@ fn check_batch_second_moment(family: &Family, what: &str, s: &BatchStats, exact:
 #[test]
 fn second_moments_through_the_batch_api_statistics() {
     /// `N` estimates over `[0, t_max]` of `ray`, from the seed of the case `what`.
-    fn stats<E: TransmittanceEstimator, M: Medium + ?Sized>(
+    fn stats<E: TransmittanceEstimator, M: Medium>(
         e: &E,
         m: &M,
         ray: &Ray,
         t_max: f32,
         what: &str,
     ) -> BatchStats {
-        batch::estimate_stats(e, m, ray, t_max, N, common::seed_of(what)).unwrap()
+        let m = common::Erased::new(m);
+        batch::estimate_stats(e, &m, ray, t_max, N, common::seed_of(what)).unwrap()
     }
     const N: u64 = 200_000;
     let family = Family::new("second moments through the batch API", ALPHA, 9);

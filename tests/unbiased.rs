@@ -517,6 +517,7 @@ fn every_estimator_is_unbiased_through_the_batch_api() {
     );
     for_each_medium!(|mname, m, ray, t| {
         let exact = reference::transmittance(&m, &ray, t, 1e-8).unwrap();
+        let m = common::Erased::new(&m);
         for e in AnyEstimator::all() {
             let what = format!("{e} on {mname}");
             let s = batch::estimate_stats(&e, &m, &ray, t, n, common::seed_of(&what)).unwrap();
@@ -534,6 +535,7 @@ fn every_estimator_is_unbiased_through_the_batch_api() {
 fn wavefronts_are_unbiased() {
     let (v, vr) = (fixed_voxel(), voxel_ray());
     let exact = reference::transmittance(&v, &vr, 2.0, 1e-8).unwrap();
+    let v = common::Erased::new(&v);
     let rays = vec![vr; 100_000];
     let t = vec![2.0f32; rays.len()];
     let family = Family::new("wavefronts", common::ALPHA, AnyEstimator::COUNT);

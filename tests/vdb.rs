@@ -9,9 +9,9 @@
 mod common;
 
 use common::Family;
-use fearless_simd::{Level, Simd, SimdMask, dispatch, mask32x16};
+use common::lanes::{density_lanes_at, levels};
+use fearless_simd::dispatch;
 use nulltrack::medium::VdbMajorantKind;
-use nulltrack::simd::Vec3x16;
 use nulltrack::{AnyEstimator, Medium, Ray, VdbError, VdbGrid, Vec3, batch, reference};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -410,28 +410,6 @@ fn lookups_at_exact_index_points_are_bitwise_the_f32_trilinear() {
     assert_eq!(root.density(Vec3::splat(0.5)), 0.75);
 }
 
-fn lanes_at<S: Simd, M: Medium>(simd: S, m: &M, pts: &[Vec3], mask: u16) -> Vec<f32> {
-    let mut out = Vec::with_capacity(pts.len());
-    for chunk in pts.chunks(16) {
-        let p = Vec3x16::from_fn(simd, |l| chunk.get(l).copied().unwrap_or(Vec3::ZERO));
-        let active = mask32x16::from_bitmask(simd, mask as u64 & ((1u64 << chunk.len()) - 1));
-        let d: [f32; 16] = m.density_lanes(&p, active).into();
-        out.extend_from_slice(&d[..chunk.len()]);
-    }
-    out
-}
-
-fn levels() -> Vec<Level> {
-    let mut v = vec![Level::new()];
-    if Level::new().as_avx512().is_some()
-        && let Some(t) = Level::new().as_avx2()
-    {
-        v.push(Level::Avx2(t));
-    }
-    v.push(Level::baseline());
-    v
-}
-
 #[test]
 fn lane_densities_are_bitwise_the_scalar_density() {
     for (name, nodes) in [("cloud", cloud()), ("root tile", root_tile_nodes())] {
@@ -452,7 +430,7 @@ fn lane_densities_are_bitwise_the_scalar_density() {
         pts.extend([Vec3::NAN, Vec3::INFINITY, Vec3::new(1e30, 0.0, 0.0)]);
         for level in levels() {
             for mask in [u16::MAX, 0b1010_0110_0101_1001] {
-                let lanes = dispatch!(level, simd => lanes_at(simd, &g, &pts, mask));
+                let lanes = dispatch!(level, simd => density_lanes_at(simd, &g, &pts, mask));
                 for (l, (p, d)) in pts.iter().zip(&lanes).enumerate() {
                     if mask >> (l % 16) & 1 == 0 {
                         continue;

@@ -163,6 +163,10 @@ pub trait TransmittanceEstimator: Sync {
     /// One walk over `[0, t_max]`, and the whole transmittance function it estimates,
     /// evaluated at `distances` (sorted, within `[0, t_max]`) into `out`. Each `out[i]` is an
     /// unbiased estimate of `T(distances[i])`, and the returned estimate is that of `t_max`.
+    ///
+    /// Every `out[i]` is written whatever the status, except `Status::InvalidInput`, which
+    /// leaves `out` as it was; on `Status::InvalidMedium` the points past the invalid
+    /// segment hold the estimate's value.
     fn estimate_curve<M: Medium + ?Sized, R: Rng + ?Sized>(
         &self,
         medium: &M,

@@ -65,6 +65,8 @@ pub fn estimates<E: TransmittanceEstimator, M: Medium>(
     n: usize,
     seed: u64,
 ) -> Vec<Estimate> {
+    // Behind one type, so that the walks are compiled once per estimator (see `erased`).
+    let medium = &super::Erased::new(medium);
     match path {
         Path::Scalar => {
             let mut rng = Pcg64::seed_from_u64(seed);

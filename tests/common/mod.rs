@@ -12,8 +12,12 @@
 // Each test binary compiles this module and uses a different part of it.
 #![allow(dead_code)]
 
+pub mod erased;
 pub mod family;
+pub mod lanes;
 pub mod marching;
+
+pub use erased::Erased;
 
 #[allow(unused_imports)]
 pub use family::Family;
@@ -217,7 +221,7 @@ pub fn label(e: &AnyEstimator) -> String {
 
 /// `n` estimates of the transmittance over `[0, t_max]` of `ray`, from a generator seeded
 /// with `seed`, summarised. The one function through which the statistical tests sample.
-pub fn sample<E: TransmittanceEstimator, M: Medium + ?Sized>(
+pub fn sample<E: TransmittanceEstimator, M: Medium>(
     path: Path,
     estimator: &E,
     medium: &M,
@@ -226,6 +230,8 @@ pub fn sample<E: TransmittanceEstimator, M: Medium + ?Sized>(
     n: usize,
     seed: u64,
 ) -> Summary {
+    // Behind one type, so that the walks are compiled once per estimator (see `erased`).
+    let medium = &Erased::new(medium);
     match path {
         Path::Scalar => scalar(estimator, medium, ray, t_max, n, seed),
         Path::Batched => batched(estimator, medium, ray, t_max, n, seed),
@@ -285,7 +291,7 @@ pub struct CurveSummary {
 /// `n` curves of `estimator` at `distances` (sorted, in `[0, t_max]`), summarised.
 // The arguments of `sample` plus the distances.
 #[allow(clippy::too_many_arguments)]
-pub fn sample_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
+pub fn sample_curve<E: TransmittanceEstimator, M: Medium>(
     path: Path,
     estimator: &E,
     medium: &M,
@@ -295,6 +301,7 @@ pub fn sample_curve<E: TransmittanceEstimator, M: Medium + ?Sized>(
     n: usize,
     seed: u64,
 ) -> CurveSummary {
+    let medium = &Erased::new(medium);
     match path {
         Path::Scalar => scalar_curve(estimator, medium, ray, t_max, distances, n, seed),
         Path::Batched => unreachable!("curves have no batched path: loop over Path::CURVES"),

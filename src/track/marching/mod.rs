@@ -709,7 +709,14 @@ pub(crate) fn estimate<E: Marching, M: Medium + ?Sized, R: Rng + ?Sized>(
             curve,
             rng,
         ),
-        Err(est) => est,
+        Err(est) => {
+            // A medium found invalid mid-walk still gets a whole curve, as the trackers
+            // give it: every point the estimate's value (bad input leaves `out` alone).
+            if let (Some((_, out)), Status::InvalidMedium) = (curve, est.status) {
+                out.fill(est.value);
+            }
+            est
+        }
     }
 }
 
