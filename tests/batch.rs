@@ -10,7 +10,7 @@
 //! seed, so a failure replays.
 
 use common::family::Family;
-use common::{ALPHA, Erased, Moments};
+use common::{ALPHA, Erased, Moments, fixed_sin2, fixed_voxel, voxel_ray, x_ray};
 use common::lanes::{density_lanes_at, levels};
 use nulltrack::batch::{self, Engine, Stats};
 use nulltrack::simd::fearless_simd::{Level, SimdMask, dispatch, mask32x16};
@@ -42,26 +42,9 @@ fn lookup_moments(s: &Stats) -> Moments {
 // ---------------------------------------------------------------------------------------
 // The media of the statistical tests.
 
-fn x_ray() -> Ray {
-    Ray::new(Vec3::ZERO, Vec3::X).unwrap()
-}
 
-fn sin2() -> Procedural<nulltrack::medium::Sin2> {
-    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
-}
 
-fn voxel() -> VoxelGrid {
-    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
-        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
-    })
-    .unwrap()
-    .with_majorant_resolution([4, 4, 4])
-    .unwrap()
-}
 
-fn voxel_ray() -> Ray {
-    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
-}
 
 // ---------------------------------------------------------------------------------------
 // (d) The scalar path, the batched path and the instruction sets agree.
@@ -69,9 +52,9 @@ fn voxel_ray() -> Ray {
 #[test]
 fn scalar_and_batched_paths_agree() {
     let n = 60_000;
-    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
     let m = Erased::new(&m);
-    let (v, vr) = (voxel(), voxel_ray());
+    let (v, vr) = (fixed_voxel(), voxel_ray());
     let v = Erased::new(&v);
     let sse2 = Engine::Lanes(Level::baseline());
     let family = Family::new(
@@ -130,9 +113,9 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
         Engine::Lanes(Level::Avx2(avx2)),
         Engine::Lanes(Level::new()),
     );
-    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
     let m = Erased::new(&m);
-    let (v, vr) = (voxel(), voxel_ray());
+    let (v, vr) = (fixed_voxel(), voxel_ray());
     let v = Erased::new(&v);
     let rays = vec![vr; 3000];
     let t = vec![2.0f32; rays.len()];
@@ -240,9 +223,9 @@ fn estimate_bits(e: &[Estimate]) -> Vec<(u32, u32, u32, u32, u32, Status)> {
 
 #[test]
 fn bitwise_the_same_whatever_the_thread_count() {
-    let m = Loosened::new(sin2(), 4.0).unwrap();
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
     let m = Erased::new(&m);
-    let (v, vr) = (voxel(), voxel_ray());
+    let (v, vr) = (fixed_voxel(), voxel_ray());
     let v = Erased::new(&v);
     // Not a multiple of the batch size.
     let n = 3 * batch::BATCH as u64 + 123;
@@ -292,7 +275,7 @@ fn bitwise_the_same_whatever_the_thread_count() {
 /// estimator's with `EstimateRng::new(seed, i, 0)`.
 #[test]
 fn estimates_depend_on_their_own_stream_only() {
-    let (v, vr) = (voxel(), voxel_ray());
+    let (v, vr) = (fixed_voxel(), voxel_ray());
     let v = Erased::new(&v);
     let mut rays = vec![vr; 200];
     let t = vec![2.0f32; rays.len()];
@@ -377,7 +360,7 @@ fn lanes_match<M: Medium>(name: &str, m: &M, max_ulps: u32) {
 #[test]
 fn lane_densities_match_the_scalar_density() {
     lanes_match("homogeneous", &Homogeneous::new(0.7).unwrap(), 0);
-    lanes_match("voxel", &voxel(), 0);
+    lanes_match("voxel", &fixed_voxel(), 0);
     let g = VoxelGrid::from_fn(
         [5, 3, 7],
         Aabb::new(Vec3::splat(-0.2), Vec3::new(1.1, 0.9, 1.3)).unwrap(),
@@ -414,12 +397,12 @@ fn lane_densities_match_the_scalar_density() {
     lanes_match("step", &Procedural::step(0.25, 0.5, 2.0, 0.5).unwrap(), 0);
     lanes_match(
         "split of a voxel grid",
-        &Split::new(voxel(), 1.0, 2.0).unwrap(),
+        &Split::new(fixed_voxel(), 1.0, 2.0).unwrap(),
         0,
     );
     lanes_match(
         "loosened voxel grid",
-        &Loosened::new(voxel(), 3.0).unwrap(),
+        &Loosened::new(fixed_voxel(), 3.0).unwrap(),
         0,
     );
     lanes_match(
@@ -430,7 +413,7 @@ fn lane_densities_match_the_scalar_density() {
         0,
     );
     // Through math::sin and math::exp: a few ulps of f32::sin and f32::exp.
-    lanes_match("sin2", &sin2(), 4);
+    lanes_match("sin2", &fixed_sin2(), 4);
     lanes_match(
         "gaussian",
         &Procedural::gaussian(Vec3::splat(0.5), 0.3, 2.0).unwrap(),
@@ -690,7 +673,7 @@ fn estimators_without_lanes_run_on_the_scalar_fallback() {
             self.estimate(m, ray, t_max, rng)
         }
     }
-    let m = sin2();
+    let m = fixed_sin2();
     let a = batch::estimate_stats(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
     let b = batch::estimate_stats_scalar(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
     assert_eq!(stats_bits(&a), stats_bits(&b));

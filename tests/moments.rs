@@ -893,21 +893,21 @@ fn second_moments_through_the_batch_api_statistics() {
         h::residual_second_moment(1.0, 0.5, 1.0, 1.0),
     );
     // Ratio tracking's second moment on inhomogeneous media, by quadrature.
-    let m = Loosened::new(batch_sin2(), 2.0).unwrap();
+    let m = Loosened::new(common::fixed_sin2(), 2.0).unwrap();
     check_batch_second_moment(
         &family,
         "ratio, sin2 k=2",
         &stats(&RatioTracking::default(), &m, &ray, 1.0, "m2 sin2"),
         reference::ratio_second_moment(&m, &ray, 1.0, 1e-8).unwrap(),
     );
-    let (v, vr) = (batch_voxel(), batch_voxel_ray());
+    let (v, vr) = (common::fixed_voxel(), common::voxel_ray());
     check_batch_second_moment(
         &family,
         "ratio, voxel",
         &stats(&RatioTracking::default(), &v, &vr, 2.0, "m2 voxel"),
         reference::ratio_second_moment(&v, &vr, 2.0, 1e-8).unwrap(),
     );
-    let sp = Split::new(batch_sin2(), 1.5, 1.5).unwrap();
+    let sp = Split::new(common::fixed_sin2(), 1.5, 1.5).unwrap();
     check_batch_second_moment(
         &family,
         "residual, split sin2",
@@ -923,24 +923,8 @@ fn second_moments_through_the_batch_api_statistics() {
     family.finish();
 }
 
-/// The batch API's fixed media: `sin2` with a = 0.5, b = 2.5, c = 5 under majorant 3.
-fn batch_sin2() -> Procedural<nulltrack::medium::Sin2> {
-    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
-}
 
-/// A 16^3 grid with a 4^3 majorant grid.
-fn batch_voxel() -> VoxelGrid {
-    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
-        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
-    })
-    .unwrap()
-    .with_majorant_resolution([4, 4, 4])
-    .unwrap()
-}
 
-fn batch_voxel_ray() -> Ray {
-    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
-}
 
 /// `batch::Stats`' moments of the square of the value.
 fn square_moments(s: &BatchStats) -> Moments {

@@ -427,27 +427,9 @@ impl Medium for Swirl {
     }
 }
 
-fn x_ray() -> Ray {
-    Ray::new(Vec3::ZERO, Vec3::X).unwrap()
-}
 
-fn fixed_sin2() -> Procedural<nulltrack::medium::Sin2> {
-    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
-}
 
-/// A 16^3 grid with a 4^3 majorant grid.
-fn fixed_voxel() -> VoxelGrid {
-    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
-        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
-    })
-    .unwrap()
-    .with_majorant_resolution([4, 4, 4])
-    .unwrap()
-}
 
-fn voxel_ray() -> Ray {
-    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
-}
 
 /// The media of [`for_each_medium`].
 const FIXED_MEDIA: usize = 5;
@@ -460,20 +442,20 @@ macro_rules! for_each_medium {
             let ($name, $m, $ray, $t) = (
                 "homogeneous k=2",
                 Loosened::new(Homogeneous::new(1.0).unwrap(), 2.0).unwrap(),
-                x_ray(),
+                common::x_ray(),
                 1.5f32,
             );
             $body
         }
         {
-            let ($name, $m, $ray, $t) = ("sin2", fixed_sin2(), x_ray(), 1.0f32);
+            let ($name, $m, $ray, $t) = ("sin2", common::fixed_sin2(), common::x_ray(), 1.0f32);
             $body
         }
         {
             let ($name, $m, $ray, $t) = (
                 "voxel 16^3, majorant grid 4^3",
-                fixed_voxel(),
-                voxel_ray(),
+                common::fixed_voxel(),
+                common::voxel_ray(),
                 2.0f32,
             );
             $body
@@ -481,14 +463,14 @@ macro_rules! for_each_medium {
         {
             let ($name, $m, $ray, $t) = (
                 "split sin2 (control 1.5, residual 1.5)",
-                Split::new(fixed_sin2(), 1.5, 1.5).unwrap(),
-                x_ray(),
+                Split::new(common::fixed_sin2(), 1.5, 1.5).unwrap(),
+                common::x_ray(),
                 1.0f32,
             );
             $body
         }
         {
-            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, x_ray(), 1.2f32);
+            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, common::x_ray(), 1.2f32);
             $body
         }
     }};
@@ -533,7 +515,7 @@ fn every_estimator_is_unbiased_through_the_batch_api() {
 /// its majorant grid), and is unbiased too.
 #[test]
 fn wavefronts_are_unbiased() {
-    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let (v, vr) = (common::fixed_voxel(), common::voxel_ray());
     let exact = reference::transmittance(&v, &vr, 2.0, 1e-8).unwrap();
     let v = common::Erased::new(&v);
     let rays = vec![vr; 100_000];

@@ -632,3 +632,35 @@ pub fn seed_bytes(s: &str) -> [u8; 32] {
     }
     out
 }
+
+// ---------------------------------------------------------------------------------------
+// The fixed media and rays that several suites share.
+
+/// The x axis from the origin.
+pub fn x_ray() -> Ray {
+    Ray::new(nulltrack::Vec3::ZERO, nulltrack::Vec3::X).unwrap()
+}
+
+/// `sin2` with a = 0.5, b = 2.5, c = 5 under majorant 3.
+pub fn fixed_sin2() -> nulltrack::Procedural<nulltrack::medium::Sin2> {
+    nulltrack::Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
+}
+
+/// A 16^3 grid with a 4^3 majorant grid.
+pub fn fixed_voxel() -> nulltrack::VoxelGrid {
+    nulltrack::VoxelGrid::from_fn([16, 16, 16], nulltrack::Aabb::unit(), |p| {
+        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
+    })
+    .unwrap()
+    .with_majorant_resolution([4, 4, 4])
+    .unwrap()
+}
+
+/// A ray across [`fixed_voxel`], oblique to its axes.
+pub fn voxel_ray() -> Ray {
+    Ray::new(
+        nulltrack::Vec3::new(-0.2, 0.3, 0.4),
+        nulltrack::Vec3::new(1.0, 0.35, 0.2),
+    )
+    .unwrap()
+}
