@@ -97,13 +97,8 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
             let mut out = [f32::NAN; 4];
             let mut rng = Pcg64::seed_from_u64(seed);
             let c = e.estimate_curve(m, ray, t_max, &d, &mut out, &mut rng);
-            // The power series and ray marching return an invalid medium before walking,
-            // without writing `out` (the trackers write it up to where the walk ended):
-            // there, the estimate itself says there is no curve.
-            let unwritten = !tracker && c.status == Status::InvalidMedium;
-            if unwritten {
-                prop_assert!(c.value == 0.0 && c.lookups == 0, "{name}: {c:?}");
-            } else if c.status != Status::Overflow {
+            // Whatever the walk met, the curve is written whole (invalid input aside).
+            if c.status != Status::Overflow {
                 prop_assert!(out.iter().all(|x| x.is_finite()), "{name}: {out:?} {c:?}");
             }
             if c.status == Status::Complete {
@@ -119,9 +114,11 @@ fn check_all<M: Medium>(m: &M, ray: &Ray, t_max: f32, seed: u64) -> Result<(), T
     Ok(())
 }
 
-/// `e` with the walk budget [`BUDGET`] where it has one (the null-collision trackers, for
-/// which the second value is `true`); the power series and ray marching keep their own
-/// bounds (the order and comb size limits of their defaults).
+/// `e` with the walk budget [`BUDGET`]: the trackers' collision budget (the second value
+/// is `true` for them), the power series' order cap, ray marching's comb and order caps, so
+/// that a case of extreme depth costs at most about `BUDGET` lookups per estimate (with the
+/// defaults' caps a power series over a depth of 1e30 walks 2^20 terms, unbiased ray
+/// marching up to 2^16 points per order).
 fn with_budget(e: AnyEstimator) -> (AnyEstimator, bool) {
     let b = BUDGET;
     match e {
@@ -131,10 +128,18 @@ fn with_budget(e: AnyEstimator) -> (AnyEstimator, bool) {
         AnyEstimator::ResidualRatio(x) => (x.with_max_collisions(b).unwrap().into(), true),
         AnyEstimator::NextFlightDelta(x) => (x.with_max_collisions(b).unwrap().into(), true),
         AnyEstimator::NextFlightRatio(x) => (x.with_max_collisions(b).unwrap().into(), true),
-        AnyEstimator::PowerSeriesCumulative(_)
-        | AnyEstimator::PowerSeriesCmf(_)
-        | AnyEstimator::UnbiasedRayMarching(_)
-        | AnyEstimator::DebiasedRayMarching(_) => (e, false),
+        AnyEstimator::PowerSeriesCumulative(x) => (x.with_max_order(b).unwrap().into(), false),
+        AnyEstimator::PowerSeriesCmf(x) => (x.with_max_order(b).unwrap().into(), false),
+        AnyEstimator::UnbiasedRayMarching(x) => (
+            x.with_max_comb_size(1 << 10)
+                .and_then(|x| x.with_max_order(16))
+                .unwrap()
+                .into(),
+            false,
+        ),
+        AnyEstimator::DebiasedRayMarching(x) => {
+            (x.with_max_base_samples(1 << 10).unwrap().into(), false)
+        }
     }
 }
 

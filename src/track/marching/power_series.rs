@@ -191,8 +191,10 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
             est.lookups = est.lookups.saturating_add(part.lookups);
             est.invalid_densities = est.invalid_densities.saturating_add(part.invalid_densities);
             // The first point that did not complete gives the curve's status, except that a
-            // value beyond f32 anywhere makes it Overflow (as `finish` does for the estimate).
-            let overflow = part.status == Status::Overflow && est.status == Status::PrecisionLost;
+            // value beyond f32 anywhere makes it Overflow (as `finish` does for the estimate,
+            // over a lost precision or an exhausted budget too).
+            let overflow = part.status == Status::Overflow
+                && matches!(est.status, Status::PrecisionLost | Status::BudgetExhausted);
             if (est.status == Status::Complete && part.status != Status::Complete) || overflow {
                 est.status = part.status;
             }
