@@ -7,6 +7,7 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --quick # a 128^3 cloud, for CI
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --rays 1024 # fewer rays
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --core # with a dense core
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (1.)
 //! ```
 //!
 //! It prints:
@@ -40,7 +41,10 @@ use nulltrack::{
     Aabb, DeltaTracking, Estimate, Medium, RatioTracking, Ray, TransmittanceEstimator, VdbGrid,
     Vec3, VoxelGrid, batch,
 };
+use nulltrack::simd::Vec3x16;
+use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, mask32x16};
 use rand::{RngExt, SeedableRng};
+use std::hint::black_box;
 use rand_pcg::Pcg64;
 use std::time::Instant;
 
@@ -255,6 +259,112 @@ fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize) -> f64 {
         / n as f64
 }
 
+/// CPU seconds per call of `work`: repeated until a repetition takes at least 50 ms (the
+/// scheduler's statistics advance in ticks), best of three such repetitions.
+fn per_call(mut work: impl FnMut()) -> f64 {
+    let mut calls = 1u32;
+    loop {
+        let start = cpu_seconds();
+        for _ in 0..calls {
+            work();
+        }
+        if cpu_seconds() - start >= 0.05 || calls >= 1 << 20 {
+            break;
+        }
+        calls *= 2;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let start = cpu_seconds();
+        for _ in 0..calls {
+            work();
+        }
+        best = best.min((cpu_seconds() - start) / calls as f64);
+    }
+    best
+}
+
+/// The walk alone: CPU nanoseconds per ray to take every segment, nodes the DDA visits per
+/// ray and segments per ray, over the distinct rays.
+fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize) -> (f64, f64, f64) {
+    let distinct: Vec<Ray> = rays.iter().step_by(reps).copied().collect();
+    let (mut nodes, mut segs) = (0u64, 0u64);
+    for r in &distinct {
+        let mut w = g.majorants(r, f32::INFINITY);
+        segs += w.by_ref().count() as u64;
+        nodes += w.__nodes_visited() as u64;
+    }
+    let seconds = per_call(|| {
+        for r in &distinct {
+            for s in g.majorants(black_box(r), f32::INFINITY) {
+                black_box(s);
+            }
+        }
+    });
+    let n = distinct.len() as f64;
+    (seconds * 1e9 / n, nodes as f64 / n, segs as f64 / n)
+}
+
+/// Points along the distinct rays where a tracker would look the density up: from where
+/// each ray enters the unit cube, exponential steps of mean `spacing` (world units) to
+/// where it leaves.
+fn lookup_points(rays: &[Ray], reps: usize, spacing: f32) -> Vec<Vec3> {
+    let mut rng = Pcg64::seed_from_u64(0x100C_0F5);
+    let mut out = Vec::new();
+    for r in rays.iter().step_by(reps) {
+        let (o, d) = (r.origin(), r.dir());
+        let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+        for a in 0..3 {
+            let (p, q) = ((0.0 - o[a]) / d[a], (1.0 - o[a]) / d[a]);
+            t0 = t0.max(p.min(q));
+            t1 = t1.min(p.max(q));
+        }
+        let mut t = t0;
+        loop {
+            t -= spacing * (1.0 - rng.random::<f32>()).ln();
+            if !(t < t1) {
+                break;
+            }
+            out.push(r.at(t));
+        }
+    }
+    out
+}
+
+/// CPU nanoseconds per scalar lookup at `points`, in their order.
+fn lookup_cost<M: Medium>(m: &M, points: &[Vec3]) -> f64 {
+    let seconds = per_call(|| {
+        let mut sum = 0.0f32;
+        for &p in points {
+            sum += m.density(black_box(p));
+        }
+        black_box(sum);
+    });
+    seconds * 1e9 / points.len() as f64
+}
+
+/// CPU nanoseconds per lane of `density_lanes` at `points`, 16 consecutive points per call
+/// (best of three), at the machine's SIMD level.
+fn lanes_cost<M: Medium>(m: &M, points: &[Vec3]) -> f64 {
+    #[inline(always)]
+    fn sweep<S: Simd, M: Medium>(simd: S, m: &M, points: &[Vec3]) -> f32 {
+        let all = mask32x16::from_bitmask(simd, 0xFFFF);
+        let mut sum = 0.0f32;
+        for c in points.chunks_exact(16) {
+            let p = Vec3x16::from_fn(simd, |l| c[l]);
+            let d: [f32; 16] = m.density_lanes(&p, all).into();
+            sum += d[0] + d[15];
+        }
+        sum
+    }
+    let level = Level::new();
+    let seconds = per_call(|| {
+        let sum = fearless_simd::dispatch!(level, simd => sweep(simd, m, black_box(points)));
+        black_box(sum);
+    });
+    seconds * 1e9 / (points.len() / 16 * 16) as f64
+}
+
 fn run<E: TransmittanceEstimator, M: Medium>(
     e: &E,
     m: &M,
@@ -304,6 +414,7 @@ fn run<E: TransmittanceEstimator, M: Medium>(
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let core = std::env::args().any(|a| a == "--core");
+    let costs_only = std::env::args().any(|a| a == "--costs");
     let (n, mut rays, reps) = if quick {
         (128, 512, 16)
     } else {
@@ -380,6 +491,35 @@ fn main() {
     let ratio = RatioTracking::default();
     let delta = DeltaTracking::default();
     let by_kind = |k: VdbMajorantKind| &kinds.iter().find(|x| x.0 == k).unwrap().1;
+
+    println!("\ncosts: the walk alone (every segment of the distinct rays) and lookups alone");
+    for (kind, g, _) in &kinds {
+        let (ns, nodes, segs) = walk_cost(g, &rays, reps);
+        println!(
+            "  walk {:<9} {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node",
+            format!("{kind:?}"),
+            ns / nodes.max(1.0)
+        );
+    }
+    for (label, spacing) in [
+        ("ratio tracking's spacing under the global bound", 1.0 / PEAK as f32),
+        ("one voxel apart", h as f32),
+    ] {
+        let points = lookup_points(&rays, reps, spacing);
+        let sparse = by_kind(VdbMajorantKind::Tree);
+        println!(
+            "  lookups along the rays, {label} ({} points): VdbGrid scalar {:.1} ns, lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
+            points.len(),
+            lookup_cost(sparse, &points),
+            lanes_cost(sparse, &points),
+            lookup_cost(&voxel_global, &points),
+            lanes_cost(&voxel_global, &points),
+        );
+    }
+
+    if costs_only {
+        return;
+    }
 
     println!(
         "\nratio tracking, ns per tentative collision (sparse / dense: time ratio, target <= 2)"

@@ -409,6 +409,8 @@ pub struct VdbMajorants<'a> {
     depth: usize,
     pending: Option<MajorantSegment>,
     tail: Option<MajorantSegment>,
+    /// The nodes the DDA has stepped through so far (for the cost measurements).
+    visited: u32,
 }
 
 impl<'a> VdbMajorants<'a> {
@@ -431,6 +433,7 @@ impl<'a> VdbMajorants<'a> {
             depth: 0,
             pending: None,
             tail: None,
+            visited: 0,
         };
         if !(t_max >= 0.0) {
             return walk;
@@ -522,6 +525,7 @@ impl<'a> VdbMajorants<'a> {
         if !(f.t < f.end) || f.steps == 0 {
             return None;
         }
+        self.visited += 1;
         let [x, y, z] = f.next;
         let axis = if x <= y && x <= z {
             0
@@ -623,6 +627,14 @@ impl Iterator for VdbMajorants<'_> {
 }
 
 impl VdbMajorants<'_> {
+    /// The nodes the DDA has stepped through so far, every level counted (empty nodes and
+    /// nodes merged into a neighbour's segment too): the walk's cost, for the measurements
+    /// of `examples/vdb_cloud.rs`.
+    #[doc(hidden)]
+    pub fn __nodes_visited(&self) -> u32 {
+        self.visited
+    }
+
     /// Extend the pending segment with `seg` where they touch with equal bounds; otherwise
     /// return the pending one and keep `seg`.
     #[inline]
