@@ -7,7 +7,8 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --quick # a 128^3 cloud, for CI
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --rays 1024 # fewer rays
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --core # with a dense core
-//! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (1.)
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (2.)
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --scale 8 # densities x 8
 //! ```
 //!
 //! It prints:
@@ -37,15 +38,15 @@
 //! where the two conventions differ.
 
 use nulltrack::medium::VdbMajorantKind;
+use nulltrack::simd::Vec3x16;
+use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, mask32x16};
 use nulltrack::{
     Aabb, DeltaTracking, Estimate, Medium, RatioTracking, Ray, TransmittanceEstimator, VdbGrid,
     Vec3, VoxelGrid, batch,
 };
-use nulltrack::simd::Vec3x16;
-use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, mask32x16};
 use rand::{RngExt, SeedableRng};
-use std::hint::black_box;
 use rand_pcg::Pcg64;
+use std::hint::black_box;
 use std::time::Instant;
 
 /// A ball of the cloud: centre and radius, in units of the extent.
@@ -108,7 +109,7 @@ fn value_noise(p: [f64; 3], cell: f64, seed: u32) -> f64 {
 /// The cloud's density at voxel `v` of an extent of `n` voxels: the union of the balls with
 /// a surface moved by two octaves of noise, and a density inside that varies by a factor of
 /// ten (billows), so that a global bound is loose.
-fn cloud(v: [i64; 3], n: f64, core: bool) -> f32 {
+fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
     let p = v.map(|c| c as f64 / n);
     let dense = if core {
         let d = [0, 1, 2].map(|a| p[a] - CORE.0[a]);
@@ -129,16 +130,16 @@ fn cloud(v: [i64; 3], n: f64, core: bool) -> f32 {
         .fold(f64::NEG_INFINITY, f64::max);
     let s = shape + ROUGHNESS * (noise - 0.5);
     if s <= 0.0 {
-        return dense as f32;
+        return (scale * dense) as f32;
     }
     let edge = (s * 6.0).min(1.0);
     let billow = 0.1 + 0.9 * ((noise - 0.3) / 0.5).clamp(0.0, 1.0).powi(2);
-    (PEAK * edge * billow + dense) as f32
+    (scale * (PEAK * edge * billow + dense)) as f32
 }
 
 /// The cloud's leaves over an extent of `n` voxels (a multiple of 8): every block within
 /// reach of a ball that has a non-zero voxel.
-fn leaves(n: usize, core: bool) -> Vec<([i32; 3], Box<[f32; 512]>)> {
+fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
     let nb = (n / 8) as i64;
     let nf = n as f64;
     let mut out = Vec::new();
@@ -164,6 +165,7 @@ fn leaves(n: usize, core: bool) -> Vec<([i32; 3], Box<[f32; 512]>)> {
                         ],
                         nf,
                         core,
+                        scale,
                     )
                 }));
                 if values.iter().any(|&v| v > 0.0) {
@@ -415,12 +417,20 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let core = std::env::args().any(|a| a == "--core");
     let costs_only = std::env::args().any(|a| a == "--costs");
+    let args: Vec<String> = std::env::args().collect();
+    let scale: f64 = match args.iter().position(|a| a == "--scale") {
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|x| x.parse().ok())
+            .filter(|&x: &f64| x > 0.0 && x.is_finite())
+            .expect("--scale K (a positive factor)"),
+        None => 1.0,
+    };
     let (n, mut rays, reps) = if quick {
         (128, 512, 16)
     } else {
         (512, 4096, 32)
     };
-    let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--rays") {
         rays = args
             .get(i + 1)
@@ -428,13 +438,13 @@ fn main() {
             .expect("--rays N");
     }
     println!(
-        "vdb_cloud{}{}: a {n}^3 procedural cloud, {rays} rays x {reps} estimates, CPU time, best of 3",
+        "vdb_cloud{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
         if quick { " --quick" } else { "" },
         if core { " --core" } else { "" }
     );
 
     let start = Instant::now();
-    let leaves = leaves(n, core);
+    let leaves = leaves(n, core, scale);
     let generated = start.elapsed().as_secs_f64();
     let active: usize = leaves
         .iter()
@@ -501,8 +511,36 @@ fn main() {
             ns / nodes.max(1.0)
         );
     }
+    // How loose each kind's bound is along the rays: its optical depth (the tentative
+    // collisions of ratio tracking, which walks the whole ray) over the exact one.
+    let exact: f64 = rays
+        .iter()
+        .step_by(reps)
+        .map(|r| tree.optical_depth(r, f32::INFINITY).unwrap())
+        .sum::<f64>()
+        / (rays.len() / reps) as f64;
+    for (kind, g, _) in &kinds {
+        let bound: f64 = rays
+            .iter()
+            .step_by(reps)
+            .map(|r| {
+                g.majorants(r, f32::INFINITY)
+                    .map(|s| s.majorant as f64 * (s.t_max - s.t_min) as f64)
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (rays.len() / reps) as f64;
+        println!(
+            "  bound {:<9} majorant optical depth {bound:7.2} per ray, {:.2} x the exact {exact:.2}",
+            format!("{kind:?}"),
+            bound / exact
+        );
+    }
     for (label, spacing) in [
-        ("ratio tracking's spacing under the global bound", 1.0 / PEAK as f32),
+        (
+            "ratio tracking's spacing under the global bound",
+            (1.0 / (scale * PEAK)) as f32,
+        ),
         ("one voxel apart", h as f32),
     ] {
         let points = lookup_points(&rays, reps, spacing);

@@ -83,7 +83,7 @@ fn combine(a: (f32, f32), b: (f32, f32)) -> (f32, f32) {
 }
 
 /// The levels below the top: the children's grid per axis and edge in voxels.
-const CHILDREN: [(usize, f64); 3] = [(32, 128.0), (4, 32.0), (4, 8.0)];
+const CHILDREN: [(u32, f64); 3] = [(32, 128.0), (4, 32.0), (4, 8.0)];
 
 /// The levels: the top grid and [`CHILDREN`].
 const DEPTH: usize = 4;
@@ -376,19 +376,28 @@ fn build_regions(h: &mut Hierarchy, tree: &Tree, first: [i64; 3], h_len: f64) {
 /// One level's DDA over a grid of cells.
 #[derive(Clone, Copy, Debug, Default)]
 struct Frame {
-    level: usize,
+    level: u32,
     /// The index of the grid's first node in its level.
-    base: usize,
-    dims: [usize; 3],
+    base: u32,
+    dims: [u32; 3],
+    cell: [u32; 3],
+    /// A bound on the steps left, independent of the arithmetic.
+    steps: u32,
     origin: [f64; 3],
     size: [f64; 3],
-    cell: [usize; 3],
     /// Where the ray leaves the current cell across each axis.
     next: [f64; 3],
     t: f64,
     end: f64,
-    /// A bound on the steps left, independent of the arithmetic.
-    steps: usize,
+}
+
+/// What a frame's step stopped at: the node's index in its level, its cell in the frame,
+/// and its stretch of `t`.
+struct Stop {
+    index: usize,
+    cell: [u32; 3],
+    t0: f64,
+    t1: f64,
 }
 
 /// The majorant segments of a [`VdbGrid`] along a ray: one per node the hierarchical DDA
@@ -465,17 +474,18 @@ impl<'a> VdbMajorants<'a> {
         let (s0, s1) = (t0 as f32, t1 as f32);
         walk.pending = bg(0.0, s0);
         walk.tail = bg(s1, t_max);
-        walk.push(0, 0, h.dims, h.origin, h.size, t0, t1);
+        walk.push(0, 0, h.dims.map(|n| n as u32), h.origin, h.size, t0, t1);
         walk
     }
 
     /// Start the DDA of a grid of `dims` cells of `size` from `origin` over `[t0, t1]`.
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn push(
         &mut self,
-        level: usize,
-        base: usize,
-        dims: [usize; 3],
+        level: u32,
+        base: u32,
+        dims: [u32; 3],
         origin: [f64; 3],
         size: [f64; 3],
         t0: f64,
@@ -489,17 +499,17 @@ impl<'a> VdbMajorants<'a> {
             size,
             t: t0,
             end: t1,
-            steps: dims.iter().sum::<usize>() + 3,
+            steps: dims[0] + dims[1] + dims[2] + 3,
             ..Frame::default()
         };
         // The cell at the middle of the first step is safer than at its end, but the entry
         // point rounds into a neighbour by at most an ulp: clamp, and the first crossing
-        // then comes at once.
+        // then comes at once. (For `c >= 0` truncation is the floor; NaN goes to 0.)
         for a in 0..3 {
             let p = self.o[a] + self.d[a] * t0;
-            let c = ((p - origin[a]) / size[a]).floor();
+            let c = (p - origin[a]) / size[a];
             f.cell[a] = if c >= 0.0 {
-                (c as usize).min(dims[a] - 1)
+                (c as u32).min(dims[a] - 1)
             } else {
                 0
             };
@@ -516,10 +526,10 @@ impl<'a> VdbMajorants<'a> {
         crossing(self.o[a], self.d[a], self.inv[a], f, a)
     }
 
-    /// The next node of the innermost frame, with its stretch of `t`; `None` when the
-    /// frame is done. Advances the frame in place.
-    #[inline]
-    fn step(&mut self) -> Option<(usize, f64, f64)> {
+    /// The next node of the innermost frame; `None` when the frame is done. Advances the
+    /// frame in place.
+    #[inline(always)]
+    fn step(&mut self) -> Option<Stop> {
         let (o, d, inv) = (self.o, self.d, self.inv);
         let f = &mut self.frames[self.depth - 1];
         if !(f.t < f.end) || f.steps == 0 {
@@ -534,8 +544,11 @@ impl<'a> VdbMajorants<'a> {
         } else {
             2
         };
-        let index = f.base + (f.cell[0] * f.dims[1] + f.cell[1]) * f.dims[2] + f.cell[2];
-        let start = f.t;
+        let cell = f.cell;
+        let index = f.base as usize
+            + (cell[0] as usize * f.dims[1] as usize + cell[1] as usize) * f.dims[2] as usize
+            + cell[2] as usize;
+        let t0 = f.t;
         f.steps -= 1;
         if f.next[axis] >= f.end {
             f.t = f.end;
@@ -548,7 +561,12 @@ impl<'a> VdbMajorants<'a> {
             }
             f.next[axis] = crossing(o[axis], d[axis], inv[axis], f, axis);
         }
-        Some((index, start, f.t))
+        Some(Stop {
+            index,
+            cell,
+            t0,
+            t1: f.t,
+        })
     }
 }
 
@@ -573,42 +591,34 @@ impl Iterator for VdbMajorants<'_> {
 
     fn next(&mut self) -> Option<MajorantSegment> {
         while self.depth > 0 {
-            let Some((index, a, b)) = self.step() else {
+            let Some(Stop {
+                index,
+                cell,
+                t0,
+                t1,
+            }) = self.step()
+            else {
                 self.depth -= 1;
                 continue;
             };
-            if !(b > a) {
+            if !(t1 > t0) {
                 continue;
             }
-            let level = self.frames[self.depth - 1].level;
+            let f = &self.frames[self.depth - 1];
+            let level = f.level as usize;
             let node = self.h.levels[level][index];
             if node.child != LEAF && self.depth + self.h.skip < DEPTH {
-                let f = &self.frames[self.depth - 1];
-                let local = index - f.base;
-                let cell = [
-                    local / (f.dims[1] * f.dims[2]),
-                    local / f.dims[2] % f.dims[1],
-                    local % f.dims[2],
-                ];
                 let origin = [0, 1, 2].map(|k| f.origin[k] + cell[k] as f64 * f.size[k]);
-                let (n, edge) = CHILDREN[f.level + self.h.skip];
-                self.push(
-                    f.level + 1,
-                    node.child as usize,
-                    [n; 3],
-                    origin,
-                    [edge; 3],
-                    a,
-                    b,
-                );
+                let (n, edge) = CHILDREN[level + self.h.skip];
+                self.push(f.level + 1, node.child, [n; 3], origin, [edge; 3], t0, t1);
                 continue;
             }
             if node.max == 0.0 {
                 continue;
             }
             let seg = MajorantSegment {
-                t_min: a as f32,
-                t_max: b as f32,
+                t_min: t0 as f32,
+                t_max: t1 as f32,
                 majorant: node.max,
                 control: node.min,
                 residual: node.max - node.min,
