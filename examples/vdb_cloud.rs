@@ -39,10 +39,10 @@
 
 use nulltrack::medium::VdbMajorantKind;
 use nulltrack::simd::Vec3x16;
-use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, mask32x16};
+use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
-    Aabb, DeltaTracking, Estimate, Medium, RatioTracking, Ray, TransmittanceEstimator, VdbGrid,
-    Vec3, VoxelGrid, batch,
+    Aabb, DeltaTracking, Estimate, MajorantSegment, Medium, RatioTracking, Ray,
+    TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -259,6 +259,51 @@ fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize) -> f64 {
         .map(|r| m.majorants(r, f32::INFINITY).count())
         .sum::<usize>() as f64
         / n as f64
+}
+
+/// A medium whose every majorant segment is cut into `pieces` equal segments of the same
+/// bounds: the same collisions, `pieces` times the segments, to measure what a segment
+/// costs a tracker.
+struct Pieces<'a, M> {
+    inner: &'a M,
+    pieces: usize,
+}
+
+impl<M: Medium> Medium for Pieces<'_, M> {
+    type Majorants<'b>
+        = std::vec::IntoIter<MajorantSegment>
+    where
+        Self: 'b;
+
+    fn density(&self, p: Vec3) -> f32 {
+        self.inner.density(p)
+    }
+
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        self.inner.density_lanes(p, active)
+    }
+
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        let mut out = Vec::new();
+        for s in self.inner.majorants(ray, t_max) {
+            let len = (s.t_max - s.t_min) / self.pieces as f32;
+            for k in 0..self.pieces {
+                let a = s.t_min + k as f32 * len;
+                let b = if k + 1 == self.pieces {
+                    s.t_max
+                } else {
+                    s.t_min + (k + 1) as f32 * len
+                };
+                out.push(MajorantSegment {
+                    t_min: a,
+                    t_max: b,
+                    ..s
+                });
+            }
+        }
+        out.into_iter()
+    }
 }
 
 /// CPU seconds per call of `work`: repeated until a repetition takes at least 50 ms (the
@@ -555,6 +600,40 @@ fn main() {
         );
     }
 
+    // What a segment costs the trackers: the global bound's one segment cut into pieces.
+    {
+        let global = by_kind(VdbMajorantKind::Global);
+        for (name, scalar) in [("batched", false), ("scalar", true)] {
+            let one = run(
+                &ratio,
+                &Pieces {
+                    inner: global,
+                    pieces: 1,
+                },
+                &rays,
+                &t_max,
+                reps,
+                scalar,
+            );
+            let many = run(
+                &ratio,
+                &Pieces {
+                    inner: global,
+                    pieces: 16,
+                },
+                &rays,
+                &t_max,
+                reps,
+                scalar,
+            );
+            let per_segment = (many.seconds - one.seconds) * 1e9 / (15 * one.estimates) as f64;
+            let per_collision = one.seconds * 1e9 / one.collisions as f64;
+            println!(
+                "  ratio {name:<7} a segment costs {per_segment:.1} ns, a tentative collision at most {per_collision:.1} ns: {:.2} collisions a segment (global bound cut into 1 and 16 pieces)",
+                per_segment / per_collision
+            );
+        }
+    }
     if costs_only {
         return;
     }
