@@ -16,13 +16,23 @@
 //! 1. the cloud: leaves, active voxels (non-zero voxels of the leaves), the time to build
 //!    the [`VdbGrid`] from its leaves and each kind of majorants, and the medium's heap
 //!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels;
-//! 2. ratio tracking through the sparse tree against the dense grid of the same data, in
+//! 2. the costs, each alone: the majorant walk of every kind (CPU ns per ray, the nodes its
+//!    DDA visits, ns per node); each kind's majorant optical depth along the rays over the
+//!    exact one (how loose the bound is: the tentative collisions of ratio tracking per
+//!    unit of real optical depth); scalar and lane lookups along the rays, at ratio
+//!    tracking's spacing and one voxel apart, with the share of lookups in the leaf of the
+//!    one before and the time with a last-leaf cache; what one more segment costs the
+//!    trackers (the global bound cut into 16 equal pieces);
+//! 3. ratio tracking through the sparse tree against the dense grid of the same data, in
 //!    nanoseconds per tentative collision, both with one global majorant (so the figure is
 //!    the lookup's cost) and with a `64^3` majorant grid (each medium's own walk), on the
 //!    scalar path and the SIMD-batched one;
-//! 3. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
+//! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
 //!    bound, and the tree's ratio to the other two.
+//!
+//! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
+//! comparison of the bounds moves with the cloud's optical thickness.
 //!
 //! Rays: from a sphere around the cloud towards random points of its core, through to
 //! infinity, a fixed set from a fixed seed; each ray is estimated `n` times and the
@@ -379,11 +389,11 @@ fn lookup_points(rays: &[Ray], reps: usize, spacing: f32) -> Vec<Vec3> {
 }
 
 /// CPU nanoseconds per scalar lookup at `points`, in their order.
-fn lookup_cost<M: Medium>(m: &M, points: &[Vec3]) -> f64 {
+fn lookup_cost(density: impl Fn(Vec3) -> f32, points: &[Vec3]) -> f64 {
     let seconds = per_call(|| {
         let mut sum = 0.0f32;
         for &p in points {
-            sum += m.density(black_box(p));
+            sum += density(black_box(p));
         }
         black_box(sum);
     });
@@ -590,12 +600,22 @@ fn main() {
     ] {
         let points = lookup_points(&rays, reps, spacing);
         let sparse = by_kind(VdbMajorantKind::Tree);
+        // Consecutive points in one leaf: the last-leaf cache's hits.
+        let same = points
+            .windows(2)
+            .filter(|w| {
+                let b = |p: Vec3| (p * n as f32).floor().as_ivec3() >> 3;
+                b(w[0]) == b(w[1])
+            })
+            .count();
         println!(
-            "  lookups along the rays, {label} ({} points): VdbGrid scalar {:.1} ns, lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
+            "  lookups along the rays, {label} ({} points, {:.0} % in the leaf of the one before):\n    VdbGrid scalar {:.1} ns (with a last-leaf cache {:.1} ns), lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
             points.len(),
-            lookup_cost(sparse, &points),
+            100.0 * same as f64 / points.len() as f64,
+            lookup_cost(|p| sparse.density(p), &points),
+            lookup_cost(|p| sparse.__density_cached(p), &points),
             lanes_cost(sparse, &points),
-            lookup_cost(&voxel_global, &points),
+            lookup_cost(|p| voxel_global.density(p), &points),
             lanes_cost(&voxel_global, &points),
         );
     }

@@ -1095,3 +1095,138 @@ fn files_open_end_to_end() {
         assert_eq!(g.name(), name);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The last-leaf cache that was measured (and not adopted) for the lookups.
+
+/// The cached lookups (a per-thread cache of the last leaf, keyed by the tree) return
+/// bitwise what `density` returns: along rays (where consecutive lookups share a leaf), at
+/// random points, alternating between two grids and a clone, on two threads at once.
+#[test]
+fn cached_lookups_are_bitwise_the_density() {
+    let (a, b) = (cloud(), cloud_nodes([1.0; 3], [0.0; 3]));
+    let (ga, gb) = (a.grid(), b.grid());
+    let gc = ga.clone().with_majorants(VdbMajorantKind::Global).unwrap();
+    let points = |nodes: &Nodes, g: &VdbGrid, label: &str| -> Vec<Vec3> {
+        let (lo, hi) = world_box(nodes, g, 4.0);
+        let mut r = rng(label);
+        let mut out = Vec::new();
+        for _ in 0..200 {
+            let p = point_in(&mut r, lo, hi);
+            let d = unit_dir(&mut r).normalize() * (hi - lo).length() / 400.0;
+            out.extend((0..200).map(|k| p + d * k as f32));
+        }
+        out.extend((0..20_000).map(|_| point_in(&mut r, lo, hi)));
+        out
+    };
+    let (pa, pb) = (points(&a, &ga, "cache a"), points(&b, &gb, "cache b"));
+    let check = |thread: usize| {
+        let mut hits = 0;
+        for (k, (p, q)) in pa.iter().zip(&pb).enumerate() {
+            for (g, x) in [(&ga, p), (&gb, q), (&gc, p)] {
+                let (cached, plain) = (g.__density_cached(*x), g.density(*x));
+                assert_eq!(
+                    cached.to_bits(),
+                    plain.to_bits(),
+                    "thread {thread}, point {k} {x}: cached {cached} density {plain}"
+                );
+                hits += (plain > 0.0) as usize;
+            }
+        }
+        assert!(hits > 10_000, "too few points in the clouds: {hits}");
+    };
+    std::thread::scope(|s| {
+        let t = s.spawn(|| check(1));
+        check(0);
+        t.join().unwrap();
+    });
+}
+
+// ---------------------------------------------------------------------------------------
+// Random rays (proptest): the majorants bound the density along any ray.
+
+/// For random rays (origin anywhere around the grid, any direction, any `t_max`) and every
+/// kind of majorants, at random distances and at both ends of every segment, the density
+/// lies within the segment's bounds (`<= majorant`, `|density - control| <= residual`), and
+/// outside the segments it is the background (0). Shrinking reports the smallest ray that
+/// fails. Fixed seed (`common::seed_bytes`); 400 rays per grid and kind.
+#[test]
+fn majorants_bound_the_density_along_random_rays() {
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+    let grids = [("cloud", cloud()), ("root tile", root_tile_nodes())];
+    for (name, nodes) in &grids {
+        let base = nodes.grid();
+        let (lo, hi) = world_box(nodes, &base, 6.0);
+        let span = (hi - lo).length();
+        for kind in [
+            VdbMajorantKind::Tree,
+            VdbMajorantKind::Grid(64),
+            VdbMajorantKind::Global,
+        ] {
+            let g = base.clone().with_majorants(kind).unwrap();
+            let label = format!("random rays {name} {kind:?}");
+            let config = Config {
+                cases: 400,
+                failure_persistence: None,
+                rng_algorithm: RngAlgorithm::ChaCha,
+                ..Config::default()
+            };
+            let mut runner = TestRunner::new_with_rng(
+                config,
+                TestRng::from_seed(RngAlgorithm::ChaCha, &common::seed_bytes(&label)),
+            );
+            let strategy = (
+                proptest::array::uniform3(-0.5f32..1.5),
+                proptest::array::uniform3(-1.0f32..1.0),
+                prop_oneof![Just(f32::INFINITY), 0.0f32..2.0],
+                proptest::collection::vec(0.0f32..1.0, 16),
+            );
+            let result = runner.run(&strategy, |(o, d, t_frac, fracs)| {
+                let origin = lo + (hi - lo) * Vec3::from(o);
+                let Ok(ray) = Ray::new(origin, Vec3::from(d)) else {
+                    return Ok(()); // a zero direction
+                };
+                let t_max = t_frac * span;
+                let segs: Vec<_> = g.majorants(&ray, t_max).collect();
+                let mut last = 0.0f32;
+                for s in &segs {
+                    prop_assert!(s.is_valid() && s.t_min >= last && s.t_max <= t_max);
+                    last = s.t_max;
+                    let end = s.t_max.min(2.0 * span);
+                    let ts = fracs.iter().map(|f| s.t_min + f * (end - s.t_min)).chain([
+                        s.t_min,
+                        end,
+                        s.t_min.next_up(),
+                        end.next_down(),
+                    ]);
+                    for t in ts.filter(|t| *t >= s.t_min && *t <= end) {
+                        let x = g.density(ray.at(t));
+                        if x > s.majorant || (x - s.control).abs() > s.residual {
+                            return Err(TestCaseError::fail(format!(
+                                "density {x} at t = {t} outside {s:?}"
+                            )));
+                        }
+                    }
+                }
+                for f in &fracs {
+                    let t = f * t_max.min(2.0 * span);
+                    if segs.iter().any(|s| t >= s.t_min && t <= s.t_max) {
+                        continue;
+                    }
+                    let x = g.density(ray.at(t));
+                    prop_assert!(
+                        x == nodes.background,
+                        "density {} at t = {} between the segments",
+                        x,
+                        t
+                    );
+                }
+                Ok(())
+            });
+            if let Err(e) = result {
+                panic!("{label}: {e}");
+            }
+        }
+    }
+}

@@ -29,8 +29,21 @@ use fearless_simd::{
     Bytes, Select, Simd, SimdBase, SimdFloat, SimdInt, f32x16, i32x16, mask32x16, u32x16,
 };
 use glam::Vec3;
+use std::cell::Cell;
 use std::fmt;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The identity of the next tree built (0 is no tree): the key of the last-leaf caches.
+static NEXT_TREE: AtomicU64 = AtomicU64::new(1);
+
+thread_local! {
+    /// The last stored block the cached lookups of this thread read: the tree's identity,
+    /// the block's packed frame coordinates and its slot. Only a cache: the slot of a
+    /// block is a function of the (immutable) tree, so a lookup returns the same bits hit
+    /// or miss, whatever the thread and the order of lookups.
+    static LAST_LEAF: Cell<(u64, u64, u32)> = const { Cell::new((0, 0, 0)) };
+}
 
 /// A sparse grid of densities from an OpenVDB or NanoVDB file, interpolated trilinearly.
 ///
@@ -54,8 +67,12 @@ use std::path::Path;
 /// where a constant region touches a different neighbour. The 16-lane
 /// [`density_lanes`](Medium::density_lanes) performs the same descent with gathers and
 /// returns, lane for lane, bitwise what [`density`](Medium::density) returns. Both take
-/// the whole descent each time rather than caching the last leaf: the trait's lookups take
-/// `&self` from many threads, and the flat top makes the descent two dependent loads.
+/// the whole descent each time rather than caching the last leaf: a per-thread cache of
+/// the last leaf (sound and deterministic: it only remembers which block a key maps to)
+/// was measured on the `512^3` cloud of `examples/vdb_cloud.rs` and gained nothing, even
+/// with 83 % of the lookups in the leaf of the one before (`taskset -c 1 cargo run
+/// --release --example vdb_cloud -- --costs`): the flat top and the region table it skips
+/// are in cache, and the voxels it cannot skip are the cost.
 ///
 /// # Precision
 ///
@@ -106,6 +123,8 @@ pub struct VdbGrid {
     /// 32-bit signed offsets.
     gathers: bool,
     majorants: Hierarchy,
+    /// The tree's identity for the last-leaf caches (clones share the tree, so share it).
+    id: u64,
 }
 
 impl VdbGrid {
@@ -211,6 +230,7 @@ impl VdbGrid {
             gathers,
             tree,
             majorants: Hierarchy::empty(),
+            id: NEXT_TREE.fetch_add(1, Ordering::Relaxed),
         };
         vdb.majorants = Hierarchy::build(&vdb, VdbMajorantKind::Tree);
         Ok(vdb)
@@ -310,9 +330,51 @@ impl VdbGrid {
         }
     }
 
-    /// The density in frame cell `c` at fractions `f`.
+    /// The density in frame cell `c` at fractions `f`: the whole descent.
     #[inline(always)]
     fn cell_density(&self, c: [i64; 3], f: Vec3) -> f32 {
+        match self.descend(c, f) {
+            Ok(s) => self.block_density(s, c, f),
+            Err(v) => v,
+        }
+    }
+
+    /// The density at `p` through this thread's cache of the last stored block (leaf) a
+    /// lookup of this tree read, on flat tops (whose frame coordinates pack into the key);
+    /// bitwise [`density`](Medium::density). Kept for the measurement of
+    /// `examples/vdb_cloud.rs` that decided against it: no faster, even where 83 % of the
+    /// lookups hit (the flat top and the region tables it skips are in cache; the voxels
+    /// it does not skip are the cost).
+    #[doc(hidden)]
+    #[inline]
+    pub fn __density_cached(&self, p: Vec3) -> f32 {
+        let Some((c, f)) = self.locate(p) else {
+            return self.background;
+        };
+        if !matches!(self.tree.top, Top::Dense { .. }) {
+            return self.cell_density(c, f);
+        }
+        // Flat top: every frame coordinate is below 2^24, a block's below 2^21.
+        let key = ((c[0] >> 3) as u64) << 42 | ((c[1] >> 3) as u64) << 21 | (c[2] >> 3) as u64;
+        let (id, last, slot) = LAST_LEAF.get();
+        let s = if id == self.id && last == key {
+            slot
+        } else {
+            match self.descend(c, f) {
+                Ok(s) => {
+                    LAST_LEAF.set((self.id, key, s));
+                    s
+                }
+                Err(v) => return v,
+            }
+        };
+        self.block_density(s, c, f)
+    }
+
+    /// The stored block of frame cell `c`, or (`Err`) its density where a constant holds
+    /// it.
+    #[inline(always)]
+    fn descend(&self, c: [i64; 3], f: Vec3) -> Result<u32, f32> {
         let t = &self.tree;
         let on_edge = |m: i64| c.iter().any(|&x| x & m == m);
         let rs = match &t.top {
@@ -324,22 +386,28 @@ impl VdbGrid {
         };
         let s = if rs & CONST != 0 {
             if rs & EDGE != 0 && on_edge(127) {
-                return self.slow(c, f);
+                return Err(self.slow(c, f));
             }
-            return t.consts[(rs & VALUE) as usize];
+            return Err(t.consts[(rs & VALUE) as usize]);
         } else {
             let [x, y, z] = c.map(|x| ((x >> 3) & 15) as usize);
             t.tables[rs as usize * TABLE_LEN + (x << 8 | y << 4 | z)]
         };
         if s & CONST != 0 {
             if s & EDGE != 0 && on_edge(7) {
-                return self.slow(c, f);
+                return Err(self.slow(c, f));
             }
-            return t.consts[(s & VALUE) as usize];
+            return Err(t.consts[(s & VALUE) as usize]);
         }
+        Ok(s)
+    }
+
+    /// The density in frame cell `c` at fractions `f`, which lies in stored block `s`.
+    #[inline(always)]
+    fn block_density(&self, s: u32, c: [i64; 3], f: Vec3) -> f32 {
         let [x, y, z] = c.map(|x| (x & 7) as usize);
         let q = s as usize * BLOCK_LEN + padded(x, y, z);
-        let d = &t.blocks[q..q + 92];
+        let d = &self.tree.blocks[q..q + 92];
         trilinear([d[0], d[1], d[9], d[10], d[81], d[82], d[90], d[91]], f)
     }
 
