@@ -388,6 +388,18 @@ fn lookup_points(rays: &[Ray], reps: usize, spacing: f32) -> Vec<Vec3> {
     out
 }
 
+/// CPU nanoseconds per scalar lookup at `points`, in their order, for two lookups `a` and
+/// `b` measured in turn five times each (the best of each): on a shared machine the load
+/// changes from one second to the next, and a comparison measured apart can err twofold.
+fn lookup_costs(a: impl Fn(Vec3) -> f32, b: impl Fn(Vec3) -> f32, points: &[Vec3]) -> (f64, f64) {
+    let (mut x, mut y) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..5 {
+        x = x.min(lookup_cost(&a, points));
+        y = y.min(lookup_cost(&b, points));
+    }
+    (x, y)
+}
+
 /// CPU nanoseconds per scalar lookup at `points`, in their order.
 fn lookup_cost(density: impl Fn(Vec3) -> f32, points: &[Vec3]) -> f64 {
     let seconds = per_call(|| {
@@ -608,12 +620,19 @@ fn main() {
                 b(w[0]) == b(w[1])
             })
             .count();
+        let (plain, cached) = lookup_costs(
+            |p| sparse.__density_uncached(p),
+            |p| sparse.__density_cached(p),
+            &points,
+        );
+        let (trait_call, _) = lookup_costs(|p| sparse.density(p), |_| 0.0, &points);
         println!(
-            "  lookups along the rays, {label} ({} points, {:.0} % in the leaf of the one before):\n    VdbGrid scalar {:.1} ns (with a last-leaf cache {:.1} ns), lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
+            "  lookups along the rays, {label} ({} points, {:.0} % in the leaf of the one before):\n    VdbGrid scalar {:.1} ns (with a last-leaf cache {:.1} ns; through Medium::density {:.1} ns), lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
             points.len(),
             100.0 * same as f64 / points.len() as f64,
-            lookup_cost(|p| sparse.density(p), &points),
-            lookup_cost(|p| sparse.__density_cached(p), &points),
+            plain,
+            cached,
+            trait_call,
             lanes_cost(sparse, &points),
             lookup_cost(|p| voxel_global.density(p), &points),
             lanes_cost(&voxel_global, &points),

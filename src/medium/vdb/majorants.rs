@@ -29,8 +29,11 @@ pub enum VdbMajorantKind {
     /// formulas for isotropic chords of a cube), so refining saves `(mubar -
     /// mean(mubar_child)) 2 E h / 3` tentative collisions (`h` the voxel size) for `E / e -
     /// 1` extra segments; the node is refined when the saving exceeds their cost at
-    /// `C = 0.5` lookups a segment (measured with `examples/vdb_cloud.rs`: about 50 ns a
-    /// segment, about 100 ns a lookup on the `512^3` cloud). Empty and constant nodes are
+    /// `C = 2` tentative collisions a segment, as measured on the `512^3` cloud
+    /// (`taskset -c 1 cargo run --release --example vdb_cloud -- --costs`): a segment
+    /// costs the trackers 0.3 to 1.0 tentative collisions (the flight that overshoots
+    /// it, the restart), a node of the walk 0.3 to 0.6 (about 40 ns against 65 to 150 ns a
+    /// collision), and a segment takes 1.6 to 3 nodes. Empty and constant nodes are
     /// never refined, so empty space is crossed in one step per node. A grid spread over
     /// more than `2^21` upper nodes (or whose top is hashed) gets one global bound instead.
     Tree,
@@ -43,9 +46,9 @@ pub enum VdbMajorantKind {
     Global,
 }
 
-/// The cost of a segment, in lookups, in the refinement rule of [`VdbMajorantKind::Tree`]
+/// The cost of a segment, in tentative collisions, in the refinement rule of [`VdbMajorantKind::Tree`]
 /// (see there for the measurement).
-const SEGMENT_COST: f64 = 0.5;
+const SEGMENT_COST: f64 = 2.0;
 
 /// The factor by which a non-constant node's maximum is rounded up (see
 /// [`VoxelGrid`](crate::VoxelGrid)'s notes: the seven lerps can round past their operands).

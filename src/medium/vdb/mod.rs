@@ -339,6 +339,17 @@ impl VdbGrid {
         }
     }
 
+    /// [`density`](Medium::density) as a plain function, for the measurement of
+    /// `examples/vdb_cloud.rs` next to [`__density_cached`](Self::__density_cached).
+    #[doc(hidden)]
+    #[inline]
+    pub fn __density_uncached(&self, p: Vec3) -> f32 {
+        match self.locate(p) {
+            Some((c, f)) => self.cell_density(c, f),
+            None => self.background,
+        }
+    }
+
     /// The density at `p` through this thread's cache of the last stored block (leaf) a
     /// lookup of this tree read, on flat tops (whose frame coordinates pack into the key);
     /// bitwise [`density`](Medium::density). Kept for the measurement of
@@ -479,7 +490,7 @@ impl fmt::Debug for VdbGrid {
 impl Medium for VdbGrid {
     type Majorants<'a> = VdbMajorants<'a>;
 
-    #[inline]
+    #[inline(always)]
     fn density(&self, p: Vec3) -> f32 {
         match self.locate(p) {
             Some((c, f)) => self.cell_density(c, f),
