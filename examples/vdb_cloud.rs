@@ -42,6 +42,38 @@
 //! the time it waited; pin the process with `taskset -c 1`, so that the batch API runs on
 //! one rayon thread). Every timing is the best of three repetitions in the run.
 //!
+//! # What it measured (one pinned run each, a shared machine of 2 cores, load about 10)
+//!
+//! `taskset -c 1 cargo run --release --example vdb_cloud` (17.9 million active voxels):
+//! Tree / Grid(64) efficiency 4.75 (delta, batched), 2.06 (delta, scalar), 14.1 (ratio,
+//! batched), 6.98 (ratio, scalar); Tree / Global 0.90, 0.91, 0.89, 0.89; sparse / dense time
+//! per tentative collision 0.58 to 1.17. The 10x (delta) and 3x (ratio) against the
+//! global bound are not reached, and cannot be on this cloud with these rays: the costs
+//! section shows the bounds' optical depths along the rays at 4.35 (Tree), 1.56 (Grid(64))
+//! and 4.68 (Global) times the exact one, so the tree's bound is 1.08 times tighter than
+//! the global one (5.07 against 5.58 tentative collisions for delta, 12.1 against 13.1 for
+//! ratio): even a free walk would gain less than 1.1x. The voxels come near the peak in
+//! almost every `32^3` block (the billows vary on about 40 voxels), and the rays aim at the
+//! core, crossing little empty space; the tree's own bounds at leaf level are as tight as
+//! the `64^3` grid's (whose cells are leaves here), but their segments cost more than they
+//! save: the walk visits a node in about 40 ns, a segment costs the trackers 0.3 to 1.2
+//! tentative collisions (the flight that overshoots it), a collision 65 to 150 ns, so the
+//! refinement rule of [`VdbMajorantKind::Tree`] prices a segment at 2 collisions and stops
+//! at the regions on most of this cloud (6.2 nodes, 1.9 segments a ray).
+//!
+//! `-- --scale 3` (optical depth 8.4 a ray instead of 2.8): Tree / Grid(64) 2.37, 1.46,
+//! 22.6, 14.7; Tree / Global 0.95, 1.04, 0.95, 0.99; bounds 3.75, 1.56 and 4.68 times the
+//! exact depth. Delta tracking then takes 6.7 tentative collisions with the tree against
+//! 10.6 with the global bound, and the time saved is spent on 3.7 segments a ray; ratio
+//! tracking's variance falls as its rate rises (`exp(-integral(2 mu - mu^2 / lambda))`), so
+//! a tighter rate buys no efficiency where `mu L` is large.
+//!
+//! Lookups: a per-thread last-leaf cache measured no faster than the plain descent: 102.7
+//! against 102.0 ns at ratio tracking's spacing (10 % of the lookups in the leaf of the
+//! one before), 54.1 against 51.1 ns one voxel apart (83 %); at `--scale 3` 68.4 against
+//! 68.4 ns (27 %) and 41.5 against 41.2 ns. The flat top and the region table it skips are
+//! in cache; the voxels it cannot skip are the cost. It is not used.
+//!
 //! The two media agree on the density: voxel `(i, j, k)` of the VDB grid sits at index
 //! coordinate `(i, j, k)`, world `index / N`; the dense grid's sample `(i, j, k)` at its
 //! cell centre, so its box starts half a voxel lower. The cloud is 0 near the box's faces,
