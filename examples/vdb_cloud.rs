@@ -398,7 +398,7 @@ fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize) -> (f64, f64, f64) {
 /// each ray enters the unit cube, exponential steps of mean `spacing` (world units) to
 /// where it leaves.
 fn lookup_points(rays: &[Ray], reps: usize, spacing: f32) -> Vec<Vec3> {
-    let mut rng = Pcg64::seed_from_u64(0x100C_0F5);
+    let mut rng = Pcg64::seed_from_u64(0x0100_C0F5);
     let mut out = Vec::new();
     for r in rays.iter().step_by(reps) {
         let (o, d) = (r.origin(), r.dir());
