@@ -9,6 +9,7 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --core # with a dense core
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (2.)
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --scale 8 # densities x 8
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
 //! ```
 //!
 //! It prints:
@@ -34,7 +35,8 @@
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
 //!
-//! Rays: from a sphere around the cloud towards random points of its core, through to
+//! Rays: from a sphere around the cloud towards random points of its core (with `--wide`,
+//! of the whole ball the unit box holds, as a camera's rays spread over the cloud), through to
 //! infinity, a fixed set from a fixed seed; each ray is estimated `n` times and the
 //! variance is the mean over the rays of each ray's sample variance (the variance of one
 //! pixel's estimate), the time the CPU time per estimate of the process's threads (from
@@ -67,6 +69,15 @@
 //! 10.6 with the global bound, and the time saved is spent on 3.7 segments a ray; ratio
 //! tracking's variance falls as its rate rises (`exp(-integral(2 mu - mu^2 / lambda))`), so
 //! a tighter rate buys no efficiency where `mu L` is large.
+//!
+//! `-- --wide` (rays at the whole box, optical depth 1.1 a ray): bounds 6.63 (Tree), 1.65
+//! (Grid(64)) and 7.71 (Global) times the exact depth; Tree / Grid(64) 3.63, 2.25, 9.29,
+//! 5.27; Tree / Global 0.87, 0.99, 0.88, 0.91. The `64^3` grid, 4.7 times tighter than the
+//! global bound, is itself 2.2 to 10 times less efficient than it: with 5.6 tentative
+//! collisions a delta estimate under the global bound there is little to save, and its 36
+//! segments a ray cost more. A 10x over the global bound needs rays whose global-bound
+//! collisions outnumber the tree's walk and collisions tenfold: far thicker or far more
+//! uneven media than this cloud.
 //!
 //! Lookups: a per-thread last-leaf cache measured no faster than the plain descent: 102.7
 //! against 102.0 ns at ratio tracking's spacing (10 % of the lookups in the leaf of the
@@ -236,8 +247,9 @@ fn dense(n: usize, leaves: &[([i32; 3], Box<[f32; 512]>)]) -> Vec<f32> {
 }
 
 /// `rays` rays from a sphere of radius 1 around the cloud's centre towards random points
-/// of the ball of radius 0.2 about it, each repeated `reps` times (consecutively).
-fn wavefront(rays: usize, reps: usize) -> (Vec<Ray>, Vec<f32>) {
+/// of the ball of radius `aim` about it (0.2, its core; 0.5 with `--wide`, the ball the
+/// unit box holds), each repeated `reps` times (consecutively).
+fn wavefront(rays: usize, reps: usize, aim: f32) -> (Vec<Ray>, Vec<f32>) {
     let mut rng = Pcg64::seed_from_u64(0x5EED_C10D);
     let centre = Vec3::new(0.5, 0.48, 0.5);
     let mut sphere = |r: f32| loop {
@@ -253,7 +265,7 @@ fn wavefront(rays: usize, reps: usize) -> (Vec<Ray>, Vec<f32>) {
     let mut out = Vec::with_capacity(rays * reps);
     for _ in 0..rays {
         let from = centre + sphere(1.0).normalize();
-        let to = centre + sphere(0.2);
+        let to = centre + sphere(aim);
         let ray = Ray::new(from, to - from).unwrap();
         out.extend(std::iter::repeat_n(ray, reps));
     }
@@ -516,6 +528,7 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let core = std::env::args().any(|a| a == "--core");
     let costs_only = std::env::args().any(|a| a == "--costs");
+    let wide = std::env::args().any(|a| a == "--wide");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -537,9 +550,10 @@ fn main() {
             .expect("--rays N");
     }
     println!(
-        "vdb_cloud{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
+        "vdb_cloud{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
         if quick { " --quick" } else { "" },
-        if core { " --core" } else { "" }
+        if core { " --core" } else { "" },
+        if wide { " --wide" } else { "" }
     );
 
     let start = Instant::now();
@@ -596,7 +610,7 @@ fn main() {
         ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
     );
 
-    let (rays, t_max) = wavefront(rays, reps);
+    let (rays, t_max) = wavefront(rays, reps, if wide { 0.5 } else { 0.2 });
     let ratio = RatioTracking::default();
     let delta = DeltaTracking::default();
     let by_kind = |k: VdbMajorantKind| &kinds.iter().find(|x| x.0 == k).unwrap().1;
