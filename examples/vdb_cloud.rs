@@ -7,6 +7,9 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --quick # a 128^3 cloud, for CI
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --rays 1024 # fewer rays
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --core # with a dense core
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (2.)
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --scale 8 # densities x 8
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
 //! ```
 //!
 //! It prints:
@@ -14,15 +17,26 @@
 //! 1. the cloud: leaves, active voxels (non-zero voxels of the leaves), the time to build
 //!    the [`VdbGrid`] from its leaves and each kind of majorants, and the medium's heap
 //!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels;
-//! 2. ratio tracking through the sparse tree against the dense grid of the same data, in
+//! 2. the costs, each alone: the majorant walk of every kind (CPU ns per ray, the nodes its
+//!    DDA visits, ns per node); each kind's majorant optical depth along the rays over the
+//!    exact one (how loose the bound is: the tentative collisions of ratio tracking per
+//!    unit of real optical depth); scalar and lane lookups along the rays, at ratio
+//!    tracking's spacing and one voxel apart, with the share of lookups in the leaf of the
+//!    one before and the time with a last-leaf cache; what one more segment costs the
+//!    trackers (the global bound cut into 16 equal pieces);
+//! 3. ratio tracking through the sparse tree against the dense grid of the same data, in
 //!    nanoseconds per tentative collision, both with one global majorant (so the figure is
 //!    the lookup's cost) and with a `64^3` majorant grid (each medium's own walk), on the
 //!    scalar path and the SIMD-batched one;
-//! 3. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
+//! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
 //!    bound, and the tree's ratio to the other two.
 //!
-//! Rays: from a sphere around the cloud towards random points of its core, through to
+//! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
+//! comparison of the bounds moves with the cloud's optical thickness.
+//!
+//! Rays: from a sphere around the cloud towards random points of its core (with `--wide`,
+//! of the whole ball the unit box holds, as a camera's rays spread over the cloud), through to
 //! infinity, a fixed set from a fixed seed; each ray is estimated `n` times and the
 //! variance is the mean over the rays of each ray's sample variance (the variance of one
 //! pixel's estimate), the time the CPU time per estimate of the process's threads (from
@@ -30,18 +44,62 @@
 //! the time it waited; pin the process with `taskset -c 1`, so that the batch API runs on
 //! one rayon thread). Every timing is the best of three repetitions in the run.
 //!
+//! # What it measured (one pinned run each, a shared machine of 2 cores, load about 10)
+//!
+//! `taskset -c 1 cargo run --release --example vdb_cloud` (17.9 million active voxels):
+//! Tree / Grid(64) efficiency 4.75 (delta, batched), 2.06 (delta, scalar), 14.1 (ratio,
+//! batched), 6.98 (ratio, scalar); Tree / Global 0.90, 0.91, 0.89, 0.89; sparse / dense time
+//! per tentative collision 0.58 to 1.17. The issue's 10x (delta) and 3x (ratio) against the
+//! global bound are not reached, and cannot be on this cloud with these rays: the costs
+//! section shows the bounds' optical depths along the rays at 4.35 (Tree), 1.56 (Grid(64))
+//! and 4.68 (Global) times the exact one, so the tree's bound is 1.08 times tighter than
+//! the global one (5.07 against 5.58 tentative collisions for delta, 12.1 against 13.1 for
+//! ratio): even a free walk would gain less than 1.1x. The voxels come near the peak in
+//! almost every `32^3` block (the billows vary on about 40 voxels), and the rays aim at the
+//! core, crossing little empty space; the tree's own bounds at leaf level are as tight as
+//! the `64^3` grid's (whose cells are leaves here), but their segments cost more than they
+//! save: the walk visits a node in about 40 ns, a segment costs the trackers 0.3 to 1.2
+//! tentative collisions (the flight that overshoots it), a collision 65 to 150 ns, so the
+//! refinement rule of [`VdbMajorantKind::Tree`] prices a segment at 2 collisions and stops
+//! at the regions on most of this cloud (6.2 nodes, 1.9 segments a ray).
+//!
+//! `-- --scale 3` (optical depth 8.4 a ray instead of 2.8): Tree / Grid(64) 2.37, 1.46,
+//! 22.6, 14.7; Tree / Global 0.95, 1.04, 0.95, 0.99; bounds 3.75, 1.56 and 4.68 times the
+//! exact depth. Delta tracking then takes 6.7 tentative collisions with the tree against
+//! 10.6 with the global bound, and the time saved is spent on 3.7 segments a ray; ratio
+//! tracking's variance falls as its rate rises (`exp(-integral(2 mu - mu^2 / lambda))`), so
+//! a tighter rate buys no efficiency where `mu L` is large.
+//!
+//! `-- --wide` (rays at the whole box, optical depth 1.1 a ray): bounds 6.63 (Tree), 1.65
+//! (Grid(64)) and 7.71 (Global) times the exact depth; Tree / Grid(64) 3.63, 2.25, 9.29,
+//! 5.27; Tree / Global 0.87, 0.99, 0.88, 0.91. The `64^3` grid, 4.7 times tighter than the
+//! global bound, is itself 2.2 to 10 times less efficient than it: with 5.6 tentative
+//! collisions a delta estimate under the global bound there is little to save, and its 36
+//! segments a ray cost more. A 10x over the global bound needs rays whose global-bound
+//! collisions outnumber the tree's walk and collisions tenfold: far thicker or far more
+//! uneven media than this cloud.
+//!
+//! Lookups: a per-thread last-leaf cache measured no faster than the plain descent: 102.7
+//! against 102.0 ns at ratio tracking's spacing (10 % of the lookups in the leaf of the
+//! one before), 54.1 against 51.1 ns one voxel apart (83 %); at `--scale 3` 68.4 against
+//! 68.4 ns (27 %) and 41.5 against 41.2 ns. The flat top and the region table it skips are
+//! in cache; the voxels it cannot skip are the cost. It is not used.
+//!
 //! The two media agree on the density: voxel `(i, j, k)` of the VDB grid sits at index
 //! coordinate `(i, j, k)`, world `index / N`; the dense grid's sample `(i, j, k)` at its
 //! cell centre, so its box starts half a voxel lower. The cloud is 0 near the box's faces,
 //! where the two conventions differ.
 
 use nulltrack::medium::VdbMajorantKind;
+use nulltrack::simd::Vec3x16;
+use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
-    Aabb, DeltaTracking, Estimate, Medium, RatioTracking, Ray, TransmittanceEstimator, VdbGrid,
-    Vec3, VoxelGrid, batch,
+    Aabb, DeltaTracking, Estimate, MajorantSegment, Medium, RatioTracking, Ray,
+    TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
+use std::hint::black_box;
 use std::time::Instant;
 
 /// A ball of the cloud: centre and radius, in units of the extent.
@@ -104,7 +162,7 @@ fn value_noise(p: [f64; 3], cell: f64, seed: u32) -> f64 {
 /// The cloud's density at voxel `v` of an extent of `n` voxels: the union of the balls with
 /// a surface moved by two octaves of noise, and a density inside that varies by a factor of
 /// ten (billows), so that a global bound is loose.
-fn cloud(v: [i64; 3], n: f64, core: bool) -> f32 {
+fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
     let p = v.map(|c| c as f64 / n);
     let dense = if core {
         let d = [0, 1, 2].map(|a| p[a] - CORE.0[a]);
@@ -125,16 +183,16 @@ fn cloud(v: [i64; 3], n: f64, core: bool) -> f32 {
         .fold(f64::NEG_INFINITY, f64::max);
     let s = shape + ROUGHNESS * (noise - 0.5);
     if s <= 0.0 {
-        return dense as f32;
+        return (scale * dense) as f32;
     }
     let edge = (s * 6.0).min(1.0);
     let billow = 0.1 + 0.9 * ((noise - 0.3) / 0.5).clamp(0.0, 1.0).powi(2);
-    (PEAK * edge * billow + dense) as f32
+    (scale * (PEAK * edge * billow + dense)) as f32
 }
 
 /// The cloud's leaves over an extent of `n` voxels (a multiple of 8): every block within
 /// reach of a ball that has a non-zero voxel.
-fn leaves(n: usize, core: bool) -> Vec<([i32; 3], Box<[f32; 512]>)> {
+fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
     let nb = (n / 8) as i64;
     let nf = n as f64;
     let mut out = Vec::new();
@@ -160,6 +218,7 @@ fn leaves(n: usize, core: bool) -> Vec<([i32; 3], Box<[f32; 512]>)> {
                         ],
                         nf,
                         core,
+                        scale,
                     )
                 }));
                 if values.iter().any(|&v| v > 0.0) {
@@ -188,8 +247,9 @@ fn dense(n: usize, leaves: &[([i32; 3], Box<[f32; 512]>)]) -> Vec<f32> {
 }
 
 /// `rays` rays from a sphere of radius 1 around the cloud's centre towards random points
-/// of the ball of radius 0.2 about it, each repeated `reps` times (consecutively).
-fn wavefront(rays: usize, reps: usize) -> (Vec<Ray>, Vec<f32>) {
+/// of the ball of radius `aim` about it (0.2, its core; 0.5 with `--wide`, the ball the
+/// unit box holds), each repeated `reps` times (consecutively).
+fn wavefront(rays: usize, reps: usize, aim: f32) -> (Vec<Ray>, Vec<f32>) {
     let mut rng = Pcg64::seed_from_u64(0x5EED_C10D);
     let centre = Vec3::new(0.5, 0.48, 0.5);
     let mut sphere = |r: f32| loop {
@@ -205,7 +265,7 @@ fn wavefront(rays: usize, reps: usize) -> (Vec<Ray>, Vec<f32>) {
     let mut out = Vec::with_capacity(rays * reps);
     for _ in 0..rays {
         let from = centre + sphere(1.0).normalize();
-        let to = centre + sphere(0.2);
+        let to = centre + sphere(aim);
         let ray = Ray::new(from, to - from).unwrap();
         out.extend(std::iter::repeat_n(ray, reps));
     }
@@ -253,6 +313,169 @@ fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize) -> f64 {
         .map(|r| m.majorants(r, f32::INFINITY).count())
         .sum::<usize>() as f64
         / n as f64
+}
+
+/// A medium whose every majorant segment is cut into `pieces` equal segments of the same
+/// bounds: the same collisions, `pieces` times the segments, to measure what a segment
+/// costs a tracker.
+struct Pieces<'a, M> {
+    inner: &'a M,
+    pieces: usize,
+}
+
+impl<M: Medium> Medium for Pieces<'_, M> {
+    type Majorants<'b>
+        = std::vec::IntoIter<MajorantSegment>
+    where
+        Self: 'b;
+
+    fn density(&self, p: Vec3) -> f32 {
+        self.inner.density(p)
+    }
+
+    #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        self.inner.density_lanes(p, active)
+    }
+
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        let mut out = Vec::new();
+        for s in self.inner.majorants(ray, t_max) {
+            let len = (s.t_max - s.t_min) / self.pieces as f32;
+            for k in 0..self.pieces {
+                let a = s.t_min + k as f32 * len;
+                let b = if k + 1 == self.pieces {
+                    s.t_max
+                } else {
+                    s.t_min + (k + 1) as f32 * len
+                };
+                out.push(MajorantSegment {
+                    t_min: a,
+                    t_max: b,
+                    ..s
+                });
+            }
+        }
+        out.into_iter()
+    }
+}
+
+/// CPU seconds per call of `work`: repeated until a repetition takes at least 50 ms (the
+/// scheduler's statistics advance in ticks), best of three such repetitions.
+fn per_call(mut work: impl FnMut()) -> f64 {
+    let mut calls = 1u32;
+    loop {
+        let start = cpu_seconds();
+        for _ in 0..calls {
+            work();
+        }
+        if cpu_seconds() - start >= 0.05 || calls >= 1 << 20 {
+            break;
+        }
+        calls *= 2;
+    }
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let start = cpu_seconds();
+        for _ in 0..calls {
+            work();
+        }
+        best = best.min((cpu_seconds() - start) / calls as f64);
+    }
+    best
+}
+
+/// The walk alone: CPU nanoseconds per ray to take every segment, nodes the DDA visits per
+/// ray and segments per ray, over the distinct rays.
+fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize) -> (f64, f64, f64) {
+    let distinct: Vec<Ray> = rays.iter().step_by(reps).copied().collect();
+    let (mut nodes, mut segs) = (0u64, 0u64);
+    for r in &distinct {
+        let mut w = g.majorants(r, f32::INFINITY);
+        segs += w.by_ref().count() as u64;
+        nodes += w.__nodes_visited() as u64;
+    }
+    let seconds = per_call(|| {
+        for r in &distinct {
+            for s in g.majorants(black_box(r), f32::INFINITY) {
+                black_box(s);
+            }
+        }
+    });
+    let n = distinct.len() as f64;
+    (seconds * 1e9 / n, nodes as f64 / n, segs as f64 / n)
+}
+
+/// Points along the distinct rays where a tracker would look the density up: from where
+/// each ray enters the unit cube, exponential steps of mean `spacing` (world units) to
+/// where it leaves.
+fn lookup_points(rays: &[Ray], reps: usize, spacing: f32) -> Vec<Vec3> {
+    let mut rng = Pcg64::seed_from_u64(0x0100_C0F5);
+    let mut out = Vec::new();
+    for r in rays.iter().step_by(reps) {
+        let (o, d) = (r.origin(), r.dir());
+        let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+        for a in 0..3 {
+            let (p, q) = ((0.0 - o[a]) / d[a], (1.0 - o[a]) / d[a]);
+            t0 = t0.max(p.min(q));
+            t1 = t1.min(p.max(q));
+        }
+        let mut t = t0;
+        loop {
+            t -= spacing * (1.0 - rng.random::<f32>()).ln();
+            if !(t < t1) {
+                break;
+            }
+            out.push(r.at(t));
+        }
+    }
+    out
+}
+
+/// CPU nanoseconds per scalar lookup at `points`, in their order, for two lookups `a` and
+/// `b` measured in turn five times each (the best of each): on a shared machine the load
+/// changes from one second to the next, and a comparison measured apart can err twofold.
+fn lookup_costs(a: impl Fn(Vec3) -> f32, b: impl Fn(Vec3) -> f32, points: &[Vec3]) -> (f64, f64) {
+    let (mut x, mut y) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..5 {
+        x = x.min(lookup_cost(&a, points));
+        y = y.min(lookup_cost(&b, points));
+    }
+    (x, y)
+}
+
+/// CPU nanoseconds per scalar lookup at `points`, in their order.
+fn lookup_cost(density: impl Fn(Vec3) -> f32, points: &[Vec3]) -> f64 {
+    let seconds = per_call(|| {
+        let mut sum = 0.0f32;
+        for &p in points {
+            sum += density(black_box(p));
+        }
+        black_box(sum);
+    });
+    seconds * 1e9 / points.len() as f64
+}
+
+/// CPU nanoseconds per lane of `density_lanes` at `points`, 16 consecutive points per call
+/// (best of three), at the machine's SIMD level.
+fn lanes_cost<M: Medium>(m: &M, points: &[Vec3]) -> f64 {
+    #[inline(always)]
+    fn sweep<S: Simd, M: Medium>(simd: S, m: &M, points: &[Vec3]) -> f32 {
+        let all = mask32x16::from_bitmask(simd, 0xFFFF);
+        let mut sum = 0.0f32;
+        for c in points.chunks_exact(16) {
+            let p = Vec3x16::from_fn(simd, |l| c[l]);
+            let d: [f32; 16] = m.density_lanes(&p, all).into();
+            sum += d[0] + d[15];
+        }
+        sum
+    }
+    let level = Level::new();
+    let seconds = per_call(|| {
+        let sum = fearless_simd::dispatch!(level, simd => sweep(simd, m, black_box(points)));
+        black_box(sum);
+    });
+    seconds * 1e9 / (points.len() / 16 * 16) as f64
 }
 
 fn run<E: TransmittanceEstimator, M: Medium>(
@@ -304,12 +527,22 @@ fn run<E: TransmittanceEstimator, M: Medium>(
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let core = std::env::args().any(|a| a == "--core");
+    let costs_only = std::env::args().any(|a| a == "--costs");
+    let wide = std::env::args().any(|a| a == "--wide");
+    let args: Vec<String> = std::env::args().collect();
+    let scale: f64 = match args.iter().position(|a| a == "--scale") {
+        Some(i) => args
+            .get(i + 1)
+            .and_then(|x| x.parse().ok())
+            .filter(|&x: &f64| x > 0.0 && x.is_finite())
+            .expect("--scale K (a positive factor)"),
+        None => 1.0,
+    };
     let (n, mut rays, reps) = if quick {
         (128, 512, 16)
     } else {
         (512, 4096, 32)
     };
-    let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--rays") {
         rays = args
             .get(i + 1)
@@ -317,13 +550,14 @@ fn main() {
             .expect("--rays N");
     }
     println!(
-        "vdb_cloud{}{}: a {n}^3 procedural cloud, {rays} rays x {reps} estimates, CPU time, best of 3",
+        "vdb_cloud{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
         if quick { " --quick" } else { "" },
-        if core { " --core" } else { "" }
+        if core { " --core" } else { "" },
+        if wide { " --wide" } else { "" }
     );
 
     let start = Instant::now();
-    let leaves = leaves(n, core);
+    let leaves = leaves(n, core, scale);
     let generated = start.elapsed().as_secs_f64();
     let active: usize = leaves
         .iter()
@@ -376,10 +610,118 @@ fn main() {
         ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
     );
 
-    let (rays, t_max) = wavefront(rays, reps);
+    let (rays, t_max) = wavefront(rays, reps, if wide { 0.5 } else { 0.2 });
     let ratio = RatioTracking::default();
     let delta = DeltaTracking::default();
     let by_kind = |k: VdbMajorantKind| &kinds.iter().find(|x| x.0 == k).unwrap().1;
+
+    println!("\ncosts: the walk alone (every segment of the distinct rays) and lookups alone");
+    for (kind, g, _) in &kinds {
+        let (ns, nodes, segs) = walk_cost(g, &rays, reps);
+        println!(
+            "  walk {:<9} {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node",
+            format!("{kind:?}"),
+            ns / nodes.max(1.0)
+        );
+    }
+    // How loose each kind's bound is along the rays: its optical depth (the tentative
+    // collisions of ratio tracking, which walks the whole ray) over the exact one.
+    let exact: f64 = rays
+        .iter()
+        .step_by(reps)
+        .map(|r| tree.optical_depth(r, f32::INFINITY).unwrap())
+        .sum::<f64>()
+        / (rays.len() / reps) as f64;
+    for (kind, g, _) in &kinds {
+        let bound: f64 = rays
+            .iter()
+            .step_by(reps)
+            .map(|r| {
+                g.majorants(r, f32::INFINITY)
+                    .map(|s| s.majorant as f64 * (s.t_max - s.t_min) as f64)
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (rays.len() / reps) as f64;
+        println!(
+            "  bound {:<9} majorant optical depth {bound:7.2} per ray, {:.2} x the exact {exact:.2}",
+            format!("{kind:?}"),
+            bound / exact
+        );
+    }
+    for (label, spacing) in [
+        (
+            "ratio tracking's spacing under the global bound",
+            (1.0 / (scale * PEAK)) as f32,
+        ),
+        ("one voxel apart", h as f32),
+    ] {
+        let points = lookup_points(&rays, reps, spacing);
+        let sparse = by_kind(VdbMajorantKind::Tree);
+        // Consecutive points in one leaf: the last-leaf cache's hits.
+        let same = points
+            .windows(2)
+            .filter(|w| {
+                let b = |p: Vec3| (p * n as f32).floor().as_ivec3() >> 3;
+                b(w[0]) == b(w[1])
+            })
+            .count();
+        let (plain, cached) = lookup_costs(
+            |p| sparse.__density_uncached(p),
+            |p| sparse.__density_cached(p),
+            &points,
+        );
+        let (trait_call, _) = lookup_costs(|p| sparse.density(p), |_| 0.0, &points);
+        println!(
+            "  lookups along the rays, {label} ({} points, {:.0} % in the leaf of the one before):\n    VdbGrid scalar {:.1} ns (with a last-leaf cache {:.1} ns; through Medium::density {:.1} ns), lanes {:.1} ns/lane; VoxelGrid scalar {:.1} ns, lanes {:.1} ns/lane",
+            points.len(),
+            100.0 * same as f64 / points.len() as f64,
+            plain,
+            cached,
+            trait_call,
+            lanes_cost(sparse, &points),
+            lookup_cost(|p| voxel_global.density(p), &points),
+            lanes_cost(&voxel_global, &points),
+        );
+    }
+
+    // What a segment costs the trackers: the global bound's one segment cut into pieces.
+    {
+        let global = by_kind(VdbMajorantKind::Global);
+        for (name, scalar) in [("batched", false), ("scalar", true)] {
+            let one = run(
+                &ratio,
+                &Pieces {
+                    inner: global,
+                    pieces: 1,
+                },
+                &rays,
+                &t_max,
+                reps,
+                scalar,
+            );
+            let many = run(
+                &ratio,
+                &Pieces {
+                    inner: global,
+                    pieces: 16,
+                },
+                &rays,
+                &t_max,
+                reps,
+                scalar,
+            );
+            let per_segment = (many.seconds - one.seconds) * 1e9 / (15 * one.estimates) as f64;
+            let per_collision = one.seconds * 1e9 / one.collisions as f64;
+            println!(
+                "  ratio {name:<7} a segment costs {per_segment:.1} ns, a tentative collision at most {per_collision:.1} ns: {:.2} collisions a segment (global bound cut into 1 and 16 pieces)",
+                per_segment / per_collision
+            );
+        }
+    }
+    if costs_only {
+        return;
+    }
 
     println!(
         "\nratio tracking, ns per tentative collision (sparse / dense: time ratio, target <= 2)"
