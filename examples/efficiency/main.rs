@@ -13,8 +13,10 @@
 //! one row after another; they are noisy. Everything else is deterministic: the same seed
 //! gives the same numbers whatever the thread count. See `examples/efficiency/README.md`.
 
+mod cloud;
 mod output;
 mod plot;
+mod sweep;
 // The bench and the test include this file too and use parts the example does not.
 #[allow(dead_code)]
 mod study;
@@ -92,6 +94,56 @@ struct Args {
     /// Estimators to run, comma-separated [default: all].
     #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     estimators: Vec<String>,
+
+    /// Run the majorant sweep instead of the k study: every estimator's `Default` on each
+    /// voxel grid as built (the study's spiky grid and a procedural cloud), against majorant
+    /// resolutions {1, 2, 4, 8, 16, 32}^3 x `Loosened` k in {1, 2, 4, 8, 16}, on a single
+    /// ray and on a wavefront (an orthographic view of the grid's bounds); writes
+    /// sweep.csv, sweep.md and the sweep_*.svg charts.
+    #[arg(long)]
+    sweep: bool,
+
+    /// Run the sweep on this Mitsuba 3 `.vol` grid (instead of the study's grids).
+    #[arg(long, value_name = "FILE", conflicts_with = "vdb")]
+    vol: Option<PathBuf>,
+
+    /// Run the sweep on this OpenVDB `.vdb` or NanoVDB `.nvdb` file's float grid (the one
+    /// named `density`, or the only one; see --grid), its tree majorants as read against
+    /// fixed majorant grids {1, ..., 32, 64}^3 and the tree, each loosened by k.
+    #[arg(long, value_name = "FILE")]
+    vdb: Option<PathBuf>,
+
+    /// The grid of the --vdb file to read.
+    #[arg(long, value_name = "NAME", requires = "vdb")]
+    grid: Option<String>,
+
+    /// The sweep's single ray on a --vol or --vdb grid, `ox,oy,oz,dx,dy,dz,t_max` in world
+    /// units [default: through the centre of the grid's bounds along (1, 0.31, 0.17), from a
+    /// diagonal before it to a diagonal past it].
+    #[arg(
+        long,
+        value_name = "RAY",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    ray: Vec<f32>,
+
+    /// The procedural cloud's resolution per axis in the sweep.
+    #[arg(long, value_name = "N", default_value_t = 256, value_parser = clap::value_parser!(u64).range(8..=1024))]
+    cloud: u64,
+
+    /// The wavefront's side in pixels [default: 32, or 16 with --quick].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
+    pixels: Option<u64>,
+
+    /// Estimates per pixel of the wavefront [default: 16, or 8 with --quick].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(2..=4096))]
+    per_pixel: Option<u64>,
+
+    /// Also write the sweep's tables into this Markdown file, between the lines
+    /// `<!-- sweep:begin -->` and `<!-- sweep:end -->` (e.g. examples/efficiency/README.md).
+    #[arg(long, value_name = "FILE")]
+    sweep_readme: Option<PathBuf>,
 }
 
 /// The `--engine` choices.
@@ -117,6 +169,7 @@ fn engine_label(engine: Engine) -> String {
 /// What went wrong, in words.
 enum AppError {
     Study(StudyError),
+    Read(PathBuf, String),
     Io(PathBuf, std::io::Error),
     Dir(PathBuf, std::io::Error),
     Plot(PathBuf, String),
@@ -128,6 +181,7 @@ impl fmt::Display for AppError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             AppError::Study(e) => write!(f, "{e}"),
+            AppError::Read(p, e) => write!(f, "cannot read {}: {e}", p.display()),
             AppError::Io(p, e) => write!(f, "cannot write {}: {e}", p.display()),
             AppError::Dir(p, e) => write!(f, "cannot create the folder {}: {e}", p.display()),
             AppError::Plot(p, e) => write!(f, "cannot draw {}: {e}", p.display()),
@@ -281,6 +335,9 @@ fn check(rows: &[Row]) -> Checks {
 
 fn main() -> Result<(), AppError> {
     let args = Args::parse();
+    if args.sweep || args.vol.is_some() || args.vdb.is_some() {
+        return run_sweep(&args);
+    }
     let started = Instant::now();
     let ks: Vec<f32> = if args.quick {
         vec![1.0, 16.0, 64.0]
@@ -509,5 +566,284 @@ fn main() -> Result<(), AppError> {
         Ok(())
     } else {
         Err(AppError::Check(checks.problems))
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The majorant sweep (--sweep, --vol, --vdb)
+// ---------------------------------------------------------------------------------------
+
+/// The Default's efficiency as a fraction of the best hand-picked configuration's that issue
+/// 12 asks for.
+const SWEEP_TARGET: f64 = 0.8;
+
+/// The lines around the sweep's tables in a Markdown file (`--sweep-readme`).
+const SWEEP_BEGIN: &str = "<!-- sweep:begin -->";
+const SWEEP_END: &str = "<!-- sweep:end -->";
+
+/// The file's stem, for a subject's name.
+fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "grid".to_string())
+}
+
+/// The sweep's grids: the user's (`--vol`, `--vdb`), or the study's spiky grid along the
+/// study ray and the procedural cloud along a ray through its centre.
+fn sweep_subjects(args: &Args, size: &sweep::Size) -> Result<Vec<sweep::Subject>, AppError> {
+    use sweep::{Grid, Subject};
+    let (side, per_pixel) = (size.side, size.per_pixel);
+    let ray = match args.ray.as_slice() {
+        [] => None,
+        &[ox, oy, oz, dx, dy, dz, t_max] => {
+            let ray = nulltrack::Ray::new(
+                nulltrack::Vec3::new(ox, oy, oz),
+                nulltrack::Vec3::new(dx, dy, dz),
+            )
+            .map_err(|e| AppError::Usage(format!("--ray: {e}")))?;
+            if !(t_max > 0.0 && t_max.is_finite()) {
+                return Err(AppError::Usage(format!(
+                    "--ray: t_max must be positive and finite, got {t_max}"
+                )));
+            }
+            Some((ray, t_max))
+        }
+        other => {
+            return Err(AppError::Usage(format!(
+                "--ray takes 7 numbers, ox,oy,oz,dx,dy,dz,t_max; got {}",
+                other.len()
+            )));
+        }
+    };
+    let user = |name: String, path: &Path, grid: Grid| -> Result<Vec<Subject>, AppError> {
+        let title = format!("{}: {}", path.display(), grid.describe());
+        Ok(vec![Subject::new(name, title, grid, ray, side, per_pixel)?])
+    };
+    if let Some(path) = &args.vol {
+        let grid = nulltrack::VoxelGrid::read_vol(path)
+            .map_err(|e| AppError::Read(path.clone(), e.to_string()))?;
+        return user(stem(path), path, Grid::Voxel(grid));
+    }
+    if let Some(path) = &args.vdb {
+        let grid = match &args.grid {
+            Some(name) => nulltrack::VdbGrid::open_grid(path, name),
+            None => nulltrack::VdbGrid::open(path),
+        }
+        .map_err(|e| AppError::Read(path.clone(), e.to_string()))?;
+        let name = format!("{}-{}", stem(path), grid.name());
+        return user(name, path, Grid::Vdb(grid));
+    }
+    if ray.is_some() {
+        return Err(AppError::Usage(
+            "--ray is for a grid of --vol or --vdb; the study's grids have their rays".into(),
+        ));
+    }
+    let spiky = Grid::Voxel(study::spiky_grid()?);
+    let spiky_title = format!(
+        "the study's spiky grid ({}), along the study ray",
+        spiky.describe()
+    );
+    let n = args.cloud as usize;
+    let cloud = Grid::Voxel(cloud::cloud_grid(n).map_err(StudyError::from)?);
+    let cloud_title = format!(
+        "a procedural cloud ({}), along a ray through its centre",
+        cloud.describe()
+    );
+    Ok(vec![
+        Subject::new(
+            "spiky".to_string(),
+            spiky_title,
+            spiky,
+            Some((study::study_ray()?, study::T_MAX)),
+            side,
+            per_pixel,
+        )?,
+        Subject::new(
+            format!("cloud-{n}"),
+            cloud_title,
+            cloud,
+            None,
+            side,
+            per_pixel,
+        )?,
+    ])
+}
+
+/// Replaces the text between [`SWEEP_BEGIN`] and [`SWEEP_END`] in the file at `path`.
+fn replace_block(path: &Path, block: &str) -> Result<(), AppError> {
+    let text =
+        fs::read_to_string(path).map_err(|e| AppError::Read(path.to_path_buf(), e.to_string()))?;
+    let (Some(a), Some(b)) = (text.find(SWEEP_BEGIN), text.find(SWEEP_END)) else {
+        return Err(AppError::Usage(format!(
+            "{} has no lines {SWEEP_BEGIN} and {SWEEP_END} to write the sweep between",
+            path.display()
+        )));
+    };
+    if b < a {
+        return Err(AppError::Usage(format!(
+            "{}: {SWEEP_END} comes before {SWEEP_BEGIN}",
+            path.display()
+        )));
+    }
+    let new = format!("{}{SWEEP_BEGIN}\n{block}{}", &text[..a], &text[b..]);
+    write(path, &new)
+}
+
+fn run_sweep(args: &Args) -> Result<(), AppError> {
+    use sweep::{Mode, SweepRow, Sweeper};
+    let started = Instant::now();
+    let mut size = sweep::Size::new(args.quick);
+    if let Some(p) = args.pixels {
+        size.side = p as usize;
+    }
+    if let Some(p) = args.per_pixel {
+        size.per_pixel = p as usize;
+    }
+    if let Some(n) = args.samples {
+        size.budget.max_samples = n;
+        size.budget.min_samples = size.budget.min_samples.min(n);
+    }
+    if let Some(l) = args.lookups {
+        size.budget.lookups = l as f64;
+    }
+    eprintln!("building the grids ...");
+    let subjects = sweep_subjects(args, &size)?;
+    let build_seconds = started.elapsed().as_secs_f64();
+    let specs: Vec<&Spec> = pick(&ESTIMATORS, |s| s.name, &args.estimators, "estimator")?;
+    make_dir(&args.out)?;
+    let pool = study::single_thread_pool()?;
+    let engine = match args.engine {
+        EngineArg::Lanes => Engine::lanes(),
+        EngineArg::Scalar => Engine::Scalar,
+    };
+    let sweeper = Sweeper {
+        pool: &pool,
+        engine,
+        size,
+        seed: args.seed,
+    };
+    let bar = ProgressBar::new(Sweeper::count(&subjects, &specs) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} rows  {elapsed_precise} (eta {eta})  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let measure_start = Instant::now();
+    let rows = sweeper.run(&subjects, &specs, &bar)?;
+    bar.finish_and_clear();
+    let measured = measure_start.elapsed().as_secs_f64();
+
+    let (problems, z) = sweep::check(&rows, &subjects, ALPHA);
+    let (met, all) = sweep::verdict_count(&rows, &subjects, &specs, SWEEP_TARGET);
+    let command = format!(
+        "cargo run --release --example efficiency -- {}",
+        std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+    );
+    let grids: String = subjects
+        .iter()
+        .map(|s| {
+            format!(
+                "- `{}`: {}; single ray {} (optical depth {:.3}, T = {:.4}); wavefront {} x {} rays along ({}, {}, {}) over its bounds, {} estimates each\n",
+                s.name,
+                s.title,
+                s.ray_label,
+                s.tau,
+                s.exact,
+                s.view.side,
+                s.view.side,
+                sweep::VIEW_DIR[0],
+                sweep::VIEW_DIR[1],
+                sweep::VIEW_DIR[2],
+                s.view.per_pixel
+            )
+        })
+        .collect();
+    let verdict = if problems.is_empty() {
+        format!(
+            "all passed (no walk without a sample, no lookup above a bound, every single-ray mean within |z| <= {z:.2} of the exact answer, alpha = {ALPHA} Sidak-corrected)"
+        )
+    } else {
+        format!(
+            "{} failed:\n\n{}",
+            problems.len(),
+            problems
+                .iter()
+                .map(|p| format!("- {p}\n"))
+                .collect::<String>()
+        )
+    };
+    let block = format!(
+        "Regenerate with `{command}` (seed {}, engine {}, {} rows in {measured:.0} s of measurement after {build_seconds:.1} s building the grids; \
+         single ray: between {} and {} estimates a row aiming at {} lookups; timed on one thread).\n\n{grids}\n\
+         **{met} of {all}** fractions are at least {SWEEP_TARGET} (below it in bold). A fraction is the `Default`'s efficiency \
+         (the estimator's `Default` on the grid as built, not loosened) divided by the best of the configurations by hand \
+         (majorant resolution x `Loosened` k); above 1 the `Default` beats them all. Per second is one run's timings \
+         (noisy, a factor of about 1.5 between runs on a shared machine); per lookup is deterministic for the seed. \
+         The best of 30 noisy figures is biased up, so a `Default` as good as the best reads a little below 1.\n\n\
+         {}\n### The best estimator and majorant structure per grid\n\n{}\n### Checks\n\n{verdict}\n",
+        args.seed,
+        engine_label(engine),
+        rows.len(),
+        size.budget.min_samples,
+        size.budget.max_samples,
+        size.budget.lookups,
+        sweep::verdict_table(&rows, &subjects, &specs, SWEEP_TARGET),
+        sweep::winners_table(&rows, &subjects),
+    );
+    let md = format!(
+        "# The majorant sweep\n\n{block}\n## The Defaults' own figures\n\n{}",
+        sweep::defaults_table(&rows)
+    );
+    write(&args.out.join("sweep.csv"), &sweep::csv(&rows))?;
+    write(&args.out.join("sweep.md"), &md)?;
+    if let Some(path) = &args.sweep_readme {
+        replace_block(path, &block)?;
+    }
+    let mut charts = Vec::new();
+    for s in &subjects {
+        for mode in [Mode::Single, Mode::Wavefront] {
+            for (which, eff) in [
+                (
+                    Efficiency::Time,
+                    SweepRow::efficiency_time as fn(&SweepRow) -> f64,
+                ),
+                (Efficiency::Lookups, SweepRow::efficiency_lookups),
+            ] {
+                let tag = match which {
+                    Efficiency::Time => "second",
+                    Efficiency::Lookups => "lookup",
+                };
+                let path = args
+                    .out
+                    .join(format!("sweep_{}_{}_per_{tag}.svg", s.name, mode.name()));
+                draw(path.clone(), |p| {
+                    plot::sweep_chart(p, s, &rows, &specs, mode, which, eff)
+                })?;
+                charts.push(path);
+            }
+        }
+    }
+
+    println!(
+        "{} rows in {measured:.1} s of measurement ({build_seconds:.1} s building the grids); written to {}\n",
+        rows.len(),
+        args.out.display()
+    );
+    println!("{grids}");
+    println!(
+        "The Defaults against the best configuration by hand ({met} of {all} fractions at least {SWEEP_TARGET}):\n\n{}",
+        sweep::verdict_table(&rows, &subjects, &specs, SWEEP_TARGET)
+    );
+    println!(
+        "The best estimator and majorant structure:\n\n{}",
+        sweep::winners_table(&rows, &subjects)
+    );
+    println!("charts: {}", charts.len());
+    if problems.is_empty() {
+        println!("checks passed: {verdict}");
+        Ok(())
+    } else {
+        Err(AppError::Check(problems))
     }
 }

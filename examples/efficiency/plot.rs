@@ -5,7 +5,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-use crate::study::{Case, ESTIMATORS, Family, KS, Row};
+use crate::study::{Case, ESTIMATORS, Family, KS, Row, Spec};
+use crate::sweep::{Mode, SWEEP_KS, Subject, SweepRow};
 
 /// Null-collision trackers are drawn with circles, the power-series and ray-marching
 /// estimators with triangles.
@@ -437,5 +438,162 @@ pub fn efficiency_overview(
         efficiency_panel(area, &case.title, case, rows, which, 11)?;
     }
     legend(&right.margin(30, 0, 0, 0), 12, &["Higher is better."])?;
+    root.present().map_err(err)
+}
+
+/// The majorant sweep on one grid and one kind of rays: one panel per estimator, the
+/// efficiency `eff` of each hand-picked structure against k (one line each), relative to
+/// the best hand-picked configuration of that estimator, and the `Default`'s as a dashed
+/// black line; the thin red line is issue 12's target, 0.8.
+pub fn sweep_chart(
+    path: &Path,
+    subject: &Subject,
+    rows: &[SweepRow],
+    specs: &[&Spec],
+    mode: Mode,
+    which: Efficiency,
+    eff: fn(&SweepRow) -> f64,
+) -> Result<(), String> {
+    let cols = 5usize;
+    let rows_n = specs.len().div_ceil(cols).max(1);
+    let root = SVGBackend::new(path, (1720, 380 * rows_n as u32 + 60)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let what = match which {
+        Efficiency::Lookups => "per lookup",
+        Efficiency::Time => "per second",
+    };
+    let rays = match mode {
+        Mode::Single => "one ray",
+        Mode::Wavefront => "a wavefront of rays",
+    };
+    let root = root
+        .titled(
+            &format!(
+                "Efficiency {what} relative to the best by hand, {rays}: {}",
+                subject.name
+            ),
+            ("sans-serif", 20),
+        )
+        .map_err(err)?;
+    let (grid, right) = root.split_horizontally(1500);
+    let structures = subject.grid.structures();
+    let ks: Vec<f64> = SWEEP_KS.iter().map(|&k| k as f64).collect();
+    for (area, spec) in grid.split_evenly((rows_n, cols)).iter().zip(specs) {
+        let mine: Vec<&SweepRow> = rows
+            .iter()
+            .filter(|r| {
+                r.subject == subject.name && r.mode == mode && r.estimator == spec.name && r.ok()
+            })
+            .collect();
+        let best = mine
+            .iter()
+            .filter(|r| !r.config.is_default())
+            .map(|r| eff(r))
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, f64::max);
+        if best <= 0.0 {
+            continue;
+        }
+        let rel = |r: &SweepRow| eff(r) / best;
+        let default = mine.iter().find(|r| r.config.is_default()).map(|r| rel(r));
+        let (y0, y1) = log_range(
+            mine.iter().map(|r| rel(r)).chain([1.0, 0.8]).chain(default),
+            1.5,
+        );
+        let mut chart = ChartBuilder::on(area)
+            .caption(spec.name, ("sans-serif", 14))
+            .margin(6)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(
+                (0.8f64..20.0).log_scale().with_key_points(ks.clone()),
+                (y0..y1.min(1e6)).log_scale(),
+            )
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_max_light_lines(0)
+            .y_max_light_lines(0)
+            .bold_line_style(RGBColor(225, 225, 225))
+            .x_desc("k")
+            .x_label_formatter(&|v| format!("{v}"))
+            .y_label_formatter(&sci)
+            .label_style(("sans-serif", 11))
+            .axis_desc_style(("sans-serif", 11))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                vec![(0.8, 0.8), (20.0, 0.8)],
+                RGBColor(214, 39, 40).stroke_width(1),
+            ))
+            .map_err(err)?;
+        if let Some(d) = default {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(0.8, d), (20.0, d)],
+                    6,
+                    4,
+                    BLACK.stroke_width(2),
+                ))
+                .map_err(err)?;
+        }
+        for (i, st) in structures.iter().enumerate() {
+            let mut pts: Vec<(f64, f64)> = mine
+                .iter()
+                .filter(|r| r.config.structure == *st)
+                .filter_map(|r| r.config.k.map(|k| (k as f64, rel(r))))
+                .filter(|p| p.1.is_finite() && p.1 > 0.0)
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour(i).stroke_width(2)))
+                .map_err(err)?;
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour(i).filled())))
+                .map_err(err)?;
+        }
+    }
+    // The legend: one line per structure, the Default, the target.
+    let right = right.margin(40, 0, 0, 0);
+    let (step, font) = (24i32, 13u32);
+    let mut y = step;
+    let text = |area: &DrawingArea<SVGBackend, Shift>, s: &str, y: i32| {
+        area.draw(&Text::new(
+            s.to_string(),
+            (42, y - font as i32 / 2 - 1),
+            ("sans-serif", font).into_font().color(&BLACK),
+        ))
+        .map_err(err)
+    };
+    for (i, st) in structures.iter().enumerate() {
+        right
+            .draw(&PathElement::new(
+                vec![(6, y), (34, y)],
+                colour(i).stroke_width(2),
+            ))
+            .map_err(err)?;
+        text(&right, &subject.grid.label(*st), y)?;
+        y += step;
+    }
+    right
+        .draw(&PathElement::new(
+            vec![(6, y), (34, y)],
+            BLACK.stroke_width(2),
+        ))
+        .map_err(err)?;
+    text(
+        &right,
+        &format!("Default ({})", subject.grid.as_read_label()),
+        y,
+    )?;
+    y += step;
+    right
+        .draw(&PathElement::new(
+            vec![(6, y), (34, y)],
+            RGBColor(214, 39, 40).stroke_width(1),
+        ))
+        .map_err(err)?;
+    text(&right, "target 0.8", y)?;
     root.present().map_err(err)
 }

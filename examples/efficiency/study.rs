@@ -65,6 +65,8 @@ pub enum StudyError {
     Nondeterministic(String),
     /// The single-thread pool that times the rows could not be built.
     Pool(String),
+    /// A sparse grid's majorants could not be built.
+    Vdb(nulltrack::VdbError),
 }
 
 impl fmt::Display for StudyError {
@@ -78,6 +80,7 @@ impl fmt::Display for StudyError {
                 write!(f, "{row}: the same run repeated gave other figures")
             }
             StudyError::Pool(e) => write!(f, "cannot build the timing thread pool: {e}"),
+            StudyError::Vdb(e) => write!(f, "sparse grid: {e}"),
         }
     }
 }
@@ -87,6 +90,12 @@ impl std::error::Error for StudyError {}
 impl From<ParamError> for StudyError {
     fn from(e: ParamError) -> Self {
         StudyError::Param(e)
+    }
+}
+
+impl From<nulltrack::VdbError> for StudyError {
+    fn from(e: nulltrack::VdbError) -> Self {
+        StudyError::Vdb(e)
     }
 }
 
@@ -788,7 +797,7 @@ impl Budget {
         }
     }
 
-    fn samples(&self, pilot: &Stats, exact: f64) -> u64 {
+    pub fn samples(&self, pilot: &Stats, exact: f64) -> u64 {
         let per = pilot.mean_lookups.max(1.0);
         let n = ((self.lookups / per).min(self.max_samples as f64) as u64)
             .clamp(self.min_samples, self.max_samples);
