@@ -12,6 +12,11 @@
 //! Times are wall times of one run on a single-thread pool (a per-core figure), measured
 //! one row after another; they are noisy. Everything else is deterministic: the same seed
 //! gives the same numbers whatever the thread count. See `examples/efficiency/README.md`.
+//!
+//! With `--sweep` (or `--vol FILE`, `--vdb FILE [--grid NAME]` for a grid of your own) it
+//! runs the majorant sweep instead (see the `sweep` module): every estimator's `Default` on
+//! a grid as built or read, against majorant resolutions x looseness chosen by hand, on a
+//! single ray and on a wavefront, timed in CPU seconds of one thread.
 
 mod cloud;
 mod output;
@@ -709,6 +714,14 @@ fn run_sweep(args: &Args) -> Result<(), AppError> {
     eprintln!("building the grids ...");
     let subjects = sweep_subjects(args, &size)?;
     let build_seconds = started.elapsed().as_secs_f64();
+    for s in &subjects {
+        if !(s.exact > 1e-6 && s.exact < 1.0) {
+            eprintln!(
+                "warning: {}'s single ray has T = {:.3e} (optical depth {:.3e}): its rows will have no variance to compare; give a ray with --ray",
+                s.name, s.exact, s.tau
+            );
+        }
+    }
     let specs: Vec<&Spec> = pick(&ESTIMATORS, |s| s.name, &args.estimators, "estimator")?;
     make_dir(&args.out)?;
     let pool = study::single_thread_pool()?;
@@ -775,10 +788,10 @@ fn run_sweep(args: &Args) -> Result<(), AppError> {
     };
     let block = format!(
         "Regenerate with `{command}` (seed {}, engine {}, {} rows in {measured:.0} s of measurement after {build_seconds:.1} s building the grids; \
-         single ray: between {} and {} estimates a row aiming at {} lookups; timed on one thread).\n\n{grids}\n\
+         single ray: between {} and {} estimates a row aiming at {} lookups; timed in CPU seconds of the one thread that runs them).\n\n{grids}\n\
          **{met} of {all}** fractions are at least {SWEEP_TARGET} (below it in bold). A fraction is the `Default`'s efficiency \
          (the estimator's `Default` on the grid as built, not loosened) divided by the best of the configurations by hand \
-         (majorant resolution x `Loosened` k); above 1 the `Default` beats them all. Per second is one run's timings \
+         (majorant resolution x `Loosened` k); above 1 the `Default` beats them all. Per second is one run's CPU times \
          (noisy, a factor of about 1.5 between runs on a shared machine); per lookup is deterministic for the seed. \
          The best of 30 noisy figures is biased up, so a `Default` as good as the best reads a little below 1.\n\n\
          {}\n### The best estimator and majorant structure per grid\n\n{}\n### Checks\n\n{verdict}\n",

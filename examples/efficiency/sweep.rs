@@ -10,7 +10,7 @@
 //! (from [`AnyEstimator::all`]) on the medium as it was built or read, not loosened: what a
 //! user gets with no settings at all. Both are measured the same way, and the efficiencies
 //!
-//! - `1 / (variance x seconds per estimate)` (one core), and
+//! - `1 / (variance x seconds per estimate)` (CPU seconds of one core), and
 //! - `1 / (variance x lookups per estimate)`,
 //!
 //! where on the wavefront the variance is the mean over the pixels of each pixel's sample
@@ -501,8 +501,11 @@ pub struct SweepRow {
     /// [`Config::label`].
     pub label: String,
     pub m: Measured,
-    /// Wall time per estimate, seconds (the mean over `runs` identical runs).
+    /// CPU time per estimate, seconds, of the process's threads (see [`cpu_seconds`]; the
+    /// wall time where that is not available), the mean over `runs` identical runs.
     pub seconds: f64,
+    /// Wall time per estimate, seconds.
+    pub wall: f64,
     pub runs: u32,
 }
 
@@ -627,7 +630,7 @@ impl Sweeper<'_> {
             mix(mix(mix(self.seed ^ name_hash(&s.name)) ^ name_hash(spec.name)) ^ config.code())
                 ^ (mode as u64);
         let e = &spec.estimator;
-        let (m, seconds, runs) = on_medium!(built, config.k, |medium| match mode {
+        let (m, [seconds, wall], runs) = on_medium!(built, config.k, |medium| match mode {
             Mode::Single => self.single(e, medium, s, seed)?,
             Mode::Wavefront => self.wavefront(e, medium, s, seed)?,
         });
@@ -639,32 +642,37 @@ impl Sweeper<'_> {
             label: config.label(&s.grid),
             m,
             seconds,
+            wall,
             runs,
         })
     }
 
-    /// Runs `f` until the total time reaches the budget's `min_seconds` (at most
+    /// Runs `f` until its total CPU time reaches the budget's `min_seconds` (at most
     /// [`MAX_RUNS`] times), checking that every repeat gives the same figures; the figures,
-    /// the mean time and the runs.
+    /// the mean CPU and wall times of a run, and the runs.
     fn timed(
         &self,
         what: &str,
         mut f: impl FnMut() -> Result<Measured, StudyError> + Send,
-    ) -> Result<(Measured, f64, u32), StudyError> {
-        let start = Instant::now();
-        let first = self.pool.install(&mut f)?;
-        let mut total = start.elapsed().as_secs_f64();
+    ) -> Result<(Measured, [f64; 2], u32), StudyError> {
+        let mut once = || -> Result<(Measured, [f64; 2]), StudyError> {
+            let (cpu, wall) = (cpu_seconds(), Instant::now());
+            let m = self.pool.install(&mut f)?;
+            let wall = wall.elapsed().as_secs_f64();
+            let cpu = cpu.map_or(wall, |c| cpu_seconds().map_or(wall, |d| d - c));
+            Ok((m, [cpu, wall]))
+        };
+        let (first, mut total) = once()?;
         let mut runs = 1u32;
-        while total < self.size.budget.min_seconds && runs < MAX_RUNS {
-            let start = Instant::now();
-            let again = self.pool.install(&mut f)?;
-            total += start.elapsed().as_secs_f64();
+        while total[0] < self.size.budget.min_seconds && runs < MAX_RUNS {
+            let (again, t) = once()?;
             if !again.same(&first) {
                 return Err(StudyError::Nondeterministic(what.to_string()));
             }
+            total = [total[0] + t[0], total[1] + t[1]];
             runs += 1;
         }
-        Ok((first, total / runs as f64, runs))
+        Ok((first, total.map(|t| t / runs as f64), runs))
     }
 
     fn single<M: Medium + ?Sized>(
@@ -673,7 +681,7 @@ impl Sweeper<'_> {
         m: &M,
         s: &Subject,
         seed: u64,
-    ) -> Result<(Measured, f64, u32), StudyError> {
+    ) -> Result<(Measured, [f64; 2], u32), StudyError> {
         let budget = self.size.budget;
         let pilot = self.pool.install(|| {
             study::measure(
@@ -698,7 +706,7 @@ impl Sweeper<'_> {
                 seed,
             )?))
         })?;
-        Ok((m, t / m.estimates as f64, runs))
+        Ok((m, t.map(|t| t / m.estimates as f64), runs))
     }
 
     fn wavefront<M: Medium + ?Sized>(
@@ -707,14 +715,28 @@ impl Sweeper<'_> {
         m: &M,
         s: &Subject,
         seed: u64,
-    ) -> Result<(Measured, f64, u32), StudyError> {
+    ) -> Result<(Measured, [f64; 2], u32), StudyError> {
         let v = &s.view;
         let (m, t, runs) = self.timed(&format!("{} / {e} / wavefront", s.name), || {
             let estimates = batch::estimate_batch_with(self.engine, e, m, &v.rays, &v.t_max, seed)?;
             Ok(Measured::of_wavefront(&estimates, v.per_pixel))
         })?;
-        Ok((m, t / m.estimates as f64, runs))
+        Ok((m, t.map(|t| t / m.estimates as f64), runs))
     }
+}
+
+/// CPU time of the process's threads so far, in seconds, from Linux's
+/// `/proc/self/task/*/schedstat` (`None` elsewhere): on a machine shared with other jobs the
+/// time the work took, not the time it waited for a core. The sweep's rows run on one rayon
+/// thread while the main thread sleeps, so this is one core's time.
+pub fn cpu_seconds() -> Option<f64> {
+    let tasks = std::fs::read_dir("/proc/self/task").ok()?;
+    let mut ns = 0u64;
+    for t in tasks {
+        let s = std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok()?;
+        ns += s.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -868,7 +890,7 @@ pub fn winners_table(rows: &[SweepRow], subjects: &[Subject]) -> String {
 /// The `Default`s' own figures: one line per subject, estimator and mode.
 pub fn defaults_table(rows: &[SweepRow]) -> String {
     let mut t = String::from(
-        "| grid | rays | estimator | structure | estimates | variance | lookups | ns per estimate | 1/(var x s) | 1/(var x lookups) |\n\
+        "| grid | rays | estimator | structure | estimates | variance | lookups | CPU ns per estimate | 1/(var x s) | 1/(var x lookups) |\n\
          |---|---|---|---|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows.iter().filter(|r| r.config.is_default()) {
@@ -893,7 +915,7 @@ pub fn defaults_table(rows: &[SweepRow]) -> String {
 /// Every row as CSV.
 pub fn csv(rows: &[SweepRow]) -> String {
     let mut t = String::from(
-        "grid,rays,estimator,configuration,default,structure,k,estimates,failed,violations,mean,std_error,variance,lookups,collisions,seconds_per_estimate,runs,efficiency_time,efficiency_lookups\n",
+        "grid,rays,estimator,configuration,default,structure,k,estimates,failed,violations,mean,std_error,variance,lookups,collisions,cpu_seconds_per_estimate,wall_seconds_per_estimate,runs,efficiency_time,efficiency_lookups\n",
     );
     for r in rows {
         let structure = match r.config.structure {
@@ -903,7 +925,7 @@ pub fn csv(rows: &[SweepRow]) -> String {
         };
         let _ = writeln!(
             t,
-            "{},{},{},\"{}\",{},{},{},{},{},{},{:.9e},{:.3e},{:.6e},{:.4},{:.4},{:.4e},{},{:.6e},{:.6e}",
+            "{},{},{},\"{}\",{},{},{},{},{},{},{:.9e},{:.3e},{:.6e},{:.4},{:.4},{:.4e},{:.4e},{},{:.6e},{:.6e}",
             r.subject,
             r.mode.name(),
             r.estimator,
@@ -920,6 +942,7 @@ pub fn csv(rows: &[SweepRow]) -> String {
             r.m.lookups,
             r.m.collisions,
             r.seconds,
+            r.wall,
             r.runs,
             r.efficiency_time(),
             r.efficiency_lookups()
