@@ -129,7 +129,7 @@ struct Args {
         long,
         value_name = "RAY",
         value_delimiter = ',',
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     ray: Vec<f32>,
 
