@@ -38,6 +38,7 @@ pub use medium::{
     VdbMajorantKind, VolError, VoxelGrid,
 };
 pub use ray::Ray;
+pub use track::{ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking};
 pub use track::{
     AnyEstimator, DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking,
     NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking,

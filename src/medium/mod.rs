@@ -6,6 +6,7 @@
 //! `media.h`.
 
 mod aabb;
+mod chromatic;
 mod homogeneous;
 mod loosened;
 mod procedural;
@@ -14,6 +15,11 @@ mod vdb;
 mod voxel;
 
 pub use aabb::Aabb;
+pub use chromatic::{
+    Channel, ChannelMajorants, ChannelStack, ChromaticField, ChromaticHomogeneous, ChromaticMedium,
+    ChromaticProcedural, ChromaticSegment, ChromaticVoxelGrid, Gray, GrayMajorants, StackMajorants,
+    Tinted,
+};
 pub use homogeneous::Homogeneous;
 pub use loosened::{Loosened, LoosenedMajorants};
 pub use procedural::{DensityField, Gaussian, Procedural, Ramp, Sin2, Step};

@@ -9,6 +9,7 @@
 //! per-estimate random streams ([`EstimateRng`]) and points in lanes ([`Vec3x16`], the
 //! argument of [`Medium::density_lanes`](crate::Medium::density_lanes)).
 
+mod channels;
 mod gather;
 pub mod math;
 mod real;
@@ -22,6 +23,7 @@ pub use vec3x16::{Vec3x16, density_per_lane};
 pub use real::{Mask, Real};
 pub(crate) use rng::{LaneRng, Word, ray_key, seed_key, stream_state, survival, uniform};
 
+pub(crate) use channels::{ChannelMask, Channels};
 pub(crate) use gather::{gather, gather_pairs};
 pub(crate) use real::{Lanewise, lanewise, settle};
 pub(crate) use vec3x16::contains_lanes;

@@ -50,11 +50,15 @@
 //! | [`DebiasedRayMarching`] | Misso et al. 2022; Blender Cycles `volume_transmittance` (`shade_volume.h`) | `P(J = j) = 0.9 * 0.1^j`, the tail lumped into `J = 4`; `k = clamp(round((max - min) L), 1, 1024)` per octree-node group | `k` from the majorant's depth over the whole ray (the crate's segments carry no minorant: their control need not bound the density from below, so a zero range would not mean a constant density): 1.9 to 8.0 times as efficient on a ramp, 4.5 times the lookups on a constant density, where both are exact (see its docs); the level drawn per estimate, where Cycles shares it across pixels |
 
 mod any;
+pub(crate) mod chromatic;
 pub(crate) mod marching;
 pub(crate) mod null_collision;
 pub(crate) mod walk;
 
 pub use any::{AnyEstimator, UnknownEstimator};
+pub use chromatic::{
+    ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking,
+};
 pub use marching::{
     DebiasedRayMarching, PowerSeriesCmf, PowerSeriesCumulative, UnbiasedRayMarching,
 };

@@ -1,0 +1,249 @@
+//! Chromatic estimators: every channel's transmittance from one walk.
+//!
+//! A [`ChromaticEstimator`] walks a [`ChromaticMedium<N>`]'s segments once, at each
+//! segment's shared rate, looks every channel up once per tentative collision, and runs the
+//! collision rule on every channel. Each channel's estimate is unbiased on its own.
+//!
+//! | estimator | chromatic form | each channel |
+//! | --- | --- | --- |
+//! | [`RatioTracking`] | per-channel weights `prod (1 - mu_c / mubar)` at the shared rate | unbiased for any shared rate `> 0` |
+//! | [`ResidualRatioTracking`] | per-channel controls, shared residual rate, per-channel weights and `exp(-tau_c)` | unbiased for any shared residual rate `> 0` |
+//! | [`NextFlightRatioTracking`] | per-channel running products and sums, shared `Tbar` | unbiased for any shared rate `> 0` |
+//! | [`SpectralTracking`] | delta tracking as spectral tracking (Kutz et al. 2017): one real/null decision from all channels, per-channel weights | unbiased for any shared rate `> 0` |
+//! | [`DeltaTracking`] | each channel its own delta tracking on the shared walk and draws: a channel ends at its own real collision, the walk at the last | unbiased when the shared rate bounds the channel |
+//! | [`RatioDeltaTracking`], [`NextFlightDeltaTracking`] | as delta tracking: each channel its own rule on the shared walk and draws | as their monochrome forms |
+//!
+//! Each channel of the per-channel forms computes what its monochrome estimator computes on
+//! the same walk; the walk goes on while any channel's does, so it costs the largest of the
+//! channels' walks at the shared rate, not their sum. Spectral tracking instead ends the
+//! walk for every channel at once, at a real collision chosen from all channels, and makes
+//! up for the others with weights: its cost is one walk, its variance per channel above
+//! delta tracking's where the channels differ.
+//!
+//! Left out: the power series and the ray-marching estimators (their chromatic form, one
+//! comb with per-channel sums, is not written yet), and the batch API's SIMD lanes.
+//!
+//! # Monochrome equivalence
+//!
+//! With every channel equal ([`Gray`](crate::medium::Gray)), every chromatic estimator
+//! gives in every channel bitwise the estimate of its monochrome counterpart (spectral
+//! tracking: [`DeltaTracking`]) with the same generator, values and counts alike.
+
+mod spectral;
+mod walk;
+
+pub use spectral::{SpectralNorm, SpectralTracking};
+
+use super::null_collision::{Collision, Depths, RateKind, Tracker};
+use super::walk::finish;
+use super::{
+    DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking, RatioDeltaTracking,
+    RatioTracking, ResidualRatioTracking, Status,
+};
+use crate::Ray;
+use crate::error::InputError;
+use crate::medium::ChromaticMedium;
+use crate::simd::{ChannelMask, Channels};
+use rand::Rng;
+
+/// One chromatic estimate: every channel's transmittance from one walk, and what the walk
+/// cost.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChromaticEstimate<const N: usize> {
+    /// Per channel, the estimated transmittance.
+    pub values: [f32; N],
+    /// Lookups (each one evaluates every channel).
+    pub lookups: u32,
+    /// Tentative collisions sampled.
+    pub collisions: u32,
+    /// Per channel, the lookups that found its density above the bound the estimator
+    /// relies on (the shared majorant; for residual ratio tracking `|density - control|`
+    /// above the shared residual rate), counted while the channel's walk went on.
+    pub majorant_violations: [u32; N],
+    /// Per channel, the lookups that returned a NaN, infinite or negative density, each
+    /// taken as 0, counted while the channel's walk went on.
+    pub invalid_densities: [u32; N],
+    /// How the walk ended: as [`Estimate::status`], with [`Status::Overflow`] when any
+    /// channel's value is not finite ([`channel`](Self::channel) tells which).
+    pub status: Status,
+    /// How the walk ended before any channel's overflow was recorded.
+    walk_status: Status,
+}
+
+impl<const N: usize> ChromaticEstimate<N> {
+    fn empty() -> ChromaticEstimate<N> {
+        ChromaticEstimate {
+            values: [0.0; N],
+            lookups: 0,
+            collisions: 0,
+            majorant_violations: [0; N],
+            invalid_densities: [0; N],
+            status: Status::Complete,
+            walk_status: Status::Complete,
+        }
+    }
+
+    fn invalid(e: InputError) -> ChromaticEstimate<N> {
+        let mut est = ChromaticEstimate::empty();
+        est.walk_status = Status::InvalidInput(e);
+        est.status = est.walk_status;
+        est
+    }
+
+    /// Store the values and the status they give.
+    fn finish(&mut self, values: [f32; N]) {
+        self.values = values;
+        self.status = self.walk_status;
+        for v in values {
+            let mut e = Estimate::empty();
+            e.status = self.status;
+            finish(&mut e, v);
+            self.status = e.status;
+        }
+    }
+
+    /// Channel `c` as a monochrome estimate: its value and counts, the walk's cost, and the
+    /// walk's status ([`Status::Overflow`] only where this channel's value is not finite).
+    ///
+    /// # Panics
+    ///
+    /// When `c >= N`.
+    pub fn channel(&self, c: usize) -> Estimate {
+        let mut e = Estimate {
+            value: 0.0,
+            lookups: self.lookups,
+            collisions: self.collisions,
+            majorant_violations: self.majorant_violations[c],
+            invalid_densities: self.invalid_densities[c],
+            status: self.walk_status,
+        };
+        finish(&mut e, self.values[c]);
+        e
+    }
+
+    /// `true` when the walk ended normally, every value is finite and the medium answered
+    /// only valid values: every channel's value is then a sample of the estimator.
+    pub fn is_clean(&self) -> bool {
+        self.status == Status::Complete && self.invalid_densities.iter().all(|&n| n == 0)
+    }
+}
+
+/// A chromatic transmittance estimator: from one walk, an estimate of every channel's
+/// `T_c = exp(-integral of density_c)` over `[0, t_max]` of a ray.
+///
+/// ```
+/// use nulltrack::medium::ChromaticHomogeneous;
+/// use nulltrack::track::ChromaticEstimator;
+/// use nulltrack::{RatioTracking, Ray, Vec3};
+/// use rand::SeedableRng;
+/// let fog = ChromaticHomogeneous::new([0.5, 1.0, 2.0]).unwrap();
+/// let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+/// let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+/// let n = 20_000;
+/// let mut sum = [0.0f64; 3];
+/// for _ in 0..n {
+///     let e = RatioTracking::new().estimate_channels(&fog, &ray, 1.0, &mut rng);
+///     for c in 0..3 {
+///         sum[c] += e.values[c] as f64;
+///     }
+/// }
+/// for (c, mu) in [0.5f64, 1.0, 2.0].into_iter().enumerate() {
+///     assert!((sum[c] / n as f64 - (-mu).exp()).abs() < 0.01);
+/// }
+/// ```
+pub trait ChromaticEstimator: Sync {
+    /// One estimate of every channel's transmittance over `[0, t_max]` of `ray` (`t_max`
+    /// may be `f32::INFINITY`; NaN or negative gives `Status::InvalidInput`).
+    fn estimate_channels<const N: usize, M: ChromaticMedium<N> + ?Sized, R: Rng + ?Sized>(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut R,
+    ) -> ChromaticEstimate<N>;
+}
+
+/// A collision rule of the chromatic walk: the monochrome trackers' rules run on
+/// [`Channels`], and spectral tracking's, which looks at every channel at once.
+pub(crate) trait ChannelRule<const N: usize>: Sync {
+    /// The walk's state.
+    type State: Copy;
+    /// Which shared rate the walk samples at.
+    const RATE: RateKind;
+    /// Whether the rule draws a uniform at each collision.
+    const DECIDES: bool;
+    /// Whether the estimate still depends on the rate's depth after the walk stopped.
+    const TAIL: bool;
+    /// The collision budget of one walk.
+    fn max_collisions(&self) -> u32;
+    /// The state of a fresh walk.
+    fn start(&self) -> Self::State;
+    /// Process a collision in the `active` channels; returns the channels whose walk ends.
+    fn collide(
+        &self,
+        s: &mut Self::State,
+        c: &Collision<Channels<N>>,
+        active: ChannelMask<N>,
+    ) -> ChannelMask<N>;
+    /// The estimate of every channel's `T(t)` past every collision, given the depths at `t`.
+    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N>;
+}
+
+impl<E: Tracker, const N: usize> ChannelRule<N> for E {
+    type State = E::State<Channels<N>>;
+    const RATE: RateKind = E::RATE;
+    const DECIDES: bool = E::DECIDES;
+    const TAIL: bool = E::TAIL;
+
+    #[inline(always)]
+    fn max_collisions(&self) -> u32 {
+        Tracker::max_collisions(self)
+    }
+
+    #[inline(always)]
+    fn start(&self) -> Self::State {
+        Tracker::start(self, Channels([1.0; N]))
+    }
+
+    #[inline(always)]
+    fn collide(
+        &self,
+        s: &mut Self::State,
+        c: &Collision<Channels<N>>,
+        active: ChannelMask<N>,
+    ) -> ChannelMask<N> {
+        Tracker::collide(self, s, c, active)
+    }
+
+    #[inline(always)]
+    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N> {
+        Tracker::value(self, s, at)
+    }
+}
+
+/// Implements [`ChromaticEstimator`] by the chromatic walk of the type's rule.
+macro_rules! chromatic_estimator {
+    ($($t:ty),+) => {$(
+        impl ChromaticEstimator for $t {
+            #[inline]
+            fn estimate_channels<const N: usize, M: ChromaticMedium<N> + ?Sized, R: Rng + ?Sized>(
+                &self,
+                medium: &M,
+                ray: &Ray,
+                t_max: f32,
+                rng: &mut R,
+            ) -> ChromaticEstimate<N> {
+                walk::run(self, medium, ray, t_max, rng)
+            }
+        }
+    )+};
+}
+chromatic_estimator!(
+    RatioTracking,
+    ResidualRatioTracking,
+    NextFlightRatioTracking,
+    DeltaTracking,
+    RatioDeltaTracking,
+    NextFlightDeltaTracking,
+    SpectralTracking
+);
