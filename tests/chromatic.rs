@@ -1,0 +1,584 @@
+//! Chromatic media and estimators (issue 16): every channel's transmittance from one walk.
+//!
+//! - With every channel equal (`Gray`, and the chromatic media built from equal channels)
+//!   every chromatic estimator reproduces its monochrome counterpart bitwise in every
+//!   channel, values and counts, with the same seed.
+//! - Each channel is unbiased against its exact reference (`reference` on `Channel`, or the
+//!   voxel grid's exact depth), by z-test with sigma from the sample variance, Sidak over
+//!   channels, media and estimators (`common::Family`, alpha 1e-3 per family).
+//! - A channel of zero density gives `T = 1` exactly where the monochrome estimator does.
+//! - A channel denser than the shared sampling rate is counted as a violation in that
+//!   channel only; ratio tracking stays unbiased there.
+//! - Mitsuba 3's 3-channel `.vol` files are read and written.
+
+mod common;
+use common::marching::{diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp};
+use common::{ALPHA, Family, Welford};
+use nulltrack::medium::{
+    Channel, ChannelStack, ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural,
+    ChromaticSegment, ChromaticVoxelGrid, Gray,
+};
+use nulltrack::{
+    Aabb, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate, Homogeneous, Loosened,
+    Medium, NextFlightDeltaTracking, NextFlightRatioTracking, Procedural, RatioDeltaTracking,
+    RatioTracking, Ray, ResidualRatioTracking, SpectralNorm, SpectralTracking, Status,
+    TransmittanceEstimator, Vec3, VolError, VoxelGrid, reference,
+};
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+
+/// Every chromatic estimator, chosen at run time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Est {
+    Ratio,
+    Residual,
+    NextFlightRatio,
+    Delta,
+    RatioDelta,
+    NextFlightDelta,
+    Spectral,
+    SpectralMax,
+}
+
+impl Est {
+    const ALL: [Est; 8] = [
+        Est::Ratio,
+        Est::Residual,
+        Est::NextFlightRatio,
+        Est::Delta,
+        Est::RatioDelta,
+        Est::NextFlightDelta,
+        Est::Spectral,
+        Est::SpectralMax,
+    ];
+
+    /// Needs the shared rate to bound every channel.
+    fn needs_bound(self) -> bool {
+        matches!(self, Est::Delta | Est::RatioDelta | Est::NextFlightDelta)
+    }
+
+    fn run<const N: usize, M: ChromaticMedium<N>>(
+        self,
+        m: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Pcg64,
+    ) -> ChromaticEstimate<N> {
+        match self {
+            Est::Ratio => RatioTracking::new().estimate_channels(m, ray, t_max, rng),
+            Est::Residual => ResidualRatioTracking::new().estimate_channels(m, ray, t_max, rng),
+            Est::NextFlightRatio => {
+                NextFlightRatioTracking::new().estimate_channels(m, ray, t_max, rng)
+            }
+            Est::Delta => DeltaTracking::new().estimate_channels(m, ray, t_max, rng),
+            Est::RatioDelta => RatioDeltaTracking::default().estimate_channels(m, ray, t_max, rng),
+            Est::NextFlightDelta => {
+                NextFlightDeltaTracking::new().estimate_channels(m, ray, t_max, rng)
+            }
+            Est::Spectral => SpectralTracking::new().estimate_channels(m, ray, t_max, rng),
+            Est::SpectralMax => SpectralTracking::new()
+                .with_norm(SpectralNorm::Maximum)
+                .estimate_channels(m, ray, t_max, rng),
+        }
+    }
+
+    /// The monochrome counterpart's estimate, where it is bitwise the same on equal
+    /// channels (spectral tracking with the maximum norm forms its probability from a sum,
+    /// so it is delta tracking only up to rounding).
+    fn mono<M: Medium>(self, m: &M, ray: &Ray, t_max: f32, rng: &mut Pcg64) -> Option<Estimate> {
+        Some(match self {
+            Est::Ratio => RatioTracking::new().estimate(m, ray, t_max, rng),
+            Est::Residual => ResidualRatioTracking::new().estimate(m, ray, t_max, rng),
+            Est::NextFlightRatio => NextFlightRatioTracking::new().estimate(m, ray, t_max, rng),
+            Est::Delta | Est::Spectral => DeltaTracking::new().estimate(m, ray, t_max, rng),
+            Est::RatioDelta => RatioDeltaTracking::default().estimate(m, ray, t_max, rng),
+            Est::NextFlightDelta => NextFlightDeltaTracking::new().estimate(m, ray, t_max, rng),
+            Est::SpectralMax => return None,
+        })
+    }
+}
+
+/// Channel `c` of `chromatic` against `mono`, bitwise.
+fn same(chromatic: &ChromaticEstimate<3>, mono: &Estimate) -> Result<(), String> {
+    for c in 0..3 {
+        let e = chromatic.channel(c);
+        let bits = |x: &Estimate| {
+            (
+                x.value.to_bits(),
+                x.lookups,
+                x.collisions,
+                x.majorant_violations,
+                x.invalid_densities,
+                x.status,
+            )
+        };
+        if bits(&e) != bits(mono) {
+            return Err(format!("channel {c}: {e:?}, monochrome {mono:?}"));
+        }
+    }
+    Ok(())
+}
+
+/// Over `seeds` seeds, every estimator on the chromatic medium against its monochrome
+/// counterpart on the monochrome one.
+fn check_equal<C: ChromaticMedium<3>, M: Medium>(
+    name: &str,
+    chromatic: &C,
+    mono: &M,
+    ray: &Ray,
+    t_max: f32,
+) {
+    for est in Est::ALL {
+        for seed in 0..300u64 {
+            let Some(m) = est.mono(mono, ray, t_max, &mut Pcg64::seed_from_u64(seed)) else {
+                continue;
+            };
+            // Above the majorant delta tracking is biased (it gives exp(-integral
+            // min(mu, mubar))) and spectral tracking is not: there they differ by design.
+            if est == Est::Spectral && m.majorant_violations > 0 {
+                continue;
+            }
+            let c = est.run(chromatic, ray, t_max, &mut Pcg64::seed_from_u64(seed));
+            if let Err(e) = same(&c, &m) {
+                panic!("{name}, {est:?}, seed {seed}: {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn equal_channels_reproduce_monochrome_bitwise() {
+    let ray = ray_x();
+    let fog = Homogeneous::new(1.5).unwrap();
+    check_equal("homogeneous", &Gray::new(fog), &fog, &ray, 1.0);
+    let loose = Loosened::new(fog, 3.0).unwrap();
+    check_equal("loosened", &Gray::new(loose), &loose, &ray, 1.0);
+    // A majorant below the density: violations and negative weights.
+    let tight = Loosened::new(mild_ramp(), 0.6).unwrap();
+    check_equal("non-bounding", &Gray::new(&tight), &tight, &ray, 1.0);
+    let sine = Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+        .unwrap()
+        .with_control(1.0)
+        .unwrap();
+    check_equal("sin2", &Gray::new(&sine), &sine, &ray, 2.0);
+    let tinted = ChromaticProcedural::tinted(sine.clone(), [1.0; 3]).unwrap();
+    check_equal("tinted sin2", &tinted, &sine, &ray, 2.0);
+    let grid = VoxelGrid::from_fn([8, 8, 8], Aabb::unit(), |p| {
+        1.0 + 4.0 * p.x * p.y + (6.0 * p.z).sin().abs()
+    })
+    .unwrap();
+    let rgb =
+        ChromaticVoxelGrid::from_channels([grid.clone(), grid.clone(), grid.clone()]).unwrap();
+    check_equal("voxel grid", &rgb, &grid, &diagonal_ray(), f32::INFINITY);
+    check_equal(
+        "gray voxel grid",
+        &Gray::new(&grid),
+        &grid,
+        &diagonal_ray(),
+        f32::INFINITY,
+    );
+    let stack = ChannelStack::new([steep_ramp(), steep_ramp(), steep_ramp()]);
+    check_equal("stack", &stack, &steep_ramp(), &ray, 1.0);
+}
+
+/// A chromatic medium whose shared rates are the channels' average bound and residual
+/// (below the densest channel's): ratio-family and spectral tracking stay unbiased.
+struct AverageRate<M>(M);
+
+impl<M: ChromaticMedium<3>> ChromaticMedium<3> for AverageRate<M> {
+    type Majorants<'a>
+        = std::iter::Map<M::Majorants<'a>, fn(ChromaticSegment<3>) -> ChromaticSegment<3>>
+    where
+        Self: 'a;
+    fn densities(&self, p: Vec3) -> [f32; 3] {
+        self.0.densities(p)
+    }
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        fn average(s: ChromaticSegment<3>) -> ChromaticSegment<3> {
+            let avg = |x: [f32; 3]| x.iter().sum::<f32>() / 3.0;
+            s.with_majorant(avg(s.bounds))
+                .with_residual(avg(s.residuals).max(1e-3))
+        }
+        self.0.majorants(ray, t_max).map(average as fn(_) -> _)
+    }
+    fn optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; 3]> {
+        self.0.optical_depths(ray, t_max)
+    }
+}
+
+/// Estimates per z-test.
+const N: u64 = 40_000;
+
+/// Per channel, the sample moments of `N` estimates.
+fn channel_moments<M: ChromaticMedium<3>>(
+    est: Est,
+    m: &M,
+    ray: &Ray,
+    t_max: f32,
+    seed: u64,
+) -> ([Welford; 3], ChromaticEstimate<3>) {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut acc = [Welford::new(); 3];
+    let mut last = None;
+    for _ in 0..N {
+        let e = est.run(m, ray, t_max, &mut rng);
+        assert!(e.is_clean(), "{est:?}: {e:?}");
+        for (a, v) in acc.iter_mut().zip(e.values) {
+            a.push(v as f64);
+        }
+        last = Some(e);
+    }
+    (acc, last.unwrap())
+}
+
+/// The exact transmittance of every channel, from the channel as a monochrome medium.
+fn exact<M: ChromaticMedium<3>>(m: &M, ray: &Ray, t_max: f32) -> [f64; 3] {
+    core::array::from_fn(|c| {
+        reference::transmittance(&Channel::new(m, c).unwrap(), ray, t_max, 1e-9).unwrap()
+    })
+}
+
+fn voxel_exact(g: &ChromaticVoxelGrid<3>, ray: &Ray, t_max: f32) -> [f64; 3] {
+    core::array::from_fn(|c| {
+        (-reference::voxel_optical_depth(g.channel(c), ray, t_max).unwrap()).exp()
+    })
+}
+
+#[test]
+fn every_channel_is_unbiased() {
+    let ray = ray_x();
+    let fog = ChromaticHomogeneous::new([0.3, 1.0, 2.5]).unwrap();
+    let sine = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+            .unwrap()
+            .with_control(0.5)
+            .unwrap(),
+        [0.25, 1.0, 1.5],
+    )
+    .unwrap();
+    let ramps = ChannelStack::new([
+        mild_ramp(),
+        steep_ramp(),
+        steeper_ramp()
+            .within(Aabb::new(Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.3, 1.0, 1.0)).unwrap()),
+    ]);
+    let grid = ChromaticVoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        [
+            1.0 + 3.0 * p.x,
+            0.2 + 5.0 * (5.0 * p.y).sin().powi(2),
+            if p.z > 0.5 { 4.0 } else { 0.1 },
+        ]
+    })
+    .unwrap();
+    let dray = diagonal_ray();
+
+    // (label, exact T per channel, a closure running the estimator on the medium)
+    type Run<'a> = Box<dyn Fn(Est, u64) -> ([Welford; 3], ChromaticEstimate<3>) + 'a>;
+    let cases: Vec<(&str, [f64; 3], bool, Run)> = vec![
+        (
+            "homogeneous",
+            exact(&fog, &ray, 1.0),
+            true,
+            Box::new(|e, s| channel_moments(e, &fog, &ray, 1.0, s)),
+        ),
+        (
+            "tinted sin2",
+            exact(&sine, &ray, 2.0),
+            true,
+            Box::new(|e, s| channel_moments(e, &sine, &ray, 2.0, s)),
+        ),
+        (
+            "ramp stack",
+            exact(&ramps, &ray, 1.0),
+            true,
+            Box::new(|e, s| channel_moments(e, &ramps, &ray, 1.0, s)),
+        ),
+        (
+            "voxel grid",
+            voxel_exact(&grid, &dray, 2.0),
+            true,
+            Box::new(|e, s| channel_moments(e, &grid, &dray, 2.0, s)),
+        ),
+        (
+            "homogeneous, average rate",
+            exact(&fog, &ray, 1.0),
+            false,
+            Box::new(|e, s| channel_moments(e, &AverageRate(&fog), &ray, 1.0, s)),
+        ),
+        (
+            "tinted sin2, average rate",
+            exact(&sine, &ray, 2.0),
+            false,
+            Box::new(|e, s| channel_moments(e, &AverageRate(&sine), &ray, 2.0, s)),
+        ),
+        (
+            "voxel grid, average rate",
+            voxel_exact(&grid, &dray, 2.0),
+            false,
+            Box::new(|e, s| channel_moments(e, &AverageRate(&grid), &dray, 2.0, s)),
+        ),
+    ];
+    let runs = |bounding: bool| {
+        Est::ALL
+            .iter()
+            .filter(move |e| bounding || !e.needs_bound())
+    };
+    let n_tests: usize = cases.iter().map(|c| runs(c.2).count() * 3).sum();
+    let family = Family::new("every_channel_is_unbiased", ALPHA, n_tests);
+    for (i, (label, t, bounding, run)) in cases.iter().enumerate() {
+        for (j, &est) in runs(*bounding).enumerate() {
+            let (m, _) = run(est, (i * 100 + j) as u64);
+            for c in 0..3 {
+                let _ = family.mean(
+                    &format!("{label}, {est:?}, channel {c}"),
+                    &m[c].moments(),
+                    t[c],
+                );
+            }
+        }
+    }
+    family.finish();
+}
+
+#[test]
+fn a_channel_of_zero_density_is_exactly_transparent() {
+    let ray = ray_x();
+    let fog = ChromaticHomogeneous::new([0.0, 1.0, 2.5]).unwrap();
+    let sine = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap(),
+        [0.0, 1.0, 2.0],
+    )
+    .unwrap();
+    // The monochrome estimators that give exactly 1 in vacuum under a positive rate; the
+    // next-flight ones do not (their vacuum estimate is a sum of majorant transmittances),
+    // nor does spectral tracking, which ends every channel's walk at a real collision of the
+    // others and weighs the null ones (unbiased, tested above, but not exact).
+    let exact_ones = [Est::Ratio, Est::Residual, Est::Delta, Est::RatioDelta];
+    for est in exact_ones {
+        let mut rng = Pcg64::seed_from_u64(5);
+        for i in 0..2000 {
+            let a = est.run(&fog, &ray, 1.0, &mut rng);
+            let b = est.run(&sine, &ray, 2.0, &mut rng);
+            assert_eq!(
+                a.values[0], 1.0,
+                "{est:?}, homogeneous, estimate {i}: {a:?}"
+            );
+            assert_eq!(b.values[0], 1.0, "{est:?}, sin2, estimate {i}: {b:?}");
+        }
+        // The monochrome estimator agrees.
+        let m = est
+            .mono(&Homogeneous::new(0.0).unwrap(), &ray, 1.0, &mut rng)
+            .unwrap();
+        assert_eq!(m.value, 1.0);
+    }
+}
+
+/// A closure field whose blue channel is 3 where every bound says 1.
+fn overdense() -> ChromaticProcedural<impl Fn(Vec3) -> [f32; 3] + Clone, 3> {
+    ChromaticProcedural::new([1.0, 1.0, 1.0], |_p: Vec3| [0.5, 1.0, 3.0])
+        .unwrap()
+        .within(Aabb::unit())
+}
+
+#[test]
+fn a_channel_above_the_sampling_rate_is_counted_never_silent() {
+    let ray = ray_x();
+    let m = overdense();
+    // Every lookup of a live blue channel is a violation, in blue only.
+    for est in Est::ALL {
+        let mut rng = Pcg64::seed_from_u64(9);
+        let mut blue = 0u64;
+        for _ in 0..2000 {
+            let e = est.run(&m, &ray, 1.0, &mut rng);
+            assert_eq!(e.majorant_violations[..2], [0, 0], "{est:?}: {e:?}");
+            if est == Est::Ratio || est == Est::NextFlightRatio {
+                // Ratio weights stay non-zero in blue (1 - 3 = -2): every lookup is live.
+                assert_eq!(e.majorant_violations[2], e.lookups, "{est:?}: {e:?}");
+            }
+            blue += e.majorant_violations[2] as u64;
+        }
+        assert!(blue > 0, "{est:?}: no violation counted");
+    }
+    // Ratio tracking stays unbiased in the violating channel (E[X] = T at any rate).
+    let family = Family::new("violating channel, ratio tracking", ALPHA, 3);
+    let (acc, _) = channel_moments(Est::Ratio, &m, &ray, 1.0, 11);
+    for (c, mu) in [0.5f64, 1.0, 3.0].into_iter().enumerate() {
+        let _ = family.mean(&format!("channel {c}"), &acc[c].moments(), (-mu).exp());
+    }
+    family.finish();
+}
+
+#[test]
+fn invalid_densities_and_bad_input_are_reported_per_channel() {
+    let ray = ray_x();
+    let nan = ChromaticProcedural::new([2.0; 3], |p: Vec3| {
+        [1.0, if p.x > 0.5 { f32::NAN } else { 1.0 }, 1.0]
+    })
+    .unwrap()
+    .within(Aabb::unit());
+    let mut rng = Pcg64::seed_from_u64(1);
+    let mut seen = 0;
+    for _ in 0..200 {
+        let e = Est::Ratio.run(&nan, &ray, 1.0, &mut rng);
+        assert_eq!((e.invalid_densities[0], e.invalid_densities[2]), (0, 0));
+        seen += e.invalid_densities[1];
+        assert_eq!(e.channel(0).is_clean(), true);
+        assert_eq!(e.is_clean(), e.invalid_densities[1] == 0);
+    }
+    assert!(seen > 0);
+    for est in Est::ALL {
+        let e = est.run(&nan, &ray, f32::NAN, &mut rng);
+        assert!(
+            matches!(e.status, Status::InvalidInput(_)),
+            "{est:?}: {e:?}"
+        );
+        assert_eq!((e.lookups, e.values), (0, [0.0; 3]));
+    }
+    // An invalid segment stops the walk.
+    struct Broken;
+    impl ChromaticMedium<3> for Broken {
+        type Majorants<'a> = std::option::IntoIter<ChromaticSegment<3>>;
+        fn densities(&self, _p: Vec3) -> [f32; 3] {
+            [1.0; 3]
+        }
+        fn majorants(&self, _ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+            Some(ChromaticSegment::new(0.0, t_max, [1.0, f32::NAN, 1.0])).into_iter()
+        }
+    }
+    for est in Est::ALL {
+        let e = est.run(&Broken, &ray, 1.0, &mut rng);
+        assert_eq!(e.status, Status::InvalidMedium, "{est:?}");
+    }
+    // The budget is reported.
+    let e = RatioTracking::new()
+        .with_max_collisions(3)
+        .unwrap()
+        .estimate_channels(
+            &ChromaticHomogeneous::new([100.0, 50.0, 1.0]).unwrap(),
+            &ray,
+            1.0,
+            &mut rng,
+        );
+    assert_eq!((e.status, e.collisions), (Status::BudgetExhausted, 3));
+}
+
+#[test]
+fn three_channel_vol_files_round_trip_as_mitsuba_lays_them_out() {
+    // A file written field by field as Mitsuba 3's VolumeGrid::write does: channel fastest.
+    let (nx, ny, nz) = (3usize, 2usize, 2usize);
+    let value =
+        |i: usize, j: usize, k: usize, c: usize| (100 * c + 9 * k + 3 * j + i) as f32 * 0.01;
+    let mut bytes = b"VOL\x03".to_vec();
+    bytes.extend(1i32.to_le_bytes());
+    for n in [nx, ny, nz] {
+        bytes.extend((n as i32).to_le_bytes());
+    }
+    bytes.extend(3i32.to_le_bytes());
+    for v in [0.0f32, 0.0, 0.0, 3.0, 2.0, 2.0] {
+        bytes.extend(v.to_le_bytes());
+    }
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                for c in 0..3 {
+                    bytes.extend(value(i, j, k, c).to_le_bytes());
+                }
+            }
+        }
+    }
+    let grid = ChromaticVoxelGrid::<3>::from_vol_bytes(&bytes).unwrap();
+    assert_eq!(grid.resolution(), [nx, ny, nz]);
+    for (k, j, i) in [(0, 0, 0), (1, 1, 2), (0, 1, 1)] {
+        let centre = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5);
+        let d = grid.densities(centre);
+        for c in 0..3 {
+            assert_eq!(d[c], value(i, j, k, c), "voxel ({i}, {j}, {k}) channel {c}");
+            assert_eq!(grid.channel(c).density_at_index(i, j, k), value(i, j, k, c));
+        }
+    }
+    assert_eq!(grid.to_vol_bytes(), bytes);
+    let path = std::env::temp_dir().join(format!("nulltrack-chromatic-{}.vol", std::process::id()));
+    grid.write_vol(&path).unwrap();
+    let back = ChromaticVoxelGrid::<3>::read_vol(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    assert!(back.samples().eq(grid.samples()));
+
+    // The channel count must match, the length must match the header.
+    assert!(matches!(
+        ChromaticVoxelGrid::<2>::from_vol_bytes(&bytes),
+        Err(VolError::ChannelCount {
+            expected: 2,
+            got: 3
+        })
+    ));
+    assert!(matches!(
+        VoxelGrid::from_vol_bytes(&bytes),
+        Err(VolError::UnsupportedChannels(3))
+    ));
+    assert!(matches!(
+        ChromaticVoxelGrid::<3>::from_vol_bytes(&bytes[..bytes.len() - 4]),
+        Err(VolError::Truncated { .. })
+    ));
+    let mut long = bytes.clone();
+    long.extend(0f32.to_le_bytes());
+    assert!(matches!(
+        ChromaticVoxelGrid::<3>::from_vol_bytes(&long),
+        Err(VolError::TrailingData { .. })
+    ));
+    let mut negative = bytes.clone();
+    negative[48 + 4..48 + 8].copy_from_slice(&(-1.0f32).to_le_bytes());
+    assert!(matches!(
+        ChromaticVoxelGrid::<3>::from_vol_bytes(&negative),
+        Err(VolError::InvalidGrid(_))
+    ));
+    let mut huge = bytes.clone();
+    huge[20..24].copy_from_slice(&i32::MAX.to_le_bytes());
+    assert!(ChromaticVoxelGrid::<3>::from_vol_bytes(&huge).is_err());
+    // A monochrome file is a 1-channel chromatic file.
+    let mono = VoxelGrid::new([2, 1, 1], Aabb::unit(), vec![0.5, 2.0]).unwrap();
+    let one = ChromaticVoxelGrid::<1>::from_vol_bytes(&mono.to_vol_bytes()).unwrap();
+    assert_eq!(one.to_vol_bytes(), mono.to_vol_bytes());
+}
+
+#[test]
+fn stacked_channels_merge_their_segments_exactly() {
+    // Channel boxes [0, 1], [0.5, 2] and [3, 4] along x; the ray from x = -1.
+    let boxed = |lo: f32, hi: f32, d: f32| {
+        Procedural::new(d, move |_p: Vec3| d)
+            .unwrap()
+            .within(Aabb::new(Vec3::new(lo, 0.0, 0.0), Vec3::new(hi, 1.0, 1.0)).unwrap())
+    };
+    let stack = ChannelStack::new([
+        boxed(0.0, 1.0, 1.0),
+        boxed(0.5, 2.0, 2.0),
+        boxed(3.0, 4.0, 4.0),
+    ]);
+    let ray = Ray::new(Vec3::new(-1.0, 0.5, 0.5), Vec3::X).unwrap();
+    let segs: Vec<_> = stack.majorants(&ray, 10.0).collect();
+    let pieces: Vec<_> = segs
+        .iter()
+        .map(|s| (s.t_min, s.t_max, s.bounds, s.majorant))
+        .collect();
+    assert_eq!(
+        pieces,
+        [
+            (1.0, 1.5, [1.0, 0.0, 0.0], 1.0),
+            (1.5, 2.0, [1.0, 2.0, 0.0], 2.0),
+            (2.0, 3.0, [0.0, 2.0, 0.0], 2.0),
+            (4.0, 5.0, [0.0, 0.0, 4.0], 4.0),
+        ]
+    );
+    // Each channel's depth over the merged segments is its own (quadrature over them).
+    for (c, tau) in [1.0, 3.0, 4.0].into_iter().enumerate() {
+        let d = reference::optical_depth(&Channel::new(&stack, c).unwrap(), &ray, 10.0, 1e-9).unwrap();
+        assert!((d - tau).abs() < 1e-6, "channel {c}: {d}");
+    }
+    // An invalid channel segment ends the merged walk with an invalid segment.
+    let bad = ChannelStack::new([
+        Loosened::new(Homogeneous::new(1.0).unwrap(), 1.0).unwrap(),
+        Loosened::new(Homogeneous::new(f32::MAX).unwrap(), 4.0).unwrap(),
+    ]);
+    let segs: Vec<_> = bad.majorants(&ray, 1.0).collect();
+    assert_eq!(segs.len(), 1);
+    assert!(!segs[0].is_valid());
+}
