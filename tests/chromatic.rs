@@ -16,7 +16,7 @@ use common::marching::{diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp}
 use common::{ALPHA, Family, Welford};
 use nulltrack::medium::{
     Channel, ChannelStack, ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural,
-    ChromaticSegment, ChromaticVoxelGrid, Gray,
+    ChromaticSegment, ChromaticVoxelGrid, Gray, TintedMedium,
 };
 use nulltrack::{
     Aabb, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate, Homogeneous, Loosened,
@@ -177,6 +177,14 @@ fn equal_channels_reproduce_monochrome_bitwise() {
         &diagonal_ray(),
         f32::INFINITY,
     );
+    let tinted_grid = TintedMedium::new(&grid, [1.0; 3]).unwrap();
+    check_equal(
+        "tinted voxel grid",
+        &tinted_grid,
+        &grid,
+        &diagonal_ray(),
+        f32::INFINITY,
+    );
     let stack = ChannelStack::new([steep_ramp(), steep_ramp(), steep_ramp()]);
     check_equal("stack", &stack, &steep_ramp(), &ray, 1.0);
 }
@@ -271,6 +279,14 @@ fn every_channel_is_unbiased() {
     })
     .unwrap();
     let dray = diagonal_ray();
+    let mono_grid = VoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        0.5 + 3.0 * (4.0 * p.x).sin().powi(2) * (0.5 + p.y) + 2.0 * p.z
+    })
+    .unwrap();
+    let sigma = [0.3f32, 1.0, 1.7];
+    let tinted_grid = TintedMedium::new(&mono_grid, sigma).unwrap();
+    let tau = reference::voxel_optical_depth(&mono_grid, &dray, 2.0).unwrap();
+    let tinted_exact = sigma.map(|s| (-(s as f64) * tau).exp());
 
     // (label, exact T per channel, a closure running the estimator on the medium)
     type Run<'a> = Box<dyn Fn(Est, u64) -> ([Welford; 3], ChromaticEstimate<3>) + 'a>;
@@ -298,6 +314,12 @@ fn every_channel_is_unbiased() {
             voxel_exact(&grid, &dray, 2.0),
             true,
             Box::new(|e, s| channel_moments(e, &grid, &dray, 2.0, s)),
+        ),
+        (
+            "tinted voxel grid",
+            tinted_exact,
+            true,
+            Box::new(|e, s| channel_moments(e, &tinted_grid, &dray, 2.0, s)),
         ),
         (
             "homogeneous, average rate",
@@ -570,7 +592,8 @@ fn stacked_channels_merge_their_segments_exactly() {
     );
     // Each channel's depth over the merged segments is its own (quadrature over them).
     for (c, tau) in [1.0, 3.0, 4.0].into_iter().enumerate() {
-        let d = reference::optical_depth(&Channel::new(&stack, c).unwrap(), &ray, 10.0, 1e-9).unwrap();
+        let d =
+            reference::optical_depth(&Channel::new(&stack, c).unwrap(), &ray, 10.0, 1e-9).unwrap();
         assert!((d - tau).abs() < 1e-6, "channel {c}: {d}");
     }
     // An invalid channel segment ends the merged walk with an invalid segment.

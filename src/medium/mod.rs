@@ -18,7 +18,7 @@ pub use aabb::Aabb;
 pub use chromatic::{
     Channel, ChannelMajorants, ChannelStack, ChromaticField, ChromaticHomogeneous, ChromaticMedium,
     ChromaticProcedural, ChromaticSegment, ChromaticVoxelGrid, Gray, GrayMajorants, StackMajorants,
-    Tinted,
+    Tinted, TintedMajorants, TintedMedium,
 };
 pub use homogeneous::Homogeneous;
 pub use loosened::{Loosened, LoosenedMajorants};

@@ -14,8 +14,10 @@
 //!   channels (with which the chromatic estimators reproduce the monochrome ones bitwise),
 //!   [`Channel`] shows one channel of a chromatic medium as a monochrome [`Medium`] (for
 //!   the exact per-channel references of [`reference`](crate::reference) and for the
-//!   monochrome walks a chromatic walk replaces), and [`ChannelStack`] makes `N`
-//!   monochrome media one chromatic medium.
+//!   monochrome walks a chromatic walk replaces), [`TintedMedium`] makes any monochrome
+//!   medium (a voxel grid, a sparse VDB grid) chromatic by a per-channel `sigma` at the
+//!   cost of one lookup, and [`ChannelStack`] makes `N` monochrome media one chromatic
+//!   medium.
 //!
 //! # Majorants
 //!
@@ -31,11 +33,13 @@
 mod homogeneous;
 mod procedural;
 mod stack;
+mod tinted;
 mod voxel;
 
 pub use homogeneous::ChromaticHomogeneous;
 pub use procedural::{ChromaticField, ChromaticProcedural, Tinted};
 pub use stack::{ChannelStack, StackMajorants};
+pub use tinted::{TintedMajorants, TintedMedium};
 pub use voxel::ChromaticVoxelGrid;
 
 use super::{MajorantSegment, Medium};

@@ -16,11 +16,11 @@ use glam::Vec3;
 ///
 /// ```
 /// use nulltrack::medium::{ChannelStack, ChromaticMedium};
-/// use nulltrack::{Aabb, Homogeneous, Procedural, Ray, Vec3};
-/// let a = Procedural::new(1.0, |_p: Vec3| 1.0).unwrap().within(Aabb::unit());
-/// let b = Procedural::new(2.0, |_p: Vec3| 2.0)
-///     .unwrap()
-///     .within(Aabb::new(Vec3::splat(0.5), Vec3::splat(2.0)).unwrap());
+/// use nulltrack::{Aabb, Procedural, Ray, Vec3};
+/// // Density 1 in the unit cube, density 2 in the cube from 0.5 to 2.
+/// let a = Procedural::ramp(1.0, Vec3::ZERO, Aabb::unit()).unwrap();
+/// let b = Procedural::ramp(2.0, Vec3::ZERO, Aabb::new(Vec3::splat(0.5), Vec3::splat(2.0)).unwrap())
+///     .unwrap();
 /// let stack = ChannelStack::new([a, b]);
 /// let ray = Ray::new(Vec3::new(0.0, 0.75, 0.75), Vec3::X).unwrap();
 /// let segs: Vec<_> = stack.majorants(&ray, 10.0).collect();

@@ -1,0 +1,308 @@
+//! One 3-channel walk against three monochrome walks (issue 16's figures): per channel the
+//! variance, and for all three channels together the cost (lookups and time) and the
+//! efficiency, `1 / (variance * cost)`, as a ratio of the chromatic walk's to the three
+//! monochrome walks'.
+//!
+//! ```text
+//! taskset -c 1 cargo run --release --example chromatic            # 200000 estimates a row
+//! taskset -c 1 cargo run --release --example chromatic -- --quick # 20000
+//! ```
+//!
+//! The monochrome walks are native monochrome media, each with its own channel's bounds
+//! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's
+//! channel `VoxelGrid`s. The chromatic walk samples at the shared rate, the largest of the
+//! channels' bounds, and looks all three channels up at each collision. The media: RGB fog
+//! (densities 0.5, 1, 2 over length 1), sin2 (`Procedural::sin2(0.5, 2.5, 5.0, 3.0)`)
+//! tinted by (0.5, 1, 2) over `[0, 1]`, and a chromatic cloud, a 48^3 grid of three
+//! Gaussian puffs whose blue channel is denser in the core (16^3 majorant cells), along a
+//! diagonal through it; and the tinted cloud, the cloud's green channel as one density grid
+//! times (0.6, 1, 1.5) (`TintedMedium`: one lookup, one majorant walk), against three
+//! grids of the scaled samples.
+//!
+//! Columns: `var c/m` the chromatic over the monochrome variance per channel (R, G, B);
+//! `lookups c/m` and `time c/m` the chromatic walk's cost over the sum of the three
+//! monochrome walks'; `eff c/m (time)` per channel, `(var_m * time_m) / (var_c * time_c)`,
+//! above 1 where one chromatic walk is the better buy for that channel. Times are one run's
+//! on a shared machine: ratios only, pinned with `taskset -c 1`.
+
+use nulltrack::medium::{
+    ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural, ChromaticVoxelGrid, TintedMedium,
+};
+use nulltrack::{
+    Aabb, ChromaticEstimator, DeltaTracking, Homogeneous, Medium, NextFlightRatioTracking,
+    Procedural, RatioTracking, Ray, ResidualRatioTracking, SpectralNorm, SpectralTracking,
+    TransmittanceEstimator, Vec3, VoxelGrid,
+};
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+use std::time::Instant;
+
+/// Welford's running mean and variance, in f64.
+#[derive(Clone, Copy, Default)]
+struct Acc {
+    n: f64,
+    mean: f64,
+    m2: f64,
+}
+
+impl Acc {
+    fn push(&mut self, x: f32) {
+        let x = x as f64;
+        self.n += 1.0;
+        let d = x - self.mean;
+        self.mean += d / self.n;
+        self.m2 += d * (x - self.mean);
+    }
+    fn mean(&self) -> f64 {
+        self.mean
+    }
+    fn var(&self) -> f64 {
+        self.m2 / (self.n - 1.0)
+    }
+}
+
+/// What a set of walks gave: per channel the moments, and the lookups and the best
+/// seconds per estimate (of all three channels).
+struct Run {
+    acc: [Acc; 3],
+    lookups: u64,
+    n: u64,
+    best: f64,
+}
+
+impl Run {
+    fn new() -> Run {
+        Run {
+            acc: [Acc::default(); 3],
+            lookups: 0,
+            n: 0,
+            best: f64::INFINITY,
+        }
+    }
+    fn lookups(&self) -> f64 {
+        self.lookups as f64 / self.n as f64
+    }
+    /// Times one window of `n` estimates made by `one`, which returns the lookups and
+    /// pushes the values.
+    fn window(&mut self, n: u64, mut one: impl FnMut(&mut [Acc; 3]) -> u32) {
+        let start = Instant::now();
+        for _ in 0..n {
+            self.lookups += one(&mut self.acc) as u64;
+        }
+        self.best = self.best.min(start.elapsed().as_secs_f64() / n as f64);
+        self.n += n;
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Which {
+    Ratio,
+    Residual,
+    NextFlightRatio,
+    Delta,
+    Spectral,
+    SpectralMax,
+}
+
+/// One chromatic estimate of `w`, its values pushed; returns its lookups.
+fn chromatic_one<M: ChromaticMedium<3>>(
+    w: Which,
+    m: &M,
+    ray: &Ray,
+    t: f32,
+    rng: &mut Pcg64,
+    acc: &mut [Acc; 3],
+) -> u32 {
+    let e = match w {
+        Which::Ratio => RatioTracking::new().estimate_channels(m, ray, t, rng),
+        Which::Residual => ResidualRatioTracking::new().estimate_channels(m, ray, t, rng),
+        Which::NextFlightRatio => NextFlightRatioTracking::new().estimate_channels(m, ray, t, rng),
+        Which::Delta => DeltaTracking::new().estimate_channels(m, ray, t, rng),
+        Which::Spectral => SpectralTracking::new().estimate_channels(m, ray, t, rng),
+        Which::SpectralMax => SpectralTracking::new()
+            .with_norm(SpectralNorm::Maximum)
+            .estimate_channels(m, ray, t, rng),
+    };
+    for (a, v) in acc.iter_mut().zip(e.values) {
+        a.push(v);
+    }
+    e.lookups
+}
+
+/// Three monochrome estimates of `w`'s monochrome counterpart (spectral tracking's is delta
+/// tracking), one per channel, their values pushed; returns their lookups.
+fn mono_one<M: Medium>(
+    w: Which,
+    channels: &[M; 3],
+    ray: &Ray,
+    t: f32,
+    rng: &mut Pcg64,
+    acc: &mut [Acc; 3],
+) -> u32 {
+    let mut lookups = 0;
+    for (a, m) in acc.iter_mut().zip(channels) {
+        let e = match w {
+            Which::Ratio => RatioTracking::new().estimate(m, ray, t, rng),
+            Which::Residual => ResidualRatioTracking::new().estimate(m, ray, t, rng),
+            Which::NextFlightRatio => NextFlightRatioTracking::new().estimate(m, ray, t, rng),
+            Which::Delta | Which::Spectral | Which::SpectralMax => {
+                DeltaTracking::new().estimate(m, ray, t, rng)
+            }
+        };
+        lookups += e.lookups;
+        a.push(e.value);
+    }
+    lookups
+}
+
+/// Windows per configuration, taken in turn; the time is the best window's.
+const WINDOWS: u64 = 5;
+
+/// Both ways of `w` on one medium, `n` estimates each, and the table's row.
+#[allow(clippy::too_many_arguments)]
+fn compare<C: ChromaticMedium<3>, M: Medium>(
+    name: &str,
+    w: Which,
+    chromatic: &C,
+    mono: &[M; 3],
+    ray: &Ray,
+    t: f32,
+    n: u64,
+) {
+    let (mut c, mut m) = (Run::new(), Run::new());
+    let (mut rc, mut rm) = (Pcg64::seed_from_u64(1), Pcg64::seed_from_u64(2));
+    for _ in 0..WINDOWS {
+        c.window(n / WINDOWS, |acc| {
+            chromatic_one(w, chromatic, ray, t, &mut rc, acc)
+        });
+        m.window(n / WINDOWS, |acc| mono_one(w, mono, ray, t, &mut rm, acc));
+    }
+    // A ratio, or a note where the denominator is 0 (a zero-variance estimate).
+    let ratio = |x: f64, y: f64| {
+        // A variance of 1e-12 is f32 rounding of an exact estimate.
+        if y > 1e-12 {
+            format!("{:.3}", x / y)
+        } else {
+            "m exact".to_string()
+        }
+    };
+    let per = |f: &dyn Fn(usize) -> String| (0..3).map(f).collect::<Vec<_>>().join(", ");
+    let var = per(&|i| ratio(c.acc[i].var(), m.acc[i].var()));
+    let eff = |cost_c: f64, cost_m: f64| {
+        per(&|i| ratio(m.acc[i].var() * cost_m, c.acc[i].var() * cost_c))
+    };
+    let (lookups, eff_lookups) = if m.lookups() > 0.0 {
+        (
+            format!(
+                "{:.2} ({:.1} / {:.1})",
+                c.lookups() / m.lookups(),
+                c.lookups(),
+                m.lookups()
+            ),
+            eff(c.lookups(), m.lookups()),
+        )
+    } else {
+        ("none".to_string(), "-".to_string())
+    };
+    println!(
+        "| {name} | {w:?} | {} | {var} | {lookups} | {:.2} | {eff_lookups} | {} |",
+        per(&|i| format!("{:.4}", c.acc[i].mean())),
+        c.best / m.best,
+        eff(c.best, m.best),
+    );
+}
+
+/// Three Gaussian puffs, the blue channel denser in the cores.
+fn cloud() -> ChromaticVoxelGrid<3> {
+    let puffs = [
+        (Vec3::new(0.4, 0.45, 0.5), 0.18f32),
+        (Vec3::new(0.62, 0.55, 0.45), 0.14),
+        (Vec3::new(0.5, 0.35, 0.6), 0.1),
+    ];
+    ChromaticVoxelGrid::from_fn([48, 48, 48], Aabb::unit(), |p| {
+        let d: f32 = puffs
+            .iter()
+            .map(|&(c, r)| 6.0 * (-(p - c).length_squared() / (r * r)).exp())
+            .sum();
+        [0.6 * d, d, 1.2 * d + 0.8 * d * d / 6.0]
+    })
+    .expect("a valid grid")
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let n = if quick { 20_000 } else { 200_000 };
+    let all = [
+        Which::Ratio,
+        Which::Residual,
+        Which::NextFlightRatio,
+        Which::Delta,
+        Which::Spectral,
+        Which::SpectralMax,
+    ];
+    println!("{n} estimates a row; c = one 3-channel walk, m = three monochrome walks\n");
+    println!(
+        "| medium | estimator | mean T (R, G, B) | var c/m (R, G, B) | lookups c/m (c / m) | time c/m | eff c/m by lookups (R, G, B) | eff c/m by time (R, G, B) |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+
+    let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
+    let sigma = [0.5f32, 1.0, 2.0];
+    let fog = ChromaticHomogeneous::new(sigma).expect("valid densities");
+    let fog_mono = sigma.map(|s| Homogeneous::new(s).expect("valid"));
+    for w in all {
+        compare("RGB fog", w, &fog, &fog_mono, &ray, 1.0, n);
+    }
+
+    let sine = Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid");
+    let tinted = ChromaticProcedural::tinted(sine.clone(), sigma).expect("valid");
+    let sine_mono = sigma.map(|s| {
+        let f = sine.field().clone();
+        Procedural::new(s * sine.majorant(), move |p: Vec3| {
+            s * nulltrack::medium::DensityField::density(&f, p)
+        })
+        .expect("valid")
+    });
+    for w in all {
+        compare("tinted sin2", w, &tinted, &sine_mono, &ray, 1.0, n);
+    }
+
+    let grid = cloud();
+    let diag = Ray::new(Vec3::new(0.0, 0.1, 0.2), Vec3::new(1.0, 0.8, 0.6)).expect("a direction");
+    let grid_mono = [
+        grid.channel(0).clone(),
+        grid.channel(1).clone(),
+        grid.channel(2).clone(),
+    ];
+    for w in all {
+        compare(
+            "chromatic cloud",
+            w,
+            &grid,
+            &grid_mono,
+            &diag,
+            f32::INFINITY,
+            n,
+        );
+    }
+
+    // The production form: one density grid times an RGB sigma_t (one lookup, one walk).
+    let density = grid.channel(1).clone();
+    let tint = [0.6f32, 1.0, 1.5];
+    let tinted_cloud = TintedMedium::new(&density, tint).expect("valid");
+    let tinted_mono = tint.map(|k| {
+        let samples: Vec<f32> = density.samples().map(|d| k * d).collect();
+        VoxelGrid::new(density.resolution(), density.bounds(), samples).expect("valid")
+    });
+    for w in all {
+        compare(
+            "tinted cloud",
+            w,
+            &tinted_cloud,
+            &tinted_mono,
+            &diag,
+            f32::INFINITY,
+            n,
+        );
+    }
+}
