@@ -12,7 +12,7 @@
 //! - Mitsuba 3's 3-channel `.vol` files are read and written.
 
 mod common;
-use common::marching::{diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp};
+use common::marching::{debiased_deep, diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp};
 use common::{ALPHA, Family, Welford};
 use nulltrack::medium::{
     Channel, ChannelStack, ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural,
@@ -20,9 +20,10 @@ use nulltrack::medium::{
 };
 use nulltrack::{
     Aabb, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate, Homogeneous, Loosened,
-    Medium, NextFlightDeltaTracking, NextFlightRatioTracking, Procedural, RatioDeltaTracking,
-    RatioTracking, Ray, ResidualRatioTracking, SpectralNorm, SpectralTracking, Status,
-    TransmittanceEstimator, Vec3, VolError, VoxelGrid, reference,
+    Medium, NextFlightDeltaTracking, NextFlightRatioTracking, PowerSeriesCmf,
+    PowerSeriesCumulative, Procedural, RatioDeltaTracking, RatioTracking, Ray,
+    ResidualRatioTracking, SpectralNorm, SpectralTracking, Status, TransmittanceEstimator,
+    UnbiasedRayMarching, Vec3, VolError, VoxelGrid, reference,
 };
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -38,10 +39,14 @@ enum Est {
     NextFlightDelta,
     Spectral,
     SpectralMax,
+    UnbiasedMarching,
+    DebiasedMarching,
+    SeriesCmf,
+    SeriesCumulative,
 }
 
 impl Est {
-    const ALL: [Est; 8] = [
+    const ALL: [Est; 12] = [
         Est::Ratio,
         Est::Residual,
         Est::NextFlightRatio,
@@ -50,7 +55,20 @@ impl Est {
         Est::NextFlightDelta,
         Est::Spectral,
         Est::SpectralMax,
+        Est::UnbiasedMarching,
+        Est::DebiasedMarching,
+        Est::SeriesCmf,
+        Est::SeriesCumulative,
     ];
+
+    /// Counts lookups above the shared majorant (the null-collision trackers; the power
+    /// series and ray marching need no bound and count none, as their monochrome forms).
+    fn counts_violations(self) -> bool {
+        !matches!(
+            self,
+            Est::UnbiasedMarching | Est::DebiasedMarching | Est::SeriesCmf | Est::SeriesCumulative
+        )
+    }
 
     /// Needs the shared rate to bound every channel.
     fn needs_bound(self) -> bool {
@@ -79,6 +97,14 @@ impl Est {
             Est::SpectralMax => SpectralTracking::new()
                 .with_norm(SpectralNorm::Maximum)
                 .estimate_channels(m, ray, t_max, rng),
+            Est::UnbiasedMarching => {
+                UnbiasedRayMarching::default().estimate_channels(m, ray, t_max, rng)
+            }
+            Est::DebiasedMarching => debiased_deep().estimate_channels(m, ray, t_max, rng),
+            Est::SeriesCmf => PowerSeriesCmf::default().estimate_channels(m, ray, t_max, rng),
+            Est::SeriesCumulative => {
+                PowerSeriesCumulative::new().estimate_channels(m, ray, t_max, rng)
+            }
         }
     }
 
@@ -94,6 +120,10 @@ impl Est {
             Est::RatioDelta => RatioDeltaTracking::default().estimate(m, ray, t_max, rng),
             Est::NextFlightDelta => NextFlightDeltaTracking::new().estimate(m, ray, t_max, rng),
             Est::SpectralMax => return None,
+            Est::UnbiasedMarching => UnbiasedRayMarching::default().estimate(m, ray, t_max, rng),
+            Est::DebiasedMarching => debiased_deep().estimate(m, ray, t_max, rng),
+            Est::SeriesCmf => PowerSeriesCmf::default().estimate(m, ray, t_max, rng),
+            Est::SeriesCumulative => PowerSeriesCumulative::new().estimate(m, ray, t_max, rng),
         })
     }
 }
@@ -375,7 +405,14 @@ fn a_channel_of_zero_density_is_exactly_transparent() {
     // next-flight ones do not (their vacuum estimate is a sum of majorant transmittances),
     // nor does spectral tracking, which ends every channel's walk at a real collision of the
     // others and weighs the null ones (unbiased, tested above, but not exact).
-    let exact_ones = [Est::Ratio, Est::Residual, Est::Delta, Est::RatioDelta];
+    let exact_ones = [
+        Est::Ratio,
+        Est::Residual,
+        Est::Delta,
+        Est::RatioDelta,
+        Est::UnbiasedMarching,
+        Est::DebiasedMarching,
+    ];
     for est in exact_ones {
         let mut rng = Pcg64::seed_from_u64(5);
         for i in 0..2000 {
@@ -407,7 +444,7 @@ fn a_channel_above_the_sampling_rate_is_counted_never_silent() {
     let ray = ray_x();
     let m = overdense();
     // Every lookup of a live blue channel is a violation, in blue only.
-    for est in Est::ALL {
+    for est in Est::ALL.into_iter().filter(|e| e.counts_violations()) {
         let mut rng = Pcg64::seed_from_u64(9);
         let mut blue = 0u64;
         for _ in 0..2000 {

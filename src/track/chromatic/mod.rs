@@ -20,8 +20,12 @@
 //! up for the others with weights: its cost is one walk, its variance per channel above
 //! delta tracking's where the channels differ.
 //!
-//! Left out: the power series and the ray-marching estimators (their chromatic form, one
-//! comb with per-channel sums, is not written yet), and the batch API's SIMD lanes.
+//! | [`UnbiasedRayMarching`], [`DebiasedRayMarching`] | one comb (the same points and draws) for every channel, per-channel sums and estimates | as their monochrome forms, with the shared majorant as control |
+//! | [`PowerSeriesCmf`], [`PowerSeriesCumulative`] | the same draws and points for every channel while their roulettes agree, then the channel's own | as their monochrome forms, with the shared majorant as control |
+//!
+//! The marching estimators' chromatic form is described in `marching.rs`: their algorithm
+//! run once per channel on a replay of channel 0's draws and lookups. Not done: the batch
+//! API's SIMD lanes for chromatic media (the chromatic walks are scalar).
 //!
 //! # Monochrome equivalence
 //!
@@ -29,6 +33,7 @@
 //! gives in every channel bitwise the estimate of its monochrome counterpart (spectral
 //! tracking: [`DeltaTracking`]) with the same generator, values and counts alike.
 
+mod marching;
 mod spectral;
 mod walk;
 
@@ -37,8 +42,9 @@ pub use spectral::{SpectralNorm, SpectralTracking};
 use super::null_collision::{Collision, Depths, RateKind, Tracker};
 use super::walk::finish;
 use super::{
-    DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking, RatioDeltaTracking,
-    RatioTracking, ResidualRatioTracking, Status,
+    DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking,
+    PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
+    ResidualRatioTracking, Status, UnbiasedRayMarching,
 };
 use crate::Ray;
 use crate::error::InputError;
@@ -221,9 +227,10 @@ impl<E: Tracker, const N: usize> ChannelRule<N> for E {
     }
 }
 
-/// Implements [`ChromaticEstimator`] by the chromatic walk of the type's rule.
+/// Implements [`ChromaticEstimator`] by `$run` (the chromatic walk of the type's rule, or
+/// the marching estimators' runs per channel).
 macro_rules! chromatic_estimator {
-    ($($t:ty),+) => {$(
+    ($run:path: $($t:ty),+) => {$(
         impl ChromaticEstimator for $t {
             #[inline]
             fn estimate_channels<const N: usize, M: ChromaticMedium<N> + ?Sized, R: Rng + ?Sized>(
@@ -233,17 +240,23 @@ macro_rules! chromatic_estimator {
                 t_max: f32,
                 rng: &mut R,
             ) -> ChromaticEstimate<N> {
-                walk::run(self, medium, ray, t_max, rng)
+                $run(self, medium, ray, t_max, rng)
             }
         }
     )+};
 }
 chromatic_estimator!(
-    RatioTracking,
+    walk::run: RatioTracking,
     ResidualRatioTracking,
     NextFlightRatioTracking,
     DeltaTracking,
     RatioDeltaTracking,
     NextFlightDeltaTracking,
     SpectralTracking
+);
+chromatic_estimator!(
+    marching::run: UnbiasedRayMarching,
+    DebiasedRayMarching,
+    PowerSeriesCmf,
+    PowerSeriesCumulative
 );

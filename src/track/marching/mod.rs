@@ -102,7 +102,7 @@ pub(crate) struct ControlTable {
 impl ControlTable {
     /// An empty table.
     #[inline(always)]
-    fn empty() -> ControlTable {
+    pub(crate) fn empty() -> ControlTable {
         ControlTable {
             inline: [ControlSegment::default(); INLINE],
             len: 0,
@@ -613,7 +613,7 @@ fn prepare_into<M: Medium + ?Sized>(
 /// the control depth is positive): the table of a segment all the jobs of a batch share is
 /// prepared once, so the sizing is too.
 #[inline]
-fn prepare_for<E: Marching, M: Medium + ?Sized>(
+pub(crate) fn prepare_for<E: Marching, M: Medium + ?Sized>(
     e: &E,
     table: &mut ControlTable,
     medium: &M,
