@@ -19,6 +19,10 @@
 //! times (0.6, 1, 1.5) (`TintedMedium`: one lookup, one majorant walk), against three
 //! grids of the scaled samples.
 //!
+//! The power series and ray marching run their chromatic form (one comb for every channel,
+//! the shared majorant as every channel's control) against the monochrome ones with each
+//! channel's own majorant as control.
+//!
 //! Columns: `var c/m` the chromatic over the monochrome variance per channel (R, G, B);
 //! `lookups c/m` and `time c/m` the chromatic walk's cost over the sum of the three
 //! monochrome walks'; `eff c/m (time)` per channel, `(var_m * time_m) / (var_c * time_c)`,
@@ -29,9 +33,10 @@ use nulltrack::medium::{
     ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural, ChromaticVoxelGrid, TintedMedium,
 };
 use nulltrack::{
-    Aabb, ChromaticEstimator, DeltaTracking, Homogeneous, Medium, NextFlightRatioTracking,
-    Procedural, RatioTracking, Ray, ResidualRatioTracking, SpectralNorm, SpectralTracking,
-    TransmittanceEstimator, Vec3, VoxelGrid,
+    Aabb, ChromaticEstimator, DebiasedRayMarching, DeltaTracking, Homogeneous, Medium,
+    NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative, Procedural, RatioTracking, Ray,
+    ResidualRatioTracking, SpectralNorm, SpectralTracking, TransmittanceEstimator,
+    UnbiasedRayMarching, Vec3, VoxelGrid,
 };
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -102,6 +107,10 @@ enum Which {
     Delta,
     Spectral,
     SpectralMax,
+    UnbiasedMarching,
+    DebiasedMarching,
+    SeriesCmf,
+    SeriesCumulative,
 }
 
 /// One chromatic estimate of `w`, its values pushed; returns its lookups.
@@ -122,6 +131,10 @@ fn chromatic_one<M: ChromaticMedium<3>>(
         Which::SpectralMax => SpectralTracking::new()
             .with_norm(SpectralNorm::Maximum)
             .estimate_channels(m, ray, t, rng),
+        Which::UnbiasedMarching => UnbiasedRayMarching::default().estimate_channels(m, ray, t, rng),
+        Which::DebiasedMarching => DebiasedRayMarching::default().estimate_channels(m, ray, t, rng),
+        Which::SeriesCmf => PowerSeriesCmf::default().estimate_channels(m, ray, t, rng),
+        Which::SeriesCumulative => PowerSeriesCumulative::new().estimate_channels(m, ray, t, rng),
     };
     for (a, v) in acc.iter_mut().zip(e.values) {
         a.push(v);
@@ -148,6 +161,10 @@ fn mono_one<M: Medium>(
             Which::Delta | Which::Spectral | Which::SpectralMax => {
                 DeltaTracking::new().estimate(m, ray, t, rng)
             }
+            Which::UnbiasedMarching => UnbiasedRayMarching::default().estimate(m, ray, t, rng),
+            Which::DebiasedMarching => DebiasedRayMarching::default().estimate(m, ray, t, rng),
+            Which::SeriesCmf => PowerSeriesCmf::default().estimate(m, ray, t, rng),
+            Which::SeriesCumulative => PowerSeriesCumulative::new().estimate(m, ray, t, rng),
         };
         lookups += e.lookups;
         a.push(e.value);
@@ -239,6 +256,10 @@ fn main() {
         Which::Delta,
         Which::Spectral,
         Which::SpectralMax,
+        Which::UnbiasedMarching,
+        Which::DebiasedMarching,
+        Which::SeriesCmf,
+        Which::SeriesCumulative,
     ];
     println!("{n} estimates a row; c = one 3-channel walk, m = three monochrome walks\n");
     println!(
