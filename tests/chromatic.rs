@@ -19,9 +19,9 @@ use nulltrack::medium::{
     ChromaticSegment, ChromaticVoxelGrid, Gray, TintedMedium,
 };
 use nulltrack::{
-    Aabb, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate, Homogeneous, Loosened,
-    Medium, NextFlightDeltaTracking, NextFlightRatioTracking, PowerSeriesCmf,
-    PowerSeriesCumulative, Procedural, RatioDeltaTracking, RatioTracking, Ray,
+    Aabb, AnyEstimator, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate,
+    Homogeneous, Loosened, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
+    PowerSeriesCmf, PowerSeriesCumulative, Procedural, RatioDeltaTracking, RatioTracking, Ray,
     ResidualRatioTracking, SpectralNorm, SpectralTracking, Status, TransmittanceEstimator,
     UnbiasedRayMarching, Vec3, VolError, VoxelGrid, reference,
 };
@@ -641,4 +641,26 @@ fn stacked_channels_merge_their_segments_exactly() {
     let segs: Vec<_> = bad.majorants(&ray, 1.0).collect();
     assert_eq!(segs.len(), 1);
     assert!(!segs[0].is_valid());
+}
+
+#[test]
+fn any_estimator_is_chromatic() {
+    // Each of AnyEstimator's estimators, chosen at run time, on equal channels: the
+    // monochrome estimate bitwise in every channel.
+    let ray = ray_x();
+    let ramp = mild_ramp();
+    for any in AnyEstimator::all() {
+        for seed in 0..50u64 {
+            let m = any.estimate(&ramp, &ray, 1.0, &mut Pcg64::seed_from_u64(seed));
+            let c = any.estimate_channels(
+                &Gray::<_, 3>::new(&ramp),
+                &ray,
+                1.0,
+                &mut Pcg64::seed_from_u64(seed),
+            );
+            if let Err(e) = same(&c, &m) {
+                panic!("{any}, seed {seed}: {e}");
+            }
+        }
+    }
 }

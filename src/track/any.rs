@@ -170,6 +170,26 @@ impl TransmittanceEstimator for AnyEstimator {
     }
 }
 
+/// Every estimator of the enum is chromatic: the one it holds runs its chromatic form (see
+/// [`ChromaticEstimator`](crate::track::ChromaticEstimator)). Spectral tracking is not in
+/// the enum: it has no monochrome form other than delta tracking.
+impl crate::track::ChromaticEstimator for AnyEstimator {
+    #[inline]
+    fn estimate_channels<
+        const N: usize,
+        M: crate::medium::ChromaticMedium<N> + ?Sized,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        medium: &M,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut R,
+    ) -> crate::track::ChromaticEstimate<N> {
+        dispatch!(self, e => e.estimate_channels(medium, ray, t_max, rng))
+    }
+}
+
 impl fmt::Display for AnyEstimator {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
