@@ -194,19 +194,18 @@ fn compare<C: ChromaticMedium<3>, M: Medium>(
         });
         m.window(n / WINDOWS, |acc| mono_one(w, mono, ray, t, &mut rm, acc));
     }
-    // A ratio, or a note where the denominator is 0 (a zero-variance estimate).
-    let ratio = |x: f64, y: f64| {
-        // A variance of 1e-12 is f32 rounding of an exact estimate.
-        if y > 1e-12 {
-            format!("{:.3}", x / y)
-        } else {
-            "m exact".to_string()
-        }
+    // Variances below 1e-12 are f32 rounding of an exact estimate: no ratio there.
+    let exact = |v: f64| v <= 1e-12;
+    let ratio = |i: usize, x: f64, y: f64| match (exact(c.acc[i].var()), exact(m.acc[i].var())) {
+        (true, true) => "both exact".to_string(),
+        (true, false) => "c exact".to_string(),
+        (false, true) => "m exact".to_string(),
+        (false, false) => format!("{:.3}", x / y),
     };
     let per = |f: &dyn Fn(usize) -> String| (0..3).map(f).collect::<Vec<_>>().join(", ");
-    let var = per(&|i| ratio(c.acc[i].var(), m.acc[i].var()));
+    let var = per(&|i| ratio(i, c.acc[i].var(), m.acc[i].var()));
     let eff = |cost_c: f64, cost_m: f64| {
-        per(&|i| ratio(m.acc[i].var() * cost_m, c.acc[i].var() * cost_c))
+        per(&|i| ratio(i, m.acc[i].var() * cost_m, c.acc[i].var() * cost_c))
     };
     let (lookups, eff_lookups) = if m.lookups() > 0.0 {
         (
@@ -278,7 +277,7 @@ fn main() {
     let sine = Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid");
     let tinted = ChromaticProcedural::tinted(sine.clone(), sigma).expect("valid");
     let sine_mono = sigma.map(|s| {
-        let f = sine.field().clone();
+        let f = *sine.field();
         Procedural::new(s * sine.majorant(), move |p: Vec3| {
             s * nulltrack::medium::DensityField::density(&f, p)
         })

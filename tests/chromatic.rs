@@ -481,7 +481,7 @@ fn invalid_densities_and_bad_input_are_reported_per_channel() {
         let e = Est::Ratio.run(&nan, &ray, 1.0, &mut rng);
         assert_eq!((e.invalid_densities[0], e.invalid_densities[2]), (0, 0));
         seen += e.invalid_densities[1];
-        assert_eq!(e.channel(0).is_clean(), true);
+        assert!(e.channel(0).is_clean());
         assert_eq!(e.is_clean(), e.invalid_densities[1] == 0);
     }
     assert!(seen > 0);
@@ -550,8 +550,8 @@ fn three_channel_vol_files_round_trip_as_mitsuba_lays_them_out() {
     for (k, j, i) in [(0, 0, 0), (1, 1, 2), (0, 1, 1)] {
         let centre = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5);
         let d = grid.densities(centre);
-        for c in 0..3 {
-            assert_eq!(d[c], value(i, j, k, c), "voxel ({i}, {j}, {k}) channel {c}");
+        for (c, &dc) in d.iter().enumerate() {
+            assert_eq!(dc, value(i, j, k, c), "voxel ({i}, {j}, {k}) channel {c}");
             assert_eq!(grid.channel(c).density_at_index(i, j, k), value(i, j, k, c));
         }
     }
