@@ -128,9 +128,9 @@ impl Est {
     }
 }
 
-/// Channel `c` of `chromatic` against `mono`, bitwise.
-fn same(chromatic: &ChromaticEstimate<3>, mono: &Estimate) -> Result<(), String> {
-    for c in 0..3 {
+/// Every channel of `chromatic` against `mono`, bitwise.
+fn same<const K: usize>(chromatic: &ChromaticEstimate<K>, mono: &Estimate) -> Result<(), String> {
+    for c in 0..K {
         let e = chromatic.channel(c);
         let bits = |x: &Estimate| {
             (
@@ -652,6 +652,22 @@ fn any_estimator_is_chromatic() {
     for any in AnyEstimator::all() {
         for seed in 0..50u64 {
             let m = any.estimate(&ramp, &ray, 1.0, &mut Pcg64::seed_from_u64(seed));
+            // One channel and four, as well as the three of the other tests.
+            let one = any.estimate_channels(
+                &Gray::<_, 1>::new(&ramp),
+                &ray,
+                1.0,
+                &mut Pcg64::seed_from_u64(seed),
+            );
+            let four = any.estimate_channels(
+                &Gray::<_, 4>::new(&ramp),
+                &ray,
+                1.0,
+                &mut Pcg64::seed_from_u64(seed),
+            );
+            if let Err(e) = same(&one, &m).and(same(&four, &m)) {
+                panic!("{any}, seed {seed}: {e}");
+            }
             let c = any.estimate_channels(
                 &Gray::<_, 3>::new(&ramp),
                 &ray,

@@ -27,6 +27,35 @@
 //! run once per channel on a replay of channel 0's draws and lookups. Not done: the batch
 //! API's SIMD lanes for chromatic media (the chromatic walks are scalar).
 //!
+//! # Figures
+//!
+//! One 3-channel walk against three monochrome walks (each with its own channel's bounds),
+//! from `taskset -c 1 cargo run --release --example chromatic` (200000 estimates a row,
+//! one run on a shared machine; the example's docs explain the columns). Efficiency is
+//! `1 / (variance * cost)` of the chromatic walk over that of the three monochrome walks,
+//! per channel (R, G, B, the densest last), by lookups and by time:
+//!
+//! | medium | estimator | lookups c/m | var c/m | eff by lookups | eff by time |
+//! | --- | --- | --- | --- | --- | --- |
+//! | tinted sin2 | ratio | 0.57 | 0.19, 0.33, 1.00 | 9.2, 5.3, 1.7 | 7.5, 4.3, 1.4 |
+//! | tinted sin2 | residual ratio | 0.48 | 0.14, 0.23, 0.47 | 15.1, 9.3, 4.5 | 11.3, 7.0, 3.4 |
+//! | chromatic cloud (48^3, 3 grids) | ratio | 0.55 | 0.18, 0.26, 1.07 | 10.1, 7.1, 1.7 | 4.3, 3.0, 0.74 |
+//! | tinted cloud (1 grid x RGB) | ratio | 0.48 | 0.26, 0.44, 1.04 | 7.9, 4.8, 2.0 | 7.0, 4.2, 1.8 |
+//! | tinted cloud | delta (per channel) | 0.70 | 1.00, 0.98, 1.00 | 1.4, 1.5, 1.4 | 1.5, 1.6, 1.5 |
+//! | tinted cloud | spectral (average) | 0.53 | 2.51, 0.78, 0.55 | 0.75, 2.4, 3.5 | 0.68, 2.2, 3.1 |
+//! | tinted cloud | unbiased ray marching | 0.44 | 0.001, 0.06, 1.00 | 2083, 40, 2.3 | 1412, 27, 1.5 |
+//! | tinted cloud | power series (cumulative) | 1.62 | 0.16, 0.39, 0.99 | 3.9, 1.6, 0.62 | 7.7, 3.2, 1.2 |
+//!
+//! Ratio tracking weighs a thin channel by factors near 1 at the dense channel's rate: far
+//! less variance for the thin channels, the dense channel's as before, about half the
+//! lookups of three walks. Spectral tracking costs one walk that ends at the first real
+//! collision: the dense channels gain, the thinnest loses (its weight grows at nulls the
+//! others made likely). The marching estimators size their comb for the densest channel,
+//! which resolves the thinner ones nearly exactly; the cumulative power series' roulettes
+//! differ between channels, so they share few lookups. On the 3-grid cloud each lookup
+//! interpolates three grids: twice the time per lookup of a monochrome one, which the
+//! tinted form avoids. Homogeneous fog (1 to 2 lookups a walk) is too short to time.
+//!
 //! # Monochrome equivalence
 //!
 //! With every channel equal ([`Gray`](crate::medium::Gray)), every chromatic estimator
