@@ -282,7 +282,8 @@ impl<const N: usize, M: ChromaticMedium<N> + ?Sized> ChromaticMedium<N> for &M {
 /// With it every chromatic estimator gives, in every channel, bitwise the estimate of its
 /// monochrome counterpart on the medium itself with the same random stream (the
 /// chromatic walk draws what the monochrome walk draws and does the same arithmetic per
-/// channel).
+/// channel); see the [chromatic estimators](crate::track::ChromaticEstimator) for spectral
+/// tracking's conditions.
 ///
 /// ```
 /// use nulltrack::medium::{ChromaticMedium, Gray};

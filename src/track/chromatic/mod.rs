@@ -59,8 +59,12 @@
 //! # Monochrome equivalence
 //!
 //! With every channel equal ([`Gray`](crate::medium::Gray)), every chromatic estimator
-//! gives in every channel bitwise the estimate of its monochrome counterpart (spectral
-//! tracking: [`DeltaTracking`]) with the same generator, values and counts alike.
+//! gives in every channel bitwise the estimate of its monochrome counterpart with the same
+//! generator, values and counts alike (`tests/chromatic.rs`). Spectral tracking's
+//! counterpart is [`DeltaTracking`], with the average norm and where the majorant bounds
+//! the density: above it delta tracking is biased (`exp(-integral min(mu, mubar))`) and
+//! spectral tracking is not, and the maximum norm's probability is formed from a sum, equal
+//! to delta tracking's up to rounding only.
 
 mod marching;
 mod spectral;
