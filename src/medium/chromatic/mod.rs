@@ -1,34 +1,5 @@
 //! Chromatic media: `N` extinction densities per lookup (one per colour channel or
-//! wavelength), for estimating every channel's transmittance from one walk.
-//!
-//! # Why a separate trait
-//!
-//! [`ChromaticMedium<N>`] is a trait of its own rather than an extension of [`Medium`]:
-//!
-//! - monochrome stays the default and costs nothing more: [`Medium`], its SIMD lookups and
-//!   every walk built on it are unchanged, and no monochrome medium carries a channel count;
-//! - the channel count is a const generic, so a lookup returns `[f32; N]` on the stack and
-//!   the chromatic walk is compiled for each `N` (no allocation, no run-time channel loop
-//!   bound);
-//! - the two meet through adapters: [`Gray`] shows a monochrome medium as `N` equal
-//!   channels (with which the chromatic estimators reproduce the monochrome ones bitwise),
-//!   [`Channel`] shows one channel of a chromatic medium as a monochrome [`Medium`] (for
-//!   the exact per-channel references of [`reference`](crate::reference) and for the
-//!   monochrome walks a chromatic walk replaces), [`TintedMedium`] makes any monochrome
-//!   medium (a voxel grid, a sparse VDB grid) chromatic by a per-channel `sigma` at the
-//!   cost of one lookup, and [`ChannelStack`] makes `N` monochrome media one chromatic
-//!   medium.
-//!
-//! # Majorants
-//!
-//! A [`ChromaticSegment`] bounds each channel on its own (`bounds`, `controls`,
-//! `residuals`: per channel what a [`MajorantSegment`] holds) and carries the two shared
-//! sampling rates one walk uses for every channel: `majorant` (by default the largest
-//! channel bound) and `residual` (the largest channel residual). This is Mitsuba 3's
-//! per-channel majorant with pbrt-v4's single walk: the walk samples its tentative
-//! collisions once, at the shared rate, and every channel weighs the same collisions with
-//! its own density. A channel denser than the shared rate is counted as a violation for
-//! that channel, never hidden.
+//! wavelength); see [`ChromaticMedium`].
 
 mod homogeneous;
 mod procedural;
@@ -207,8 +178,36 @@ impl<const N: usize> ChromaticSegment<N> {
 /// `>= 0`) from one lookup, and `majorants` yields the [`ChromaticSegment`]s along a ray in
 /// increasing `t`, clipped to `[0, t_max]`, covering every place where some channel is
 /// non-zero; gaps between segments are vacuum in every channel. Both must be
-/// deterministic. See the [module documentation](self) for why this is not part of
-/// [`Medium`].
+/// deterministic.
+///
+/// # Why a separate trait
+///
+/// [`ChromaticMedium<N>`] is a trait of its own rather than an extension of [`Medium`]:
+///
+/// - monochrome stays the default and costs nothing more: [`Medium`], its SIMD lookups and
+///   every walk built on it are unchanged, and no monochrome medium carries a channel count;
+/// - the channel count is a const generic, so a lookup returns `[f32; N]` on the stack and
+///   the chromatic walk is compiled for each `N` (no allocation, no run-time channel loop
+///   bound);
+/// - the two meet through adapters: [`Gray`] shows a monochrome medium as `N` equal
+///   channels (with which the chromatic estimators reproduce the monochrome ones bitwise),
+///   [`Channel`] shows one channel of a chromatic medium as a monochrome [`Medium`] (for
+///   the exact per-channel references of [`reference`](crate::reference) and for the
+///   monochrome walks a chromatic walk replaces), [`TintedMedium`] makes any monochrome
+///   medium (a voxel grid, a sparse VDB grid) chromatic by a per-channel `sigma` at the
+///   cost of one lookup, and [`ChannelStack`] makes `N` monochrome media one chromatic
+///   medium.
+///
+/// # Majorants
+///
+/// A [`ChromaticSegment`] bounds each channel on its own (`bounds`, `controls`,
+/// `residuals`: per channel what a [`MajorantSegment`] holds) and carries the two shared
+/// sampling rates one walk uses for every channel: `majorant` (by default the largest
+/// channel bound) and `residual` (the largest channel residual). This is Mitsuba 3's
+/// per-channel majorant with pbrt-v4's single walk: the walk samples its tentative
+/// collisions once, at the shared rate, and every channel weighs the same collisions with
+/// its own density. A channel denser than the shared rate is counted as a violation for
+/// that channel, never hidden.
 ///
 /// ```
 /// use nulltrack::medium::{ChromaticMedium, ChromaticSegment};

@@ -1,70 +1,5 @@
-//! Chromatic estimators: every channel's transmittance from one walk.
-//!
-//! A [`ChromaticEstimator`] walks a [`ChromaticMedium<N>`]'s segments once, at each
-//! segment's shared rate, looks every channel up once per tentative collision, and runs the
-//! collision rule on every channel. Each channel's estimate is unbiased on its own.
-//!
-//! | estimator | chromatic form | each channel |
-//! | --- | --- | --- |
-//! | [`RatioTracking`] | per-channel weights `prod (1 - mu_c / mubar)` at the shared rate | unbiased for any shared rate `> 0` |
-//! | [`ResidualRatioTracking`] | per-channel controls, shared residual rate, per-channel weights and `exp(-tau_c)` | unbiased for any shared residual rate `> 0` |
-//! | [`NextFlightRatioTracking`] | per-channel running products and sums, shared `Tbar` | unbiased for any shared rate `> 0` |
-//! | [`SpectralTracking`] | delta tracking as spectral tracking (Kutz et al. 2017): one real/null decision from all channels, per-channel weights | unbiased for any shared rate `> 0` |
-//! | [`DeltaTracking`] | each channel its own delta tracking on the shared walk and draws: a channel ends at its own real collision, the walk at the last | unbiased when the shared rate bounds the channel |
-//! | [`RatioDeltaTracking`], [`NextFlightDeltaTracking`] | as delta tracking: each channel its own rule on the shared walk and draws | as their monochrome forms |
-//!
-//! Each channel of the per-channel forms computes what its monochrome estimator computes on
-//! the same walk; the walk goes on while any channel's does, so it costs the largest of the
-//! channels' walks at the shared rate, not their sum. Spectral tracking instead ends the
-//! walk for every channel at once, at a real collision chosen from all channels, and makes
-//! up for the others with weights: its cost is one walk, its variance per channel above
-//! delta tracking's where the channels differ.
-//!
-//! | [`UnbiasedRayMarching`], [`DebiasedRayMarching`] | one comb (the same points and draws) for every channel, per-channel sums and estimates | as their monochrome forms, with the shared majorant as control |
-//! | [`PowerSeriesCmf`], [`PowerSeriesCumulative`] | the same draws and points for every channel while their roulettes agree, then the channel's own | as their monochrome forms, with the shared majorant as control |
-//!
-//! The marching estimators' chromatic form is described in `marching.rs`: their algorithm
-//! run once per channel on a replay of channel 0's draws and lookups. Not done: the batch
-//! API's SIMD lanes for chromatic media (the chromatic walks are scalar).
-//!
-//! # Figures
-//!
-//! One 3-channel walk against three monochrome walks (each with its own channel's bounds),
-//! from `taskset -c 1 cargo run --release --example chromatic` (200000 estimates a row,
-//! one run on a shared machine; the example's docs explain the columns). Efficiency is
-//! `1 / (variance * cost)` of the chromatic walk over that of the three monochrome walks,
-//! per channel (R, G, B, the densest last), by lookups and by time:
-//!
-//! | medium | estimator | lookups c/m | var c/m | eff by lookups | eff by time |
-//! | --- | --- | --- | --- | --- | --- |
-//! | tinted sin2 | ratio | 0.57 | 0.19, 0.33, 1.00 | 9.2, 5.3, 1.7 | 7.5, 4.3, 1.4 |
-//! | tinted sin2 | residual ratio | 0.48 | 0.14, 0.23, 0.47 | 15.1, 9.3, 4.5 | 11.3, 7.0, 3.4 |
-//! | chromatic cloud (48^3, 3 grids) | ratio | 0.55 | 0.18, 0.26, 1.07 | 10.1, 7.1, 1.7 | 4.3, 3.0, 0.74 |
-//! | tinted cloud (1 grid x RGB) | ratio | 0.48 | 0.26, 0.44, 1.04 | 7.9, 4.8, 2.0 | 7.0, 4.2, 1.8 |
-//! | tinted cloud | delta (per channel) | 0.70 | 1.00, 0.98, 1.00 | 1.4, 1.5, 1.4 | 1.5, 1.6, 1.5 |
-//! | tinted cloud | spectral (average) | 0.53 | 2.51, 0.78, 0.55 | 0.75, 2.4, 3.5 | 0.68, 2.2, 3.1 |
-//! | tinted cloud | unbiased ray marching | 0.44 | 0.001, 0.06, 1.00 | 2083, 40, 2.3 | 1412, 27, 1.5 |
-//! | tinted cloud | power series (cumulative) | 1.62 | 0.16, 0.39, 0.99 | 3.9, 1.6, 0.62 | 7.7, 3.2, 1.2 |
-//!
-//! Ratio tracking weighs a thin channel by factors near 1 at the dense channel's rate: far
-//! less variance for the thin channels, the dense channel's as before, about half the
-//! lookups of three walks. Spectral tracking costs one walk that ends at the first real
-//! collision: the dense channels gain, the thinnest loses (its weight grows at nulls the
-//! others made likely). The marching estimators size their comb for the densest channel,
-//! which resolves the thinner ones nearly exactly; the cumulative power series' roulettes
-//! differ between channels, so they share few lookups. On the 3-grid cloud each lookup
-//! interpolates three grids: twice the time per lookup of a monochrome one, which the
-//! tinted form avoids. Homogeneous fog (1 to 2 lookups a walk) is too short to time.
-//!
-//! # Monochrome equivalence
-//!
-//! With every channel equal ([`Gray`](crate::medium::Gray)), every chromatic estimator
-//! gives in every channel bitwise the estimate of its monochrome counterpart with the same
-//! generator, values and counts alike (`tests/chromatic.rs`). Spectral tracking's
-//! counterpart is [`DeltaTracking`], with the average norm and where the majorant bounds
-//! the density: above it delta tracking is biased (`exp(-integral min(mu, mubar))`) and
-//! spectral tracking is not, and the maximum norm's probability is formed from a sum, equal
-//! to delta tracking's up to rounding only.
+//! Chromatic estimators: every channel's transmittance from one walk; see
+//! [`ChromaticEstimator`].
 
 mod marching;
 mod spectral;
@@ -169,6 +104,87 @@ impl<const N: usize> ChromaticEstimate<N> {
 
 /// A chromatic transmittance estimator: from one walk, an estimate of every channel's
 /// `T_c = exp(-integral of density_c)` over `[0, t_max]` of a ray.
+///
+/// A [`ChromaticEstimator`] walks a [`ChromaticMedium<N>`]'s segments once, at each
+/// segment's shared rate, looks every channel up once per tentative collision, and runs the
+/// collision rule on every channel. Each channel's estimate is unbiased on its own.
+///
+/// | estimator | chromatic form | each channel |
+/// | --- | --- | --- |
+/// | [`RatioTracking`] | per-channel weights `prod (1 - mu_c / mubar)` at the shared rate | unbiased for any shared rate `> 0` |
+/// | [`ResidualRatioTracking`] | per-channel controls, shared residual rate, per-channel weights and `exp(-tau_c)` | unbiased for any shared residual rate `> 0` |
+/// | [`NextFlightRatioTracking`] | per-channel running products and sums, shared `Tbar` | unbiased for any shared rate `> 0` |
+/// | [`SpectralTracking`] | delta tracking as spectral tracking (Kutz et al. 2017): one real/null decision from all channels, per-channel weights | unbiased for any shared rate `> 0` |
+/// | [`DeltaTracking`] | each channel its own delta tracking on the shared walk and draws: a channel ends at its own real collision, the walk at the last | unbiased when the shared rate bounds the channel |
+/// | [`RatioDeltaTracking`], [`NextFlightDeltaTracking`] | as delta tracking: each channel its own rule on the shared walk and draws | as their monochrome forms |
+/// | [`UnbiasedRayMarching`], [`DebiasedRayMarching`] | one comb (the same points and draws) for every channel, per-channel sums and estimates | as their monochrome forms, with the shared majorant as control |
+/// | [`PowerSeriesCmf`], [`PowerSeriesCumulative`] | the same draws and points for every channel while their roulettes agree, then the channel's own | as their monochrome forms, with the shared majorant as control |
+///
+/// Each channel of the per-channel forms computes what its monochrome estimator computes on
+/// the same walk; the walk goes on while any channel's does, so it costs the largest of the
+/// channels' walks at the shared rate, not their sum. Spectral tracking instead ends the
+/// walk for every channel at once, at a real collision chosen from all channels, and makes
+/// up for the others with weights: its cost is one walk to the first real collision, its
+/// variance above delta tracking's in the thinner channels and below it in the denser ones
+/// (see the figures).
+///
+/// The power series and ray marching are written once over a density per point and a
+/// random stream; their chromatic form runs that algorithm once per channel on the shared
+/// majorant's segments, with channel 0's random draws replayed to the other channels
+/// (falling back to the caller's stream at the first draw channel 0 did not make) and
+/// channel 0's lookups (point and every channel's density) read back while a channel asks
+/// for the same points in the same order; a point not in that record is looked up afresh
+/// and counted. Each channel is then exactly its monochrome estimator with the shared
+/// majorant as control, on independent uniform draws: unbiased as that estimator is. Ray
+/// marching asks the same points whatever the densities and shares every lookup; the power
+/// series share theirs until a roulette differs. Cost: one walk of lookups, `N` times the
+/// arithmetic, two small allocations per estimate.
+///
+/// No estimator is left out: delta tracking is chromatic in two ways, each channel its own
+/// delta tracking on the shared walk ([`DeltaTracking`], what the monochrome estimator is)
+/// or [`SpectralTracking`] (one termination for all channels, which changes it into a
+/// weighted estimator). Not done: the batch API's SIMD lanes for chromatic media (the
+/// chromatic walks are scalar).
+///
+/// # Figures
+///
+/// One 3-channel walk against three monochrome walks (each with its own channel's bounds),
+/// from `taskset -c 1 cargo run --release --example chromatic` (200000 estimates a row,
+/// one run on a shared machine; the example's docs explain the columns). Efficiency is
+/// `1 / (variance * cost)` of the chromatic walk over that of the three monochrome walks,
+/// per channel (R, G, B, the densest last), by lookups and by time:
+///
+/// | medium | estimator | lookups c/m | var c/m | eff by lookups | eff by time |
+/// | --- | --- | --- | --- | --- | --- |
+/// | tinted sin2 | ratio | 0.57 | 0.19, 0.33, 1.00 | 9.2, 5.3, 1.7 | 7.5, 4.3, 1.4 |
+/// | tinted sin2 | residual ratio | 0.48 | 0.14, 0.23, 0.47 | 15.1, 9.3, 4.5 | 11.3, 7.0, 3.4 |
+/// | chromatic cloud (48^3, 3 grids) | ratio | 0.55 | 0.18, 0.26, 1.07 | 10.1, 7.1, 1.7 | 4.3, 3.0, 0.74 |
+/// | tinted cloud (1 grid x RGB) | ratio | 0.48 | 0.26, 0.44, 1.04 | 7.9, 4.8, 2.0 | 7.0, 4.2, 1.8 |
+/// | tinted cloud | delta (per channel) | 0.70 | 1.00, 0.98, 1.00 | 1.4, 1.5, 1.4 | 1.5, 1.6, 1.5 |
+/// | tinted cloud | spectral (average) | 0.53 | 2.51, 0.78, 0.55 | 0.75, 2.4, 3.5 | 0.68, 2.2, 3.1 |
+/// | tinted cloud | unbiased ray marching | 0.44 | 0.001, 0.06, 1.00 | 2083, 40, 2.3 | 1412, 27, 1.5 |
+/// | tinted cloud | power series (cumulative) | 1.62 | 0.16, 0.39, 0.99 | 3.9, 1.6, 0.62 | 7.7, 3.2, 1.2 |
+///
+/// Ratio tracking weighs a thin channel by factors near 1 at the dense channel's rate: far
+/// less variance for the thin channels, the dense channel's as before, about half the
+/// lookups of three walks. Spectral tracking costs one walk that ends at the first real
+/// collision: the dense channels gain, the thinnest loses (its weight grows at nulls the
+/// others made likely). The marching estimators size their comb for the densest channel,
+/// which resolves the thinner ones nearly exactly; the cumulative power series' roulettes
+/// differ between channels, so they share few lookups. On the 3-grid cloud each lookup
+/// interpolates three grids: twice the time per lookup of a monochrome one, which the
+/// tinted form avoids. Homogeneous fog (1 to 2 lookups a walk) is too short to time.
+///
+/// # Monochrome equivalence
+///
+/// With every channel equal ([`Gray`](crate::medium::Gray)), every chromatic estimator
+/// gives in every channel bitwise the estimate of its monochrome counterpart with the same
+/// generator, values and counts alike (`tests/chromatic.rs`). Spectral tracking's
+/// counterpart is [`DeltaTracking`], with the average norm and where the majorant bounds
+/// the density: above it delta tracking is biased (`exp(-integral min(mu, mubar))`) and
+/// spectral tracking is not, and the maximum norm's probability is formed from a sum, equal
+/// to delta tracking's up to rounding only.
+///
 ///
 /// ```
 /// use nulltrack::medium::ChromaticHomogeneous;
