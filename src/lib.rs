@@ -5,6 +5,8 @@
 //! ratio tracking, and next-flight delta and ratio tracking, all walking one [`Medium`]
 //! trait's majorant segments through one shared driver; power series and ray marching
 //! beside them. [`AnyEstimator`] holds any of them, chosen at run time by its name.
+//! Chromatic media ([`ChromaticMedium`](medium::ChromaticMedium), `N` densities per lookup)
+//! get every channel's transmittance from one walk ([`ChromaticEstimator`]).
 //!
 //! ```
 //! use nulltrack::{Procedural, RatioTracking, Ray, TransmittanceEstimator, Vec3, reference};

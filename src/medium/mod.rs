@@ -3,7 +3,8 @@
 //! A [`Medium`] answers two questions and never draws a random number: the extinction
 //! density at a point, and a piecewise-constant bound on it along a ray (the
 //! [`MajorantSegment`]s). Trackers own all randomness; this split follows pbrt-v4's
-//! `media.h`.
+//! `media.h`. Media of `N` densities per lookup (colour channels) are
+//! [`ChromaticMedium`]s, opt-in beside these.
 
 mod aabb;
 mod chromatic;
