@@ -10,9 +10,10 @@
 //! seed, so a failure replays.
 
 use common::family::Family;
-use common::{ALPHA, Moments};
+use common::{ALPHA, Erased, Moments, fixed_sin2, fixed_voxel, voxel_ray, x_ray};
+use common::lanes::{density_lanes_at, levels};
 use nulltrack::batch::{self, Engine, Stats};
-use nulltrack::simd::fearless_simd::{Level, Simd, SimdMask, dispatch, mask32x16};
+use nulltrack::simd::fearless_simd::{Level, SimdMask, dispatch, mask32x16};
 use nulltrack::simd::{EstimateRng, Vec3x16};
 use nulltrack::*;
 use rand::Rng;
@@ -41,26 +42,9 @@ fn lookup_moments(s: &Stats) -> Moments {
 // ---------------------------------------------------------------------------------------
 // The media of the statistical tests.
 
-fn x_ray() -> Ray {
-    Ray::new(Vec3::ZERO, Vec3::X).unwrap()
-}
 
-fn sin2() -> Procedural<nulltrack::medium::Sin2> {
-    Procedural::sin2(0.5, 2.5, 5.0, 3.0).unwrap()
-}
 
-fn voxel() -> VoxelGrid {
-    VoxelGrid::from_fn([16, 16, 16], Aabb::unit(), |p| {
-        0.4 + 2.0 * p.x * p.y + 1.2 * (6.0 * p.z).sin().powi(2)
-    })
-    .unwrap()
-    .with_majorant_resolution([4, 4, 4])
-    .unwrap()
-}
 
-fn voxel_ray() -> Ray {
-    Ray::new(Vec3::new(-0.2, 0.3, 0.4), Vec3::new(1.0, 0.35, 0.2)).unwrap()
-}
 
 // ---------------------------------------------------------------------------------------
 // (d) The scalar path, the batched path and the instruction sets agree.
@@ -68,8 +52,10 @@ fn voxel_ray() -> Ray {
 #[test]
 fn scalar_and_batched_paths_agree() {
     let n = 60_000;
-    let m = Loosened::new(sin2(), 4.0).unwrap();
-    let (v, vr) = (voxel(), voxel_ray());
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
+    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let sse2 = Engine::Lanes(Level::baseline());
     let family = Family::new(
         "scalar, batched and SSE2 paths agree",
@@ -127,8 +113,10 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
         Engine::Lanes(Level::Avx2(avx2)),
         Engine::Lanes(Level::new()),
     );
-    let m = Loosened::new(sin2(), 4.0).unwrap();
-    let (v, vr) = (voxel(), voxel_ray());
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
+    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let rays = vec![vr; 3000];
     let t = vec![2.0f32; rays.len()];
     for e in AnyEstimator::all() {
@@ -155,6 +143,7 @@ fn avx2_and_avx512_lanes_agree_bitwise() {
 #[test]
 fn same_seed_same_walks() {
     let m = Loosened::new(Homogeneous::new(1.0).unwrap(), 4.0).unwrap();
+    let m = Erased::new(&m);
     let rays = vec![x_ray(); 3000];
     let t = vec![1.0f32; rays.len()];
     for e in AnyEstimator::all() {
@@ -234,8 +223,10 @@ fn estimate_bits(e: &[Estimate]) -> Vec<(u32, u32, u32, u32, u32, Status)> {
 
 #[test]
 fn bitwise_the_same_whatever_the_thread_count() {
-    let m = Loosened::new(sin2(), 4.0).unwrap();
-    let (v, vr) = (voxel(), voxel_ray());
+    let m = Loosened::new(fixed_sin2(), 4.0).unwrap();
+    let m = Erased::new(&m);
+    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let v = Erased::new(&v);
     // Not a multiple of the batch size.
     let n = 3 * batch::BATCH as u64 + 123;
     for e in AnyEstimator::all() {
@@ -284,7 +275,8 @@ fn bitwise_the_same_whatever_the_thread_count() {
 /// estimator's with `EstimateRng::new(seed, i, 0)`.
 #[test]
 fn estimates_depend_on_their_own_stream_only() {
-    let (v, vr) = (voxel(), voxel_ray());
+    let (v, vr) = (fixed_voxel(), voxel_ray());
+    let v = Erased::new(&v);
     let mut rays = vec![vr; 200];
     let t = vec![2.0f32; rays.len()];
     let e = NextFlightRatioTracking::default();
@@ -315,32 +307,8 @@ fn estimates_depend_on_their_own_stream_only() {
 // ---------------------------------------------------------------------------------------
 // (e) The SIMD levels (the vector math and the random streams are tested in tests/simd.rs).
 
-/// The SIMD levels this CPU runs: the best, AVX2 where it is not the best, and SSE2 (no
-/// fused multiply-add).
-fn levels() -> Vec<Level> {
-    let mut v = vec![Level::new()];
-    if Level::new().as_avx512().is_some()
-        && let Some(t) = Level::new().as_avx2()
-    {
-        v.push(Level::Avx2(t));
-    }
-    v.push(Level::baseline());
-    v
-}
-
 // ---------------------------------------------------------------------------------------
 // (f) Lane-wise densities against the scalar `density`.
-
-fn density_lanes_at<S: Simd, M: Medium>(simd: S, m: &M, pts: &[Vec3]) -> Vec<f32> {
-    let mut out = Vec::with_capacity(pts.len());
-    for chunk in pts.chunks(16) {
-        let p = Vec3x16::from_fn(simd, |l| chunk.get(l).copied().unwrap_or(Vec3::ZERO));
-        let all = mask32x16::from_bitmask(simd, (1 << chunk.len()) - 1);
-        let d: [f32; 16] = m.density_lanes(&p, all).into();
-        out.extend_from_slice(&d[..chunk.len()]);
-    }
-    out
-}
 
 /// Points in and around the unit cube, on voxel centres and boundaries, and NaN.
 fn probe_points() -> Vec<Vec3> {
@@ -370,7 +338,7 @@ fn probe_points() -> Vec<Vec3> {
 fn lanes_match<M: Medium>(name: &str, m: &M, max_ulps: u32) {
     let pts = probe_points();
     for level in levels() {
-        let lanes = dispatch!(level, simd => density_lanes_at(simd, m, &pts));
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, m, &pts, u16::MAX));
         let mut worst = 0u32;
         for (p, &d) in pts.iter().zip(&lanes) {
             let s = m.density(*p);
@@ -392,7 +360,7 @@ fn lanes_match<M: Medium>(name: &str, m: &M, max_ulps: u32) {
 #[test]
 fn lane_densities_match_the_scalar_density() {
     lanes_match("homogeneous", &Homogeneous::new(0.7).unwrap(), 0);
-    lanes_match("voxel", &voxel(), 0);
+    lanes_match("voxel", &fixed_voxel(), 0);
     let g = VoxelGrid::from_fn(
         [5, 3, 7],
         Aabb::new(Vec3::splat(-0.2), Vec3::new(1.1, 0.9, 1.3)).unwrap(),
@@ -429,12 +397,12 @@ fn lane_densities_match_the_scalar_density() {
     lanes_match("step", &Procedural::step(0.25, 0.5, 2.0, 0.5).unwrap(), 0);
     lanes_match(
         "split of a voxel grid",
-        &Split::new(voxel(), 1.0, 2.0).unwrap(),
+        &Split::new(fixed_voxel(), 1.0, 2.0).unwrap(),
         0,
     );
     lanes_match(
         "loosened voxel grid",
-        &Loosened::new(voxel(), 3.0).unwrap(),
+        &Loosened::new(fixed_voxel(), 3.0).unwrap(),
         0,
     );
     lanes_match(
@@ -445,7 +413,7 @@ fn lane_densities_match_the_scalar_density() {
         0,
     );
     // Through math::sin and math::exp: a few ulps of f32::sin and f32::exp.
-    lanes_match("sin2", &sin2(), 4);
+    lanes_match("sin2", &fixed_sin2(), 4);
     lanes_match(
         "gaussian",
         &Procedural::gaussian(Vec3::splat(0.5), 0.3, 2.0).unwrap(),
@@ -705,7 +673,7 @@ fn estimators_without_lanes_run_on_the_scalar_fallback() {
             self.estimate(m, ray, t_max, rng)
         }
     }
-    let m = sin2();
+    let m = fixed_sin2();
     let a = batch::estimate_stats(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
     let b = batch::estimate_stats_scalar(&March, &m, &x_ray(), 3.0, 5000, 8).unwrap();
     assert_eq!(stats_bits(&a), stats_bits(&b));
@@ -766,7 +734,7 @@ fn a_long_axis_clamps_its_index_within_the_axis() {
         assert!((1.0..=2.0).contains(&d), "scalar density {d} at {p}");
     }
     for level in levels() {
-        let lanes = dispatch!(level, simd => density_lanes_at(simd, &grid, &pts));
+        let lanes = dispatch!(level, simd => density_lanes_at(simd, &grid, &pts, u16::MAX));
         for (p, &d) in pts.iter().zip(&lanes) {
             assert_eq!(d.to_bits(), grid.density(*p).to_bits(), "{level:?} at {p}");
         }
