@@ -3,9 +3,11 @@
 //! A [`Medium`] answers two questions and never draws a random number: the extinction
 //! density at a point, and a piecewise-constant bound on it along a ray (the
 //! [`MajorantSegment`]s). Trackers own all randomness; this split follows pbrt-v4's
-//! `media.h`.
+//! `media.h`. Media of `N` densities per lookup (colour channels) are
+//! [`ChromaticMedium`]s, opt-in beside these.
 
 mod aabb;
+mod chromatic;
 mod homogeneous;
 mod loosened;
 mod procedural;
@@ -14,6 +16,11 @@ mod vdb;
 mod voxel;
 
 pub use aabb::Aabb;
+pub use chromatic::{
+    Channel, ChannelMajorants, ChannelStack, ChromaticField, ChromaticHomogeneous, ChromaticMedium,
+    ChromaticProcedural, ChromaticSegment, ChromaticVoxelGrid, Gray, GrayMajorants, StackMajorants,
+    Tinted, TintedMajorants, TintedMedium,
+};
 pub use homogeneous::Homogeneous;
 pub use loosened::{Loosened, LoosenedMajorants};
 pub use procedural::{DensityField, Gaussian, Procedural, Ramp, Sin2, Step};
