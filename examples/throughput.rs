@@ -5,6 +5,7 @@
 //! ```text
 //! cargo run --release --example throughput            # the full table
 //! cargo run --release --example throughput -- --quick # k = 16 only
+//! taskset -c 1 cargo run --release --example throughput -- --walk  # the majorant walk's cost
 //! ```
 //!
 //! Every medium has majorant optical depth about `3 k` along its segment (48 tentative
@@ -160,6 +161,10 @@ fn measure<M: Medium>(m: &M, work: &Work) -> [Rates; 3] {
 const ROUNDS: usize = 5;
 
 fn main() {
+    if std::env::args().any(|a| a == "--walk") {
+        walk_cost::run();
+        return;
+    }
     let quick = std::env::args().any(|a| a == "--quick");
     let ks: &[f32] = if quick {
         &[16.0]
@@ -255,6 +260,309 @@ fn main() {
                 s1.estimates * 1e-6,
                 b1.estimates * 1e-6
             );
+        }
+    }
+}
+
+/// `--walk`: the majorant walk's cost, scalar and lanes, one thread: for each voxel grid,
+/// majorant resolution and estimator, the time per estimate, lookups and segments per
+/// estimate, and a least-squares fit `ns = a + b lookups + c segments` over the ratio
+/// tracking rows of each path (`a` the cost of an estimate, `b` of a lookup, `c` of a
+/// majorant cell crossed). Segments are counted by walking the medium's majorants
+/// (`Medium::majorants_for` with the estimator's use).
+mod walk_cost {
+    use nulltrack::{
+        Aabb, DeltaTracking, Loosened, Medium, RatioTracking, Ray, SegmentUse,
+        TransmittanceEstimator, Vec3, VoxelGrid, batch,
+    };
+    use std::time::Instant;
+
+    /// The study's spiky grid: smooth density in [0.1, 1.9] on 32^3 with 40 voxels at 40.
+    fn spiky() -> VoxelGrid {
+        let n = 32;
+        let c = |i: usize| (i as f32 + 0.5) / n as f32;
+        let tau = std::f32::consts::TAU;
+        let mut data = Vec::with_capacity(n * n * n);
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    data.push(
+                        1.0 + 0.6 * (tau * c(i) + 1.0).sin() + 0.3 * (tau * (c(j) + c(k))).cos(),
+                    );
+                }
+            }
+        }
+        let mut h = 0x9e37_79b9u32;
+        for _ in 0..40 {
+            h = h.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+            data[(h >> 8) as usize % (n * n * n)] = 40.0;
+        }
+        VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
+    }
+
+    /// A cloud-like grid: a soft-edged blob of density up to 8 in a 40 x 24 x 16 box,
+    /// nearly empty around it (the issue's grid's shape).
+    fn blob() -> VoxelGrid {
+        let b = Aabb::new(Vec3::ZERO, Vec3::new(2.5, 1.5, 1.0)).unwrap();
+        VoxelGrid::from_fn([40, 24, 16], b, |p| {
+            let q = (p - Vec3::new(1.25, 0.75, 0.5)) * Vec3::new(1.0 / 1.1, 1.0 / 0.65, 1.0 / 0.42);
+            let r = q.length();
+            let wobble = 1.0 + 0.3 * (9.0 * p.x).sin() * (7.0 * p.y).cos();
+            (8.0 * (1.0 - r * r).max(0.0) * wobble).max(0.0)
+        })
+        .unwrap()
+    }
+
+    fn wave(center: Vec3, radius: f32, n: usize) -> (Vec<Ray>, Vec<f32>) {
+        let rays = (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                let phi = i as f32 * 2.399_963;
+                let r = (1.0 - z * z).sqrt();
+                let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+                Ray::new(center - radius * d, d).unwrap()
+            })
+            .collect::<Vec<_>>();
+        let t = vec![2.0 * radius; n];
+        (rays, t)
+    }
+
+    /// Segments the walk of `e` would use along `ray` (all of them: a delta walk stops
+    /// earlier, so its figure is an upper bound).
+    fn count<M: Medium>(m: &M, ray: &Ray, t: f32, use_: SegmentUse) -> usize {
+        m.majorants_for(ray, t, use_)
+            .filter(|s| s.t_max > s.t_min)
+            .count()
+    }
+
+    struct Row {
+        ns: f64,
+        lookups: f64,
+        segments: f64,
+    }
+
+    fn time<E: TransmittanceEstimator, M: Medium>(
+        e: &E,
+        m: &M,
+        use_: SegmentUse,
+        single: Option<(Ray, f32)>,
+        wave: &(Vec<Ray>, Vec<f32>),
+        scalar: bool,
+    ) -> Row {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let call = |seed: u64, n: u64| -> (f64, f64) {
+            pool.install(|| match single {
+                Some((ray, t)) => {
+                    let s = if scalar {
+                        batch::estimate_stats_scalar(e, m, &ray, t, n, seed)
+                    } else {
+                        batch::estimate_stats(e, m, &ray, t, n, seed)
+                    }
+                    .unwrap();
+                    (s.n as f64, s.mean_lookups * s.n as f64)
+                }
+                None => {
+                    let out = if scalar {
+                        batch::estimate_batch_scalar(e, m, &wave.0, &wave.1, seed)
+                    } else {
+                        batch::estimate_batch(e, m, &wave.0, &wave.1, seed)
+                    }
+                    .unwrap();
+                    (out.len() as f64, out.iter().map(|x| x.lookups as f64).sum())
+                }
+            })
+        };
+        let n = 20_000u64;
+        let mut best = f64::INFINITY;
+        let mut per = (0.0, 0.0);
+        for seed in 0..4 {
+            let t0 = Instant::now();
+            let (k, l) = call(seed, n);
+            let ns = t0.elapsed().as_secs_f64() * 1e9 / k;
+            best = best.min(ns);
+            per = (k, l);
+        }
+        let segments = match single {
+            Some((ray, t)) => count(m, &ray, t, use_) as f64,
+            None => {
+                wave.0
+                    .iter()
+                    .zip(&wave.1)
+                    .map(|(r, &t)| count(m, r, t, use_))
+                    .sum::<usize>() as f64
+                    / wave.0.len() as f64
+            }
+        };
+        Row {
+            ns: best,
+            lookups: per.1 / per.0,
+            segments,
+        }
+    }
+
+    /// Least squares `ns = a + b lookups + c segments`.
+    fn fit(rows: &[&Row]) -> [f64; 3] {
+        let mut ata = [[0.0f64; 3]; 3];
+        let mut atb = [0.0f64; 3];
+        for r in rows {
+            let x = [1.0, r.lookups, r.segments];
+            for i in 0..3 {
+                for j in 0..3 {
+                    ata[i][j] += x[i] * x[j];
+                }
+                atb[i] += x[i] * r.ns;
+            }
+        }
+        // Gaussian elimination on the 3 x 3 normal equations.
+        for c in 0..3 {
+            let p = ata[c][c];
+            for r in c + 1..3 {
+                let f = ata[r][c] / p;
+                for k in c..3 {
+                    ata[r][k] -= f * ata[c][k];
+                }
+                atb[r] -= f * atb[c];
+            }
+        }
+        let mut x = [0.0; 3];
+        for c in (0..3).rev() {
+            let s: f64 = (c + 1..3).map(|k| ata[c][k] * x[k]).sum();
+            x[c] = (atb[c] - s) / ata[c][c];
+        }
+        x
+    }
+
+    pub fn run() {
+        let grids: [(&str, VoxelGrid, Ray, f32); 2] = [
+            (
+                "spiky 32^3",
+                spiky(),
+                Ray::new(Vec3::new(0.0, 0.45, 0.55), Vec3::X).unwrap(),
+                1.0,
+            ),
+            (
+                "blob 40x24x16",
+                blob(),
+                Ray::new(
+                    Vec3::new(0.0, 0.7, 0.45),
+                    Vec3::new(1.0, 0.05, 0.02).normalize(),
+                )
+                .unwrap(),
+                2.6,
+            ),
+        ];
+        println!(
+            "{:<14} {:>5} {:<10} {:<6} {:<6} {:>9} {:>8} {:>8} {:>9}",
+            "grid", "mres", "estimator", "work", "path", "ns/est", "lookups", "segs", "ns/lookup"
+        );
+        for (name, grid, ray, t) in grids {
+            let b = grid.bounds();
+            let c = 0.5 * (b.min() + b.max());
+            let w = wave(c, 0.5 * (b.max() - b.min()).length(), 4096);
+            let mut fits: Vec<(String, Vec<Row>)> = Vec::new();
+            for single in [true, false] {
+                for scalar in [true, false] {
+                    let mut ratio_rows = Vec::new();
+                    for mres in [0usize, 1, 4, 16, 32] {
+                        let res = grid.resolution().map(|n| n.min(mres.max(1)));
+                        let g = if mres == 0 {
+                            grid.clone()
+                        } else {
+                            grid.clone().with_majorant_resolution(res).unwrap()
+                        };
+                        let label = if mres == 0 {
+                            "as read".to_string()
+                        } else {
+                            format!("{}", mres)
+                        };
+                        let work = if single { Some((ray, t)) } else { None };
+                        let (wk, path) = (
+                            if single { "ray" } else { "wave" },
+                            if scalar { "scalar" } else { "lanes" },
+                        );
+                        for k in [1.0f32, 4.0] {
+                            let m = Loosened::new(&g, k).unwrap();
+                            let r = time(
+                                &RatioTracking::default(),
+                                &m,
+                                SegmentUse::Rate,
+                                work,
+                                &w,
+                                scalar,
+                            );
+                            println!(
+                                "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
+                                name,
+                                label,
+                                format!("ratio k{k}"),
+                                wk,
+                                path,
+                                r.ns,
+                                r.lookups,
+                                r.segments,
+                                r.ns / r.lookups
+                            );
+                            ratio_rows.push(r);
+                        }
+                        let r = time(
+                            &RatioTracking::default(),
+                            &g,
+                            SegmentUse::Rate,
+                            work,
+                            &w,
+                            scalar,
+                        );
+                        println!(
+                            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
+                            name,
+                            label,
+                            "ratio",
+                            wk,
+                            path,
+                            r.ns,
+                            r.lookups,
+                            r.segments,
+                            r.ns / r.lookups
+                        );
+                        let r = time(
+                            &DeltaTracking::default(),
+                            &g,
+                            SegmentUse::Bound,
+                            work,
+                            &w,
+                            scalar,
+                        );
+                        println!(
+                            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
+                            name,
+                            label,
+                            "delta",
+                            wk,
+                            path,
+                            r.ns,
+                            r.lookups,
+                            r.segments,
+                            r.ns / r.lookups
+                        );
+                    }
+                    fits.push((
+                        format!(
+                            "{name} {} {}",
+                            if single { "ray" } else { "wave" },
+                            if scalar { "scalar" } else { "lanes" }
+                        ),
+                        ratio_rows,
+                    ));
+                }
+            }
+            for (label, rows) in &fits {
+                let rows: Vec<&Row> = rows.iter().collect();
+                let [a, b, c] = fit(&rows);
+                println!("fit {label}: ns/estimate {a:.1}, ns/lookup {b:.2}, ns/segment {c:.2}");
+            }
         }
     }
 }

@@ -15,7 +15,7 @@
 //! the estimators' second moments in a homogeneous medium.
 
 use crate::track::walk::{Invalid, segments};
-use crate::{MajorantSegment, Medium, Ray, VoxelGrid};
+use crate::{MajorantSegment, Medium, Ray, SegmentUse, VoxelGrid};
 use glam::DVec3;
 use std::fmt;
 
@@ -87,10 +87,23 @@ pub fn integrate_segments<M: Medium + ?Sized>(
     tol: f64,
     f: impl Fn(f64, &MajorantSegment) -> f64,
 ) -> Result<f64, ReferenceError> {
+    integrate_segments_for(medium, ray, t_max, tol, SegmentUse::Control, f)
+}
+
+/// [`integrate_segments`] over the segments `medium` gives for `use_`
+/// ([`Medium::majorants_for`]): those the estimator whose moment is computed walks.
+fn integrate_segments_for<M: Medium + ?Sized>(
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    tol: f64,
+    use_: SegmentUse,
+    f: impl Fn(f64, &MajorantSegment) -> f64,
+) -> Result<f64, ReferenceError> {
     if !(t_max >= 0.0) || !(tol > 0.0 && tol.is_finite()) {
         return Err(ReferenceError::InvalidInput);
     }
-    over_segments(medium, ray, t_max, |seg, t0, t1| {
+    over_segments(medium, ray, t_max, use_, |seg, t0, t1| {
         let g = |t: f64| f(medium.density(ray.at(t as f32)) as f64, seg);
         let mut budget = MAX_EVALUATIONS;
         Ok(if t1.is_finite() {
@@ -125,10 +138,11 @@ fn over_segments<M: Medium + ?Sized>(
     medium: &M,
     ray: &Ray,
     t_max: f32,
+    use_: SegmentUse,
     mut piece: impl FnMut(&MajorantSegment, f32, f32) -> Result<f64, ReferenceError>,
 ) -> Result<f64, ReferenceError> {
     let mut total = 0.0;
-    for part in segments(medium, ray, t_max) {
+    for part in segments(medium, ray, t_max, use_) {
         let (seg, t0, t1) = part.map_err(|Invalid| ReferenceError::InvalidMedium)?;
         total += piece(&seg, t0, t1)?;
     }
@@ -241,7 +255,8 @@ pub fn ratio_second_moment<M: Medium + ?Sized>(
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    integrate_segments(medium, ray, t_max, tol, ratio_exponent).map(|x| (-x).exp())
+    integrate_segments_for(medium, ray, t_max, tol, SegmentUse::Rate, ratio_exponent)
+        .map(|x| (-x).exp())
 }
 
 /// Ratio tracking's exponent density, `2 mu - mu^2 / mubar` (0 where the majorant is 0:
@@ -269,7 +284,15 @@ pub fn residual_second_moment<M: Medium + ?Sized>(
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    integrate_segments(medium, ray, t_max, tol, residual_exponent).map(|x| (-x).exp())
+    integrate_segments_for(
+        medium,
+        ray,
+        t_max,
+        tol,
+        SegmentUse::Residual,
+        residual_exponent,
+    )
+    .map(|x| (-x).exp())
 }
 
 /// The optical depth of a [`VoxelGrid`] along `ray` over `[0, t_max]`, exact up to `f64`
@@ -336,7 +359,8 @@ pub fn voxel_ratio_second_moment<M: Medium + ?Sized>(
     ray: &Ray,
     t_max: f32,
 ) -> Result<f64, ReferenceError> {
-    voxel_integrate_segments(grid, medium, ray, t_max, ratio_exponent).map(|x| (-x).exp())
+    voxel_integrate_segments(grid, medium, ray, t_max, SegmentUse::Rate, ratio_exponent)
+        .map(|x| (-x).exp())
 }
 
 /// Residual ratio tracking's exact second moment, as [`residual_second_moment`], on a
@@ -350,7 +374,15 @@ pub fn voxel_residual_second_moment<M: Medium + ?Sized>(
     ray: &Ray,
     t_max: f32,
 ) -> Result<f64, ReferenceError> {
-    voxel_integrate_segments(grid, medium, ray, t_max, residual_exponent).map(|x| (-x).exp())
+    voxel_integrate_segments(
+        grid,
+        medium,
+        ray,
+        t_max,
+        SegmentUse::Residual,
+        residual_exponent,
+    )
+    .map(|x| (-x).exp())
 }
 
 /// `integral f(mu(t), segment at t) dt` over `medium`'s segments of `[0, t_max]`, `mu` the
@@ -362,13 +394,14 @@ fn voxel_integrate_segments<M: Medium + ?Sized>(
     medium: &M,
     ray: &Ray,
     t_max: f32,
+    use_: SegmentUse,
     f: impl Fn(f64, &MajorantSegment) -> f64,
 ) -> Result<f64, ReferenceError> {
     if !(t_max >= 0.0) {
         return Err(ReferenceError::InvalidInput);
     }
     let path = VoxelPath::new(grid, ray);
-    over_segments(medium, ray, t_max, |seg, t0, t1| {
+    over_segments(medium, ray, t_max, use_, |seg, t0, t1| {
         let (t0, t1) = (t0 as f64, t1 as f64);
         let inside = path.integrate(t0, t1, |mu| f(mu, seg));
         // Outside the box the density is 0, but the integrand need not be (residual ratio

@@ -98,6 +98,31 @@ impl MajorantSegment {
     }
 }
 
+/// What an estimator's walk uses the majorant segments for, so that a medium may give each
+/// estimator the structure that suits it ([`Medium::majorants_for`]).
+///
+/// A tracker that samples free flights at the majorant wants a tight bound (its variance,
+/// `T (1 - T)` for delta tracking, does not depend on the bound; its cost does); a
+/// ratio-type tracker wants a loose, smooth rate (its variance falls as the rate rises, its
+/// cost rises); residual ratio tracking wants a tight residual. Every structure a medium
+/// gives for any use must bound the density as [`MajorantSegment`]'s fields say: the
+/// uses only choose among valid bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum SegmentUse {
+    /// Collisions at the majorant, a density above it a violation: delta tracking,
+    /// next-flight delta tracking, ratio-then-delta tracking.
+    Bound,
+    /// Collisions at the majorant, any positive rate unbiased, a looser one lower in
+    /// variance: ratio tracking, next-flight ratio tracking.
+    Rate,
+    /// Collisions at the residual majorant around the control: residual ratio tracking.
+    Residual,
+    /// The segments' optical depths as a control: the power-series and ray-marching
+    /// estimators, and [`reference`](crate::reference).
+    Control,
+}
+
 /// A participating medium as the trackers see it.
 ///
 /// Implement it for your own volume: `density` is the extinction coefficient at a point
@@ -138,6 +163,21 @@ pub trait Medium: Sync {
 
     /// The majorant segments along `ray` over `[0, t_max]`, in increasing `t`.
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_>;
+
+    /// The majorant segments along `ray` over `[0, t_max]` as an estimator that uses them for
+    /// `use_` wants them ([`SegmentUse`]), with the same contract as
+    /// [`majorants`](Self::majorants).
+    ///
+    /// The default is [`majorants`](Self::majorants) for every use. A medium that can build
+    /// several structures (a [`VoxelGrid`] as read: a tight grid for delta tracking, a
+    /// coarse, loosened one for ratio tracking, segments coalesced along the ray where a
+    /// boundary costs more than the null collisions it saves) overrides it; wrappers that
+    /// set their segments explicitly ([`Loosened`], [`Split`]) keep the default, so that an
+    /// explicit setting wins.
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        let _ = use_;
+        self.majorants(ray, t_max)
+    }
 
     /// The density at 16 points at once, one per lane, for the SIMD walk of the
     /// [`batch`](crate::batch) API; only the lanes of `active` are used (the others may hold
@@ -199,6 +239,11 @@ impl<M: Medium + ?Sized> Medium for &M {
     #[inline(always)]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         (**self).majorants(ray, t_max)
+    }
+
+    #[inline(always)]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        (**self).majorants_for(ray, t_max, use_)
     }
 
     #[inline(always)]

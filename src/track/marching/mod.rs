@@ -130,7 +130,7 @@ impl ControlTable {
         t_max: f32,
         by_length: bool,
     ) -> Result<(), Status> {
-        for piece in segments(medium, ray, t_max) {
+        for piece in segments(medium, ray, t_max, crate::SegmentUse::Control) {
             let (seg, t0, t1) = piece.map_err(|Invalid| Status::InvalidMedium)?;
             if seg.majorant == 0.0 {
                 continue;

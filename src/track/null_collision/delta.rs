@@ -67,6 +67,7 @@ lanewise!(Alive { alive: Real });
 impl Tracker for DeltaTracking {
     type State<V: Real> = Alive<V>;
     const RATE: RateKind = RateKind::Majorant;
+    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 

@@ -22,7 +22,7 @@ use super::{Depths, Sampled, Tracker, collide, flight, sample};
 use crate::simd::{LaneRng, Lanewise, Vec3x16, uniform};
 use crate::track::walk::{Clip, Jobs, RayLanes, check_t_max, finish};
 use crate::track::{Estimate, Status};
-use crate::{MajorantSegment, Medium};
+use crate::{MajorantSegment, Medium, SegmentUse};
 use fearless_simd::{Select, Simd, SimdBase, SimdMask, f32x16, mask32x16, u32x16};
 
 /// The number of lanes.
@@ -55,16 +55,18 @@ struct Side<'m, M: Medium + ?Sized + 'm> {
     clip: [Clip; L],
     stopped: [bool; L],
     status: [Status; L],
+    /// The structure the tracker asks for ([`Tracker::USE`]).
+    use_: SegmentUse,
 }
 
 impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
-    fn new(medium: &'m M, jobs: &Jobs<'_>) -> Self {
+    fn new(medium: &'m M, jobs: &Jobs<'_>, use_: SegmentUse) -> Self {
         Side {
             shared: jobs.common_segment().map(|(ray, t_max)| Shared {
                 ray,
                 t_max,
                 segments: Vec::new(),
-                walk: medium.majorants(&ray, t_max),
+                walk: medium.majorants_for(&ray, t_max, use_),
                 exhausted: false,
             }),
             position: [0; L],
@@ -73,6 +75,7 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
             clip: [Clip::new(0.0); L],
             stopped: [false; L],
             status: [Status::Complete; L],
+            use_,
         }
     }
 
@@ -102,7 +105,7 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
                 return next;
             }
             // Past the shared list: the lane's own walk, from where it is.
-            let mut walk = medium.majorants(&sh.ray, sh.t_max);
+            let mut walk = medium.majorants_for(&sh.ray, sh.t_max, self.use_);
             for _ in 0..p {
                 walk.next();
             }
@@ -147,7 +150,7 @@ impl<'m, M: Medium + ?Sized + 'm> Side<'m, M> {
             self.position[l] = 0;
             self.iters[l] = None;
         } else {
-            self.iters[l] = Some(medium.majorants(&job.ray, job.t_max));
+            self.iters[l] = Some(medium.majorants_for(&job.ray, job.t_max, self.use_));
         }
         true
     }
@@ -298,7 +301,7 @@ pub(crate) fn run_lanes<S: Simd, E: Tracker, M: Medium + ?Sized>(
         violations: u0,
         state: e.start(f32x16::splat(simd, 1.0)),
     };
-    let mut side = Side::<M>::new(medium, jobs);
+    let mut side = Side::<M>::new(medium, jobs, E::USE);
     let mut sched = Schedule {
         next_job: 0,
         active: 0,

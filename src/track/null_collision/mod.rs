@@ -75,6 +75,9 @@ pub(crate) trait Tracker: Sync {
     type State<V: Real>: Lanewise<V>;
     /// Which bound the collision rate is.
     const RATE: RateKind;
+    /// What the walk uses the segments for: the structure it asks the medium for
+    /// ([`Medium::majorants_for`](crate::Medium::majorants_for)).
+    const USE: crate::SegmentUse;
     /// Whether the rule draws a uniform at each collision.
     const DECIDES: bool;
     /// Whether the estimate after the walk stopped still depends on the majorant's optical

@@ -75,6 +75,7 @@ pub(crate) fn carried<V: Real>(a: V, last: V, depth: V) -> V {
 impl Tracker for NextFlightRatioTracking {
     type State<V: Real> = NextFlight<V>;
     const RATE: RateKind = RateKind::Majorant;
+    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
     const DECIDES: bool = false;
     const TAIL: bool = true;
 

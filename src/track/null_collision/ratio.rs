@@ -92,6 +92,7 @@ lanewise!(Weight { w: Real });
 impl Tracker for RatioTracking {
     type State<V: Real> = Weight<V>;
     const RATE: RateKind = RateKind::Majorant;
+    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
     const DECIDES: bool = false;
     const TAIL: bool = false;
 

@@ -56,6 +56,7 @@ impl Default for ResidualRatioTracking {
 impl Tracker for ResidualRatioTracking {
     type State<V: Real> = Weight<V>;
     const RATE: RateKind = RateKind::Residual;
+    const USE: crate::SegmentUse = crate::SegmentUse::Residual;
     const DECIDES: bool = false;
     const TAIL: bool = false;
 

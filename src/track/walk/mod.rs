@@ -19,7 +19,7 @@ pub(crate) use jobs::{LaneJobs, dispatch};
 use crate::error::InputError;
 use crate::simd::{Real, Vec3x16};
 use crate::track::{Estimate, Status};
-use crate::{MajorantSegment, Medium, Ray};
+use crate::{MajorantSegment, Medium, Ray, SegmentUse};
 use fearless_simd::{Simd, SimdBase, SimdFrom, f32x16, mask32x16};
 
 /// A medium yielded a segment that is not valid or out of order: the walk stops there.
@@ -60,7 +60,7 @@ impl Clip {
     }
 }
 
-/// The non-empty parts `(segment, t0, t1)` of `medium`'s majorant segments within
+/// The non-empty parts `(segment, t0, t1)` of `medium`'s majorant segments for `use_` within
 /// `[0, t_max]` of `ray` (`t_max` already checked), in order, each step by [`Clip`]; an
 /// invalid or out-of-order segment yields `Err(Invalid)`, after which the walk ends.
 #[inline(always)]
@@ -68,9 +68,10 @@ pub(crate) fn segments<'m, M: Medium + ?Sized>(
     medium: &'m M,
     ray: &Ray,
     t_max: f32,
+    use_: SegmentUse,
 ) -> impl Iterator<Item = Result<(MajorantSegment, f32, f32), Invalid>> + 'm {
     let mut clip = Clip::new(t_max);
-    let mut walk = Some(medium.majorants(ray, t_max));
+    let mut walk = Some(medium.majorants_for(ray, t_max, use_));
     core::iter::from_fn(move || {
         loop {
             let seg = walk.as_mut()?.next()?;
