@@ -264,7 +264,8 @@ fn main() {
     }
 }
 
-/// `--walk`: the majorant walk's cost, scalar and lanes, one thread: for each voxel grid,
+/// `--walk`: the majorant walk's cost, scalar and lanes, one thread (per second of the
+/// thread's CPU time): for each voxel grid,
 /// majorant resolution and estimator, the time per estimate, lookups and segments per
 /// estimate, and a least-squares fit `ns = a + b lookups + c segments` over the ratio
 /// tracking rows of each path (`a` the cost of an estimate, `b` of a lookup, `c` of a
@@ -275,7 +276,6 @@ mod walk_cost {
         Aabb, DeltaTracking, Loosened, Medium, RatioTracking, Ray, SegmentUse,
         TransmittanceEstimator, Vec3, VoxelGrid, batch,
     };
-    use std::time::Instant;
 
     /// The study's spiky grid: smooth density in [0.1, 1.9] on 32^3 with 40 voxels at 40.
     fn spiky() -> VoxelGrid {
@@ -313,7 +313,13 @@ mod walk_cost {
         .unwrap()
     }
 
-    fn wave(center: Vec3, radius: f32, n: usize) -> (Vec<Ray>, Vec<f32>) {
+    /// The wavefront's rays, their `t_max` and their exact transmittances.
+    fn wave(
+        grid: &VoxelGrid,
+        center: Vec3,
+        radius: f32,
+        n: usize,
+    ) -> (Vec<Ray>, Vec<f32>, Vec<f64>) {
         let rays = (0..n)
             .map(|i| {
                 let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
@@ -324,7 +330,13 @@ mod walk_cost {
             })
             .collect::<Vec<_>>();
         let t = vec![2.0 * radius; n];
-        (rays, t)
+        let exact = rays
+            .iter()
+            .map(|r| {
+                (-nulltrack::reference::voxel_optical_depth(grid, r, 2.0 * radius).unwrap()).exp()
+            })
+            .collect();
+        (rays, t, exact)
     }
 
     /// Segments the walk of `e` would use along `ray` (all of them: a delta walk stops
@@ -339,6 +351,9 @@ mod walk_cost {
         ns: f64,
         lookups: f64,
         segments: f64,
+        /// The variance of an estimate: along the one ray, the sample variance; on the
+        /// wavefront, the mean over rays of `(X - T_ray)^2` (`T_ray` exact).
+        variance: f64,
     }
 
     fn time<E: TransmittanceEstimator, M: Medium>(
@@ -346,14 +361,14 @@ mod walk_cost {
         m: &M,
         use_: SegmentUse,
         single: Option<(Ray, f32)>,
-        wave: &(Vec<Ray>, Vec<f32>),
+        wave: &(Vec<Ray>, Vec<f32>, Vec<f64>),
         scalar: bool,
     ) -> Row {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
-        let call = |seed: u64, n: u64| -> (f64, f64) {
+        let call = |seed: u64, n: u64| -> (f64, f64, f64) {
             pool.install(|| match single {
                 Some((ray, t)) => {
                     let s = if scalar {
@@ -362,7 +377,7 @@ mod walk_cost {
                         batch::estimate_stats(e, m, &ray, t, n, seed)
                     }
                     .unwrap();
-                    (s.n as f64, s.mean_lookups * s.n as f64)
+                    (s.n as f64, s.mean_lookups * s.n as f64, s.variance)
                 }
                 None => {
                     let out = if scalar {
@@ -371,19 +386,42 @@ mod walk_cost {
                         batch::estimate_batch(e, m, &wave.0, &wave.1, seed)
                     }
                     .unwrap();
-                    (out.len() as f64, out.iter().map(|x| x.lookups as f64).sum())
+                    let var = out
+                        .iter()
+                        .zip(&wave.2)
+                        .map(|(x, &t)| (x.value as f64 - t).powi(2))
+                        .sum::<f64>()
+                        / out.len() as f64;
+                    (
+                        out.len() as f64,
+                        out.iter().map(|x| x.lookups as f64).sum(),
+                        var,
+                    )
                 }
             })
         };
-        let n = 20_000u64;
+        // Calls of about 20 ms of the pool thread's CPU time (a shared machine deschedules
+        // the thread; its CPU time is what one core spends), the best of five.
+        let cpu = || super::pool_cpu_seconds(&pool);
+        let mut n = 2_000u64;
+        loop {
+            let c0 = cpu();
+            call(99, n);
+            if cpu() - c0 > 0.01 || n > 1 << 22 {
+                break;
+            }
+            n *= 2;
+        }
         let mut best = f64::INFINITY;
-        let mut per = (0.0, 0.0);
-        for seed in 0..4 {
-            let t0 = Instant::now();
-            let (k, l) = call(seed, n);
-            let ns = t0.elapsed().as_secs_f64() * 1e9 / k;
+        let (mut estimates, mut lookups, mut variance) = (0.0, 0.0, 0.0);
+        for seed in 0..5 {
+            let c0 = cpu();
+            let (k, l, v) = call(seed, n);
+            let ns = (cpu() - c0) * 1e9 / k;
             best = best.min(ns);
-            per = (k, l);
+            estimates += k;
+            lookups += l;
+            variance += v * k;
         }
         let segments = match single {
             Some((ray, t)) => count(m, &ray, t, use_) as f64,
@@ -398,9 +436,27 @@ mod walk_cost {
         };
         Row {
             ns: best,
-            lookups: per.1 / per.0,
+            lookups: lookups / estimates,
             segments,
+            variance: variance / estimates,
         }
+    }
+
+    fn print_row(name: &str, label: &str, est: &str, work: &str, path: &str, r: &Row) {
+        println!(
+            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2} {:>10.3e} {:>10.3e}",
+            name,
+            label,
+            est,
+            work,
+            path,
+            r.ns,
+            r.lookups,
+            r.segments,
+            r.ns / r.lookups,
+            r.variance,
+            1e9 / (r.variance * r.ns)
+        );
     }
 
     /// Least squares `ns = a + b lookups + c segments`.
@@ -447,7 +503,7 @@ mod walk_cost {
                 "blob 40x24x16",
                 blob(),
                 Ray::new(
-                    Vec3::new(0.0, 0.7, 0.45),
+                    Vec3::new(0.0, 0.75, 0.85),
                     Vec3::new(1.0, 0.05, 0.02).normalize(),
                 )
                 .unwrap(),
@@ -455,13 +511,23 @@ mod walk_cost {
             ),
         ];
         println!(
-            "{:<14} {:>5} {:<10} {:<6} {:<6} {:>9} {:>8} {:>8} {:>9}",
-            "grid", "mres", "estimator", "work", "path", "ns/est", "lookups", "segs", "ns/lookup"
+            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9} {:>8} {:>8} {:>9} {:>10} {:>10}",
+            "grid",
+            "mres",
+            "estimator",
+            "work",
+            "path",
+            "ns/est",
+            "lookups",
+            "segs",
+            "ns/lookup",
+            "variance",
+            "1/(var s)"
         );
         for (name, grid, ray, t) in grids {
             let b = grid.bounds();
             let c = 0.5 * (b.min() + b.max());
-            let w = wave(c, 0.5 * (b.max() - b.min()).length(), 4096);
+            let w = wave(&grid, c, 0.5 * (b.max() - b.min()).length(), 4096);
             let mut fits: Vec<(String, Vec<Row>)> = Vec::new();
             for single in [true, false] {
                 for scalar in [true, false] {
@@ -493,18 +559,7 @@ mod walk_cost {
                                 &w,
                                 scalar,
                             );
-                            println!(
-                                "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
-                                name,
-                                label,
-                                format!("ratio k{k}"),
-                                wk,
-                                path,
-                                r.ns,
-                                r.lookups,
-                                r.segments,
-                                r.ns / r.lookups
-                            );
+                            print_row(name, &label, &format!("ratio k{k}"), wk, path, &r);
                             ratio_rows.push(r);
                         }
                         let r = time(
@@ -515,18 +570,19 @@ mod walk_cost {
                             &w,
                             scalar,
                         );
-                        println!(
-                            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
-                            name,
-                            label,
-                            "ratio",
-                            wk,
-                            path,
-                            r.ns,
-                            r.lookups,
-                            r.segments,
-                            r.ns / r.lookups
+                        print_row(name, &label, "ratio", wk, path, &r);
+                        // The grid's own majorant grid as it is (`Loosened` with k = 1 is
+                        // an explicit setting): the structure delta tracking walked before
+                        // the cost model.
+                        let r = time(
+                            &DeltaTracking::default(),
+                            &Loosened::new(&g, 1.0).unwrap(),
+                            SegmentUse::Bound,
+                            work,
+                            &w,
+                            scalar,
                         );
+                        print_row(name, &label, "delta k1", wk, path, &r);
                         let r = time(
                             &DeltaTracking::default(),
                             &g,
@@ -535,18 +591,7 @@ mod walk_cost {
                             &w,
                             scalar,
                         );
-                        println!(
-                            "{:<14} {:>7} {:<10} {:<6} {:<6} {:>9.1} {:>8.1} {:>8.1} {:>9.2}",
-                            name,
-                            label,
-                            "delta",
-                            wk,
-                            path,
-                            r.ns,
-                            r.lookups,
-                            r.segments,
-                            r.ns / r.lookups
-                        );
+                        print_row(name, &label, "delta", wk, path, &r);
                     }
                     fits.push((
                         format!(

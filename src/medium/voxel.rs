@@ -1,13 +1,15 @@
 //! A dense voxel grid of densities, interpolated trilinearly, with a coarse grid of
 //! majorants walked by a 3D DDA.
 
+mod cost_model;
 mod dda;
 mod vol;
 
+pub use cost_model::MajorantChoice;
 pub use dda::VoxelMajorants;
 pub use vol::VolError;
 
-use super::{Aabb, Medium};
+use super::{Aabb, Medium, SegmentUse};
 use crate::Ray;
 use crate::error::ParamError;
 use crate::simd::{Vec3x16, contains_lanes, density_per_lane, gather_pairs};
@@ -112,7 +114,69 @@ pub struct VoxelGrid {
     index_max: Vec3,
     /// The samples: see [`Padded`].
     padded: Padded,
+    /// The majorant grid of [`majorants`](Medium::majorants), and of every use once a
+    /// resolution was set explicitly.
     majorants: MajorantGrid,
+    /// For a grid as read, the structures the cost model chose for each use.
+    tuned: Option<std::sync::Arc<Tuned>>,
+}
+
+/// The structures a grid as read gives the estimators ([`cost_model`]): the chosen grids
+/// (by index) and their factors and coalescing, per use.
+#[derive(Clone)]
+struct Tuned {
+    grids: Vec<MajorantGrid>,
+    /// `(grid, choice)` for bound, rate and residual.
+    uses: [(usize, MajorantChoice); 3],
+}
+
+impl Tuned {
+    /// The model's choices for the samples `data` (resolution `res`) over a box of
+    /// extent `extent`.
+    fn choose(res: [usize; 3], data: &[f32], extent: Vec3) -> Tuned {
+        let mut sizes: Vec<[usize; 3]> = cost_model::RESOLUTIONS
+            .iter()
+            .map(|&m| res.map(|n| n.min(m)))
+            .collect();
+        sizes.dedup();
+        let grids: Vec<MajorantGrid> = sizes
+            .iter()
+            .map(|&m| MajorantGrid::build(res, data, m, extent))
+            .collect();
+        let candidates: Vec<([usize; 3], cost_model::Moments)> = grids
+            .iter()
+            .map(|g| (g.res, cost_model::Moments::of(res, data, g)))
+            .collect();
+        let e = extent.as_dvec3();
+        let (volume, surface) = (e.x * e.y * e.z, 2.0 * (e.x * e.y + e.y * e.z + e.z * e.x));
+        let geometry = cost_model::Geometry {
+            chord: 4.0 * volume / surface,
+            extent: e.to_array(),
+        };
+        let mean = data.iter().map(|&v| v as f64).sum::<f64>() / data.len() as f64;
+        let uses = [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual]
+            .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
+        // Keep only the grids a use walks, renumbered.
+        let mut kept: Vec<usize> = uses.iter().map(|(i, _)| *i).collect();
+        kept.sort_unstable();
+        kept.dedup();
+        let uses = uses.map(|(i, c)| (kept.binary_search(&i).unwrap_or(0), c));
+        let mut grids: Vec<Option<MajorantGrid>> = grids.into_iter().map(Some).collect();
+        let grids = kept.iter().filter_map(|&i| grids[i].take()).collect();
+        Tuned { grids, uses }
+    }
+
+    /// The grid and choice for `use_` (`None` for the control, which walks the default grid).
+    fn get(&self, use_: SegmentUse) -> Option<(&MajorantGrid, MajorantChoice)> {
+        let slot = match use_ {
+            SegmentUse::Bound => 0,
+            SegmentUse::Rate => 1,
+            SegmentUse::Residual => 2,
+            _ => return None,
+        };
+        let (g, c) = self.uses[slot];
+        Some((&self.grids[g], c))
+    }
 }
 
 /// The samples with one more along x, and along y and z where they have more than one, a
@@ -238,6 +302,9 @@ impl VoxelGrid {
         let majorant_res = resolution.map(|n| n.min(DEFAULT_MAJORANT_RESOLUTION));
         let majorants = MajorantGrid::build(resolution, &data, majorant_res, extent);
         let padded = Padded::new(resolution, &data)?;
+        let tuned = Some(std::sync::Arc::new(Tuned::choose(
+            resolution, &data, extent,
+        )));
         Ok(VoxelGrid {
             res: resolution,
             bounds,
@@ -246,6 +313,7 @@ impl VoxelGrid {
             index_max: Vec3::from(resolution.map(last_index)),
             padded,
             majorants,
+            tuned,
         })
     }
 
@@ -303,7 +371,48 @@ impl VoxelGrid {
         // The samples as given, for the reductions, only while the cells are built.
         let data: Vec<f32> = self.samples().collect();
         let majorants = MajorantGrid::build(self.res, &data, resolution, extent);
-        Ok(VoxelGrid { majorants, ..self })
+        Ok(VoxelGrid {
+            majorants,
+            tuned: None,
+            ..self
+        })
+    }
+
+    /// The structure the estimators of `use_` walk: for a grid as read, the cost model's
+    /// choice (the majorant grid's resolution, the factor `k` on its bounds, the coalescing
+    /// tolerance; see [`MajorantChoice`]); after
+    /// [`with_majorant_resolution`](Self::with_majorant_resolution), and for
+    /// [`SegmentUse::Control`], the majorant grid of [`majorants`](Medium::majorants) as it
+    /// is (`k = 1`, no coalescing).
+    ///
+    /// The model (in `src/medium/voxel/cost_model.rs`): time per estimate
+    /// `C_E + lookups + C_S segments` in lookups, with `C_E` and `C_S` measured once
+    /// (`taskset -c 1 cargo run --release --example throughput -- --walk`); variance
+    /// `T (1 - T)` for delta tracking, `T^2 (exp(integral mu^2 / rate) - 1)` for ratio
+    /// tracking (and its residual form), evaluated on the box's mean chord with the
+    /// samples' averages per candidate grid. Delta tracking gets the cheapest resolution;
+    /// ratio-type estimators the cheapest `(resolution, k)` within 10 % of the best
+    /// modelled efficiency. Each coalesces cells along the ray where a boundary costs more
+    /// than the null collisions a merge adds.
+    ///
+    /// ```
+    /// use nulltrack::{Aabb, SegmentUse, VoxelGrid};
+    /// let grid = VoxelGrid::from_fn([32, 32, 32], Aabb::unit(), |p| 1.0 + p.x).unwrap();
+    /// let rate = grid.majorant_choice(SegmentUse::Rate);
+    /// assert!(rate.k >= 1.0);
+    /// let explicit = grid.with_majorant_resolution([4, 4, 4]).unwrap();
+    /// let bound = explicit.majorant_choice(SegmentUse::Bound);
+    /// assert_eq!((bound.resolution, bound.k, bound.merge), ([4, 4, 4], 1.0, 0.0));
+    /// ```
+    pub fn majorant_choice(&self, use_: SegmentUse) -> MajorantChoice {
+        match self.tuned.as_ref().and_then(|t| t.get(use_)) {
+            Some((_, c)) => c,
+            None => MajorantChoice {
+                resolution: self.majorants.res,
+                k: 1.0,
+                merge: 0.0,
+            },
+        }
     }
 
     /// The voxel resolution `[nx, ny, nz]`.
@@ -472,6 +581,23 @@ impl Medium for VoxelGrid {
     #[inline]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         VoxelMajorants::new(self, ray, t_max)
+    }
+
+    /// The structure the cost model chose for `use_` ([`majorant_choice`](Self::majorant_choice)).
+    #[inline]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        match self.tuned.as_ref().and_then(|t| t.get(use_)) {
+            Some((grid, c)) => VoxelMajorants::with(
+                self,
+                grid,
+                ray,
+                t_max,
+                c.k,
+                c.merge,
+                use_ == SegmentUse::Residual,
+            ),
+            None => VoxelMajorants::new(self, ray, t_max),
+        }
     }
 }
 

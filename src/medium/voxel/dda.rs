@@ -16,6 +16,14 @@ use std::iter::FusedIterator;
 /// their difference as `residual`. Cells the ray only grazes (segments of zero length) are
 /// skipped. The walk allocates nothing and ends after at most `nx + ny + nz` segments of a
 /// majorant grid of resolution `(nx, ny, nz)`.
+///
+/// A grid as read ([`VoxelGrid::majorants_for`](crate::Medium::majorants_for)) may walk
+/// another of its majorant grids, scale the bounds by a factor `k >= 1` (ratio tracking's
+/// rate), and coalesce consecutive cells into one segment: the next cell joins the current
+/// segment while the majorant optical depth the merge adds (the merged maximum over the
+/// whole segment, less the cells' own, at the rate: the bound times `k`) is at most `merge`
+/// per boundary removed, `merge` being what a segment costs in lookups. A merged segment's majorant is the maximum of its
+/// cells' and its control their minimum, so it bounds the density wherever they do.
 #[derive(Clone)]
 pub struct VoxelMajorants<'a> {
     grid: &'a MajorantGrid,
@@ -39,14 +47,40 @@ pub struct VoxelMajorants<'a> {
     /// makes termination independent of the arithmetic.
     steps_left: usize,
     done: bool,
+    /// The factor on the bounds (1 for [`majorants`](crate::Medium::majorants)).
+    k: f32,
+    /// The optical depth of the rate a merge may add per boundary it removes (0: no merge).
+    merge: f32,
+    /// Whether the merge cost is counted in the residual's depth (residual ratio tracking's
+    /// rate) rather than the majorant's.
+    residual_rate: bool,
+    /// A cell read ahead by a merge that did not take it: `(t_min, t_max, cell index)`.
+    pending: Option<(f32, f32, usize)>,
 }
 
 impl<'a> VoxelMajorants<'a> {
     /// The walk of `ray` over `[0, t_max]` through `grid`; empty when the ray misses the box
     /// or `t_max` is NaN or negative.
     pub(super) fn new(grid: &'a VoxelGrid, ray: &Ray, t_max: f32) -> VoxelMajorants<'a> {
-        let majorants = &grid.majorants;
+        Self::with(grid, &grid.majorants, ray, t_max, 1.0, 0.0, false)
+    }
+
+    /// The walk of `ray` over `[0, t_max]` through `majorants` (one of `grid`'s), bounds
+    /// scaled by `k`, cells coalesced at `merge` ([`VoxelMajorants`]).
+    pub(super) fn with(
+        grid: &VoxelGrid,
+        majorants: &'a MajorantGrid,
+        ray: &Ray,
+        t_max: f32,
+        k: f32,
+        merge: f32,
+        residual_rate: bool,
+    ) -> VoxelMajorants<'a> {
         let mut walk = VoxelMajorants {
+            k,
+            merge,
+            residual_rate,
+            pending: None,
             grid: majorants,
             cell: [0; 3],
             forward: [true; 3],
@@ -89,7 +123,7 @@ impl<'a> VoxelMajorants<'a> {
     }
 
     /// Where the ray leaves the current cell across `axis`, never before `self.t`.
-    #[inline]
+    #[inline(always)]
     fn crossing(&self, axis: usize) -> f32 {
         let c = self.cell[axis];
         let face = match (self.forward[axis], self.inv_dir[axis] == 0.0) {
@@ -106,11 +140,10 @@ impl<'a> VoxelMajorants<'a> {
     }
 }
 
-impl Iterator for VoxelMajorants<'_> {
-    type Item = MajorantSegment;
-
-    #[inline]
-    fn next(&mut self) -> Option<MajorantSegment> {
+impl VoxelMajorants<'_> {
+    /// The next cell the ray crosses over a non-empty length: `(t_min, t_max, index)`.
+    #[inline(always)]
+    fn cell(&mut self) -> Option<(f32, f32, usize)> {
         while !self.done {
             let [x, y, z] = self.next_crossing;
             let axis = if x <= y && x <= z {
@@ -141,24 +174,69 @@ impl Iterator for VoxelMajorants<'_> {
                 end
             };
             if end > start {
-                let (majorant, control) = (self.grid.max[index], self.grid.min[index]);
-                return Some(MajorantSegment {
-                    t_min: start,
-                    t_max: end,
-                    majorant,
-                    control,
-                    residual: majorant - control,
-                });
+                return Some((start, end, index));
             }
         }
         None
     }
 
+    /// The collision rate of a (merged) cell of bounds `hi` and `lo`: what a walk at the
+    /// segment's rate pays in lookups per unit length.
+    #[inline(always)]
+    fn rate(&self, hi: f32, lo: f32) -> f32 {
+        self.k * if self.residual_rate { hi - lo } else { hi }
+    }
+}
+
+impl Iterator for VoxelMajorants<'_> {
+    type Item = MajorantSegment;
+
+    #[inline]
+    fn next(&mut self) -> Option<MajorantSegment> {
+        let (t_min, mut t_max, i) = match self.pending.take() {
+            Some(cell) => cell,
+            None => self.cell()?,
+        };
+        let (mut hi, mut lo) = (self.grid.max[i], self.grid.min[i]);
+        if self.merge > 0.0 {
+            // The depth of the cells' own rates so far, and the boundaries removed.
+            let mut own = self.rate(hi, lo) * (t_max - t_min);
+            let mut removed = 0.0f32;
+            while let Some((s0, s1, j)) = self.cell() {
+                let (h, l) = (hi.max(self.grid.max[j]), lo.min(self.grid.min[j]));
+                let with = own + self.rate(self.grid.max[j], self.grid.min[j]) * (s1 - s0);
+                let extra = self.rate(h, l) * (s1 - t_min) - with;
+                // `!(extra > ...)` would take NaN; a NaN extra (an infinite segment) never
+                // merges.
+                if extra <= self.merge * (removed + 1.0) {
+                    (hi, lo, own, t_max) = (h, l, with, s1);
+                    removed += 1.0;
+                } else {
+                    self.pending = Some((s0, s1, j));
+                    break;
+                }
+            }
+        }
+        let majorant = hi * self.k;
+        Some(MajorantSegment {
+            t_min,
+            t_max,
+            majorant,
+            control: lo,
+            residual: if self.k == 1.0 {
+                majorant - lo
+            } else {
+                (hi - lo) * self.k
+            },
+        })
+    }
+
     fn size_hint(&self) -> (usize, Option<usize>) {
+        let pending = usize::from(self.pending.is_some());
         if self.done {
-            (0, Some(0))
+            (pending, Some(pending))
         } else {
-            (0, Some(self.steps_left + 1))
+            (pending, Some(self.steps_left + 1 + pending))
         }
     }
 }
@@ -173,6 +251,8 @@ impl fmt::Debug for VoxelMajorants<'_> {
             .field("t", &self.t)
             .field("t_end", &self.t_end)
             .field("done", &self.done)
+            .field("k", &self.k)
+            .field("merge", &self.merge)
             .finish_non_exhaustive()
     }
 }

@@ -1,0 +1,143 @@
+//! The majorant walk's cost: estimates per second of delta and ratio tracking on the
+//! study's spiky 32^3 voxel grid, scalar and on the lanes, one thread, along one ray
+//! (`estimate_stats`) and on a wavefront of 1024 rays (`estimate_batch`, each ray its own
+//! walk), under the structure the cost model chose (`as-read`), the grid's own 16^3
+//! majorant grid (`cells16`, one segment per cell: the walk before the model) and one
+//! global majorant (`global`).
+//!
+//! ```text
+//! taskset -c 1 cargo bench --bench majorant_walk
+//! ```
+//!
+//! `taskset -c 1 cargo run --release --example throughput -- --walk` prints the same
+//! configurations with their lookups, segments and variance, and fits the cost of an
+//! estimate, a lookup and a segment.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use nulltrack::{
+    Aabb, DeltaTracking, Medium, RatioTracking, Ray, TransmittanceEstimator, Vec3, VoxelGrid, batch,
+};
+use std::time::Duration;
+
+fn spiky() -> VoxelGrid {
+    let n = 32;
+    let c = |i: usize| (i as f32 + 0.5) / n as f32;
+    let tau = std::f32::consts::TAU;
+    let mut data = Vec::with_capacity(n * n * n);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                data.push(1.0 + 0.6 * (tau * c(i) + 1.0).sin() + 0.3 * (tau * (c(j) + c(k))).cos());
+            }
+        }
+    }
+    let mut h = 0x9e37_79b9u32;
+    for _ in 0..40 {
+        h = h.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+        data[(h >> 8) as usize % (n * n * n)] = 40.0;
+    }
+    VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
+}
+
+fn run<E: TransmittanceEstimator, M: Medium>(
+    e: &E,
+    m: &M,
+    ray: &Ray,
+    wave: &[Ray],
+    t: &[f32],
+    single: bool,
+    scalar: bool,
+    n: u64,
+) -> u64 {
+    if single {
+        let s = if scalar {
+            batch::estimate_stats_scalar(e, m, ray, 1.0, n, 1)
+        } else {
+            batch::estimate_stats(e, m, ray, 1.0, n, 1)
+        };
+        s.unwrap().n
+    } else {
+        let out = if scalar {
+            batch::estimate_batch_scalar(e, m, wave, t, 1)
+        } else {
+            batch::estimate_batch(e, m, wave, t, 1)
+        };
+        out.unwrap().len() as u64
+    }
+}
+
+fn walk(c: &mut Criterion) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let grid = spiky();
+    let ray = Ray::new(Vec3::new(0.0, 0.45, 0.55), Vec3::X).unwrap();
+    let wave: Vec<Ray> = (0..1024)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / 1024.0;
+            let phi = i as f32 * 2.399_963;
+            let r = (1.0 - z * z).sqrt();
+            let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+            Ray::new(Vec3::splat(0.5) - 0.9 * d, d).unwrap()
+        })
+        .collect();
+    let t = vec![1.8f32; wave.len()];
+    let cells16 = grid.clone().with_majorant_resolution([16; 3]).unwrap();
+    let global = grid.clone().with_majorant_resolution([1; 3]).unwrap();
+    let n = 4096u64;
+    for single in [true, false] {
+        let work = if single { "ray" } else { "wave" };
+        let count = if single { n } else { wave.len() as u64 };
+        for (est, delta) in [("delta", true), ("ratio", false)] {
+            let mut group = c.benchmark_group(format!("walk/{est}/{work}"));
+            group
+                .sample_size(10)
+                .warm_up_time(Duration::from_millis(200))
+                .measurement_time(Duration::from_millis(800))
+                .throughput(Throughput::Elements(count));
+            for scalar in [true, false] {
+                let path = if scalar { "scalar" } else { "lanes" };
+                for (name, m) in [
+                    ("as-read", &grid),
+                    ("cells16", &cells16),
+                    ("global", &global),
+                ] {
+                    group.bench_function(BenchmarkId::new(name, path), |b| {
+                        b.iter(|| {
+                            pool.install(|| {
+                                if delta {
+                                    run(
+                                        &DeltaTracking::default(),
+                                        m,
+                                        &ray,
+                                        &wave,
+                                        &t,
+                                        single,
+                                        scalar,
+                                        n,
+                                    )
+                                } else {
+                                    run(
+                                        &RatioTracking::default(),
+                                        m,
+                                        &ray,
+                                        &wave,
+                                        &t,
+                                        single,
+                                        scalar,
+                                        n,
+                                    )
+                                }
+                            })
+                        })
+                    });
+                }
+            }
+            group.finish();
+        }
+    }
+}
+
+criterion_group!(benches, walk);
+criterion_main!(benches);

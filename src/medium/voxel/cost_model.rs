@@ -1,0 +1,275 @@
+//! The cost model that picks, for a grid as read, the majorant structure each estimator
+//! family walks: the majorant grid's resolution, the factor `k` on its bounds (ratio-type
+//! estimators' rate) and the coalescing of cells along the ray.
+//!
+//! # Where the choice lives, and why
+//!
+//! In the medium, keyed by the estimator's [`SegmentUse`]: the medium is the only place
+//! that knows its samples (the model's inputs are reductions over them, computed once at
+//! construction), and the estimator is the only place that knows how its variance and
+//! cost depend on the bound. The estimator declares its use; the medium answers with the
+//! structure the model chose for that use ([`Medium::majorants_for`](crate::Medium)). No
+//! per-ray work is added, the choice is a function of the samples alone (deterministic),
+//! and wrappers that set the segments explicitly ([`Loosened`](crate::Loosened),
+//! [`Split`](crate::Split), [`VoxelGrid::with_majorant_resolution`]) bypass it.
+//!
+//! # The model
+//!
+//! Time per estimate, in units of one density lookup:
+//! `cost = C_E + lookups + C_S segments`, with [`COST_ESTIMATE`] (`C_E`) and [`COST_SEGMENT`]
+//! (`C_S`) measured once (`taskset -c 1 cargo run --release --example throughput -- --walk`
+//! fits `ns = a + b lookups + c segments` on the lanes; `C_E = a / b`, `C_S = c / b`).
+//! The ray is the box's mean chord, `L = 4 V / S` (Cauchy), crossing
+//! `n = 1 + sum_axis m_axis L / (2 E_axis)` majorant cells of a grid of `m` cells per axis
+//! over extents `E` (isotropic directions, `E|d_axis| = 1/2`). Densities along it are the
+//! volume averages over the samples, each sample `v` in majorant cell `c` of maximum `M_c`
+//! and minimum `m_c`:
+//!
+//! - delta tracking ([`SegmentUse::Bound`]): variance `T (1 - T)` whatever the bound, so
+//!   the model minimises cost: lookups `mean(M) L (1 - e^-tau) / tau` and segments
+//!   `n (1 - e^-tau) / tau` (the walk stops at the first real collision; `tau = mean(v) L`);
+//! - ratio tracking ([`SegmentUse::Rate`]) at rate `k M_c`: `Var / T^2 = e^x - 1` with
+//!   `x = mean(v^2 / M) L / k` (the closed form `E[X^2] = exp(-integral (2 mu - mu^2 / rate))`),
+//!   lookups `k mean(M) L`, all `n` segments;
+//! - residual ratio tracking ([`SegmentUse::Residual`]) at rate `k (M_c - m_c)` around the
+//!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`.
+//!
+//! For delta tracking the cheapest resolution wins. For the ratio types efficiency
+//! `1 / (Var cost)` rises with `k` towards a limit, `1 / (T^2 x k mean(M) L)` (`Var` falls as
+//! `1 / k`, lookups rise as `k`), that no factor passes: the model takes, over resolutions
+//! `{1, 2, 4, 8, 16, 32}` and `k` in `{1, 2, 4, 8, 16}` (the space of the efficiency
+//! study's sweep by hand), the cheapest estimate whose efficiency is within
+//! [`EFFICIENCY_SHARE`] of the best pair's. Ties go to the coarser grid and the smaller `k`.
+//! Every choice coalesces cells at `merge = C_S`: along the ray a cell joins the segment
+//! before it when the rate's optical depth it adds is at most `C_S` per boundary removed.
+
+use super::MajorantGrid;
+use crate::SegmentUse;
+
+/// The fixed cost of one estimate, in lookups (lanes: set-up, refill, finish).
+///
+/// Measured before this model existed, on one core (`taskset -c 1 cargo run --release
+/// --example throughput -- --walk`, commit 14a8bfa, thread CPU time, the study's spiky
+/// 32^3 grid): the fit `ns = a + b lookups + c segments` over ratio tracking at majorant
+/// resolutions 1 to 32 and k = 1, 4 gave, on the lanes, `a = 101 ns`, `b = 24.5 ns`,
+/// `c = 34.6 ns` along one ray (`estimate_stats`) and `a = 173 ns`, `b = 25.5 ns`,
+/// `c = 49.5 ns` on a wavefront of 4096 rays (`estimate_batch`, each ray its own walk);
+/// on the scalar path `a = 144 / 241 ns`, `b = 38 ns`, `c = 28 / 29 ns`. The wavefront's
+/// lanes, the common case, give `C_E = 173 / 25.5 = 6.8` and `C_S = 49.5 / 25.5 = 1.9`.
+pub(super) const COST_ESTIMATE: f64 = 6.8;
+
+/// The cost of one majorant segment crossed, in lookups (lanes: the slow path to the next
+/// segment and back, the DDA step), measured with [`COST_ESTIMATE`].
+pub(super) const COST_SEGMENT: f64 = 1.9;
+
+/// The share of the best modelled efficiency the chosen ratio-type structure keeps.
+pub(super) const EFFICIENCY_SHARE: f64 = 0.9;
+
+/// The majorant resolutions per axis the model considers (clamped to the voxel resolution).
+pub(super) const RESOLUTIONS: [usize; 6] = [1, 2, 4, 8, 16, 32];
+
+/// The factors on the ratio-type rates the model considers.
+const FACTORS: [f32; 5] = [1.0, 2.0, 4.0, 8.0, 16.0];
+
+/// The structure chosen for one use: which candidate grid, the factor on its bounds and the
+/// coalescing tolerance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MajorantChoice {
+    /// The majorant grid's resolution.
+    pub resolution: [usize; 3],
+    /// The factor on the bounds (the rate of ratio-type estimators; 1 for the others).
+    pub k: f32,
+    /// The rate's optical depth a merge of two cells may add per boundary it removes.
+    pub merge: f32,
+}
+
+/// What the model needs of one candidate grid: volume averages over the samples.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Moments {
+    /// `mean(M_c)`.
+    pub max: f64,
+    /// `mean(v^2 / M_c)` (0 where `M_c = 0`).
+    pub ratio: f64,
+    /// `mean(M_c - m_c)`.
+    pub residual: f64,
+    /// `mean((v - m_c)^2 / (M_c - m_c))` (0 where `M_c = m_c`).
+    pub residual_ratio: f64,
+}
+
+impl Moments {
+    /// The averages over the samples `data` (resolution `voxel_res`) of `grid`.
+    pub(super) fn of(voxel_res: [usize; 3], data: &[f32], grid: &MajorantGrid) -> Moments {
+        let [nx, ny, nz] = voxel_res;
+        let cells = |n: usize, m: usize| -> Vec<usize> {
+            (0..n)
+                .map(|i| ((2 * i + 1) * m / (2 * n)).min(m - 1))
+                .collect()
+        };
+        let (cx, cy, cz) = (
+            cells(nx, grid.res[0]),
+            cells(ny, grid.res[1]),
+            cells(nz, grid.res[2]),
+        );
+        let (mut max, mut ratio, mut residual, mut residual_ratio) = (0.0, 0.0, 0.0, 0.0);
+        let mut n = 0usize;
+        for k in 0..nz {
+            for j in 0..ny {
+                let row = (cz[k] * grid.res[1] + cy[j]) * grid.res[0];
+                for i in 0..nx {
+                    let c = row + cx[i];
+                    let v = data[n] as f64;
+                    n += 1;
+                    let (hi, lo) = (grid.max[c] as f64, grid.min[c] as f64);
+                    max += hi;
+                    residual += hi - lo;
+                    if hi > 0.0 {
+                        ratio += v * v / hi;
+                    }
+                    if hi > lo {
+                        residual_ratio += (v - lo) * (v - lo) / (hi - lo);
+                    }
+                }
+            }
+        }
+        let n = n.max(1) as f64;
+        Moments {
+            max: max / n,
+            ratio: ratio / n,
+            residual: residual / n,
+            residual_ratio: residual_ratio / n,
+        }
+    }
+}
+
+/// The box's mean chord and the cells the mean chord crosses at each candidate.
+pub(super) struct Geometry {
+    /// `4 V / S`.
+    pub chord: f64,
+    /// The extents.
+    pub extent: [f64; 3],
+}
+
+impl Geometry {
+    /// The majorant cells a chord crosses in a grid of resolution `res`.
+    fn segments(&self, res: [usize; 3]) -> f64 {
+        1.0 + (0..3)
+            .map(|a| res[a] as f64 * self.chord / (2.0 * self.extent[a]))
+            .sum::<f64>()
+    }
+}
+
+/// The modelled cost of an estimate (in lookups) and its variance relative to `T^2` for
+/// the ratio types (or `1` for delta tracking, whose variance does not depend on the bound).
+fn modelled(
+    use_: SegmentUse,
+    g: &Geometry,
+    mean: f64,
+    m: &Moments,
+    res: [usize; 3],
+    k: f32,
+) -> (f64, f64) {
+    let l = g.chord;
+    let segments = g.segments(res);
+    let k = k as f64;
+    match use_ {
+        SegmentUse::Bound => {
+            let tau = mean * l;
+            let walked = if tau > 1e-9 {
+                -(-tau).exp_m1() / tau
+            } else {
+                1.0
+            };
+            let lookups = m.max * l * walked;
+            (
+                COST_ESTIMATE + lookups + COST_SEGMENT * segments * walked,
+                1.0,
+            )
+        }
+        SegmentUse::Residual => {
+            let x = m.residual_ratio * l / k;
+            (
+                COST_ESTIMATE + k * m.residual * l + COST_SEGMENT * segments,
+                x.exp_m1(),
+            )
+        }
+        _ => {
+            let x = m.ratio * l / k;
+            (
+                COST_ESTIMATE + k * m.max * l + COST_SEGMENT * segments,
+                x.exp_m1(),
+            )
+        }
+    }
+}
+
+/// The choice for `use_` among the candidates `(resolution, moments)`, in increasing
+/// resolution; returns the index of the candidate and the choice.
+pub(super) fn choose(
+    use_: SegmentUse,
+    g: &Geometry,
+    mean: f64,
+    candidates: &[([usize; 3], Moments)],
+) -> (usize, MajorantChoice) {
+    let merge = COST_SEGMENT as f32;
+    let pick = |i: usize, k: f32| {
+        (
+            i,
+            MajorantChoice {
+                resolution: candidates[i].0,
+                k,
+                merge,
+            },
+        )
+    };
+    if use_ == SegmentUse::Bound {
+        let mut best = (f64::INFINITY, 0);
+        for (i, (res, m)) in candidates.iter().enumerate() {
+            let (cost, _) = modelled(use_, g, mean, m, *res, 1.0);
+            if cost < best.0 {
+                best = (cost, i);
+            }
+        }
+        return pick(best.1, 1.0);
+    }
+    // Efficiency rises with `k` towards a limit no factor reaches, so the best pair is at
+    // or near the largest factor; the cheapest pair within `EFFICIENCY_SHARE` of it is
+    // chosen. A zero variance (vacuum, or a constant grid under its residual) is the best
+    // there is, at the cheapest pair.
+    let efficiency = |cost: f64, var: f64| {
+        if var > 0.0 {
+            1.0 / (var * cost)
+        } else {
+            f64::INFINITY
+        }
+    };
+    let limit = candidates
+        .iter()
+        .flat_map(|(res, m)| {
+            FACTORS.iter().map(move |&k| {
+                let (cost, var) = modelled(use_, g, mean, m, *res, k);
+                efficiency(cost, var)
+            })
+        })
+        .fold(0.0f64, f64::max);
+    let mut chosen: Option<(f64, usize, f32)> = None;
+    let mut best = (0.0f64, 0, 1.0f32);
+    for (i, (res, m)) in candidates.iter().enumerate() {
+        for &k in &FACTORS {
+            let (cost, var) = modelled(use_, g, mean, m, *res, k);
+            let e = efficiency(cost, var);
+            if e > best.0 {
+                best = (e, i, k);
+            }
+            let good = if limit.is_infinite() {
+                e.is_infinite()
+            } else {
+                e >= EFFICIENCY_SHARE * limit
+            };
+            if good && chosen.is_none_or(|(c, _, _)| cost < c) {
+                chosen = Some((cost, i, k));
+            }
+        }
+    }
+    let (i, k) = chosen.map_or((best.1, best.2), |(_, i, k)| (i, k));
+    pick(i, k)
+}
