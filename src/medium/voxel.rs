@@ -74,6 +74,23 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// `f32` too; a cell whose samples are all equal keeps `majorant == control` and a residual
 /// of 0.
 ///
+/// # What each estimator walks
+///
+/// A grid as read (`new`, `from_fn`, `read_vol`) also builds, once, the structure a cost
+/// model chose for each estimator family ([`majorant_choice`](Self::majorant_choice),
+/// given by [`majorants_for`](Medium::majorants_for) with the estimator's
+/// [`SegmentUse`]): delta tracking gets the majorant grid whose estimate is cheapest (its
+/// variance `T (1 - T)` does not depend on the bound), ratio-type trackers a grid and a
+/// factor `k >= 1` on its bounds (they are unbiased at any rate, and a looser one lowers
+/// their variance), and each walks its grid with cells coalesced along the ray wherever a
+/// segment boundary costs more than the null collisions a merge adds. Every structure
+/// bounds the density as the segments above do, so no estimator sees a violation.
+/// [`majorants`](Medium::majorants), the power-series and ray-marching estimators, and any
+/// grid whose resolution was set with
+/// [`with_majorant_resolution`](Self::with_majorant_resolution) (or wrapped in
+/// [`Loosened`](crate::Loosened) or [`Split`](crate::Split)) walk the majorant grid above,
+/// one segment per cell, as set.
+///
 /// # Memory
 ///
 /// The grid holds its samples once, padded with a replica of the last sample along x, and
