@@ -459,6 +459,62 @@ mod walk_cost {
         );
     }
 
+    /// The DDA alone: walking every ray's segments (no estimator), ns per segment yielded
+    /// and per majorant cell crossed, for the grid's explicit resolutions and the
+    /// structures as read.
+    fn dda_alone(name: &str, grid: &VoxelGrid, rays: &[Ray], t: &[f32]) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let cpu = || super::pool_cpu_seconds(&pool);
+        let walk = |m: &VoxelGrid, u: SegmentUse| -> (f64, f64) {
+            pool.install(|| {
+                let mut best = f64::INFINITY;
+                let mut segs = 0usize;
+                for _ in 0..5 {
+                    let c0 = cpu();
+                    segs = 0;
+                    let mut acc = 0.0f32;
+                    for _ in 0..8 {
+                        for (r, &tm) in rays.iter().zip(t) {
+                            for s in m.majorants_for(r, tm, u) {
+                                acc += s.majorant;
+                                segs += 1;
+                            }
+                        }
+                    }
+                    std::hint::black_box(acc);
+                    best = best.min(cpu() - c0);
+                }
+                (
+                    best * 1e9 / segs as f64,
+                    segs as f64 / (8 * rays.len()) as f64,
+                )
+            })
+        };
+        for mres in [4usize, 16, 32] {
+            let g = grid
+                .clone()
+                .with_majorant_resolution(grid.resolution().map(|n| n.min(mres)))
+                .unwrap();
+            let (ns, per_ray) = walk(&g, SegmentUse::Bound);
+            println!("DDA alone {name} cells {mres}: {ns:.1} ns a cell, {per_ray:.1} cells a ray");
+        }
+        for u in [SegmentUse::Bound, SegmentUse::Rate] {
+            let c = grid.majorant_choice(u);
+            let cells = grid.clone().with_majorant_resolution(c.resolution).unwrap();
+            let (_, cells_per_ray) = walk(&cells, SegmentUse::Bound);
+            let (ns, per_ray) = walk(grid, u);
+            println!(
+                "DDA alone {name} as read {u:?} {:?} k {}: {ns:.1} ns a segment, {per_ray:.1} segments a ray ({cells_per_ray:.1} cells: {:.1} ns a cell)",
+                c.resolution,
+                c.k,
+                ns * per_ray / cells_per_ray
+            );
+        }
+    }
+
     /// Least squares `ns = a + b lookups + c segments`.
     fn fit(rows: &[&Row]) -> [f64; 3] {
         let mut ata = [[0.0f64; 3]; 3];
@@ -603,6 +659,7 @@ mod walk_cost {
                     ));
                 }
             }
+            dda_alone(name, &grid, &w.0, &w.1);
             for (label, rows) in &fits {
                 let rows: Vec<&Row> = rows.iter().collect();
                 let [a, b, c] = fit(&rows);

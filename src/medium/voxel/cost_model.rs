@@ -65,6 +65,9 @@ pub(super) const COST_SEGMENT: f64 = 1.9;
 /// The share of the best modelled efficiency the chosen ratio-type structure keeps.
 pub(super) const EFFICIENCY_SHARE: f64 = 0.9;
 
+/// The samples per axis the model's averages read at most ([`Moments::of`]).
+const MOMENT_SAMPLES: usize = 128;
+
 /// The majorant resolutions per axis the model considers (clamped to the voxel resolution).
 pub(super) const RESOLUTIONS: [usize; 6] = [1, 2, 4, 8, 16, 32];
 
@@ -97,9 +100,13 @@ pub(super) struct Moments {
 }
 
 impl Moments {
-    /// The averages over the samples `data` (resolution `voxel_res`) of `grid`.
+    /// The averages over the samples `data` (resolution `voxel_res`) of `grid`: over every
+    /// sample up to [`MOMENT_SAMPLES`] per axis, above that over every `n / MOMENT_SAMPLES`-th
+    /// sample along the axis (rounded up), so that the model costs at most about
+    /// `MOMENT_SAMPLES^3` steps per candidate whatever the grid's size.
     pub(super) fn of(voxel_res: [usize; 3], data: &[f32], grid: &MajorantGrid) -> Moments {
         let [nx, ny, nz] = voxel_res;
+        let step = voxel_res.map(|n| n.div_ceil(MOMENT_SAMPLES));
         let cells = |n: usize, m: usize| -> Vec<usize> {
             (0..n)
                 .map(|i| ((2 * i + 1) * m / (2 * n)).min(m - 1))
@@ -112,12 +119,12 @@ impl Moments {
         );
         let (mut max, mut ratio, mut residual, mut residual_ratio) = (0.0, 0.0, 0.0, 0.0);
         let mut n = 0usize;
-        for k in 0..nz {
-            for j in 0..ny {
+        for k in (0..nz).step_by(step[2]) {
+            for j in (0..ny).step_by(step[1]) {
                 let row = (cz[k] * grid.res[1] + cy[j]) * grid.res[0];
-                for i in 0..nx {
+                for i in (0..nx).step_by(step[0]) {
                     let c = row + cx[i];
-                    let v = data[n] as f64;
+                    let v = data[(k * ny + j) * nx + i] as f64;
                     n += 1;
                     let (hi, lo) = (grid.max[c] as f64, grid.min[c] as f64);
                     max += hi;
