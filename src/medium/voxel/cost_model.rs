@@ -43,6 +43,25 @@
 //! Every choice coalesces cells at `merge = C_S`: along the ray a cell joins the segment
 //! before it when the rate's optical depth it adds is at most `C_S` per boundary removed.
 
+//!
+//! # Measured
+//!
+//! `taskset -c 1 cargo run --release --example throughput -- --walk` (one thread, its CPU
+//! time, the lanes), efficiency `1 / (Var x seconds)` of the trackers' defaults on grids as
+//! read, against the grid's own 16^3 majorant grid (what every estimator walked before
+//! this model) and against the best explicit setting of the same run (resolutions 1, 4,
+//! 16, 32 x `Loosened` k 1, 4):
+//!
+//! | grid, rays | ratio tracking | delta tracking |
+//! | --- | --- | --- |
+//! | study spiky 32^3, one ray | 34x (1.01x the best) | 2.0x (2.0x) |
+//! | spiky, wavefront of 4096 rays | 64x (1.00x) | 1.8x (1.25x) |
+//! | blob 40 x 24 x 16, one ray | 5.0x (1.21x) | 1.06x (0.79x) |
+//! | blob, wavefront | 41x (1.47x) | 2.4x (0.97x) |
+//!
+//! The choice is per grid, not per ray: on the blob's one ray a 4^3 bound beats the global
+//! bound the model picks for the grid's mean chord.
+
 use super::MajorantGrid;
 use crate::SegmentUse;
 
