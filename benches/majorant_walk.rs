@@ -39,28 +39,29 @@ fn spiky() -> VoxelGrid {
     VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
 }
 
-fn run<E: TransmittanceEstimator, M: Medium>(
-    e: &E,
-    m: &M,
-    ray: &Ray,
-    wave: &[Ray],
-    t: &[f32],
+/// One call's work: one ray's `n` estimates or the wavefront's, scalar or on the lanes.
+struct Work<'a> {
+    ray: Ray,
+    wave: &'a [Ray],
+    t: &'a [f32],
     single: bool,
     scalar: bool,
     n: u64,
-) -> u64 {
-    if single {
-        let s = if scalar {
-            batch::estimate_stats_scalar(e, m, ray, 1.0, n, 1)
+}
+
+fn run<E: TransmittanceEstimator, M: Medium>(e: &E, m: &M, w: &Work<'_>) -> u64 {
+    if w.single {
+        let s = if w.scalar {
+            batch::estimate_stats_scalar(e, m, &w.ray, 1.0, w.n, 1)
         } else {
-            batch::estimate_stats(e, m, ray, 1.0, n, 1)
+            batch::estimate_stats(e, m, &w.ray, 1.0, w.n, 1)
         };
         s.unwrap().n
     } else {
-        let out = if scalar {
-            batch::estimate_batch_scalar(e, m, wave, t, 1)
+        let out = if w.scalar {
+            batch::estimate_batch_scalar(e, m, w.wave, w.t, 1)
         } else {
-            batch::estimate_batch(e, m, wave, t, 1)
+            batch::estimate_batch(e, m, w.wave, w.t, 1)
         };
         out.unwrap().len() as u64
     }
@@ -87,10 +88,10 @@ fn walk(c: &mut Criterion) {
     let global = grid.clone().with_majorant_resolution([1; 3]).unwrap();
     let n = 4096u64;
     for single in [true, false] {
-        let work = if single { "ray" } else { "wave" };
+        let label = if single { "ray" } else { "wave" };
         let count = if single { n } else { wave.len() as u64 };
         for (est, delta) in [("delta", true), ("ratio", false)] {
-            let mut group = c.benchmark_group(format!("walk/{est}/{work}"));
+            let mut group = c.benchmark_group(format!("walk/{est}/{label}"));
             group
                 .sample_size(10)
                 .warm_up_time(Duration::from_millis(200))
@@ -98,6 +99,14 @@ fn walk(c: &mut Criterion) {
                 .throughput(Throughput::Elements(count));
             for scalar in [true, false] {
                 let path = if scalar { "scalar" } else { "lanes" };
+                let work = Work {
+                    ray,
+                    wave: &wave,
+                    t: &t,
+                    single,
+                    scalar,
+                    n,
+                };
                 for (name, m) in [
                     ("as-read", &grid),
                     ("cells16", &cells16),
@@ -107,27 +116,9 @@ fn walk(c: &mut Criterion) {
                         b.iter(|| {
                             pool.install(|| {
                                 if delta {
-                                    run(
-                                        &DeltaTracking::default(),
-                                        m,
-                                        &ray,
-                                        &wave,
-                                        &t,
-                                        single,
-                                        scalar,
-                                        n,
-                                    )
+                                    run(&DeltaTracking::default(), m, &work)
                                 } else {
-                                    run(
-                                        &RatioTracking::default(),
-                                        m,
-                                        &ray,
-                                        &wave,
-                                        &t,
-                                        single,
-                                        scalar,
-                                        n,
-                                    )
+                                    run(&RatioTracking::default(), m, &work)
                                 }
                             })
                         })
