@@ -533,8 +533,9 @@ mod walk_cost {
             let p = ata[c][c];
             for r in c + 1..3 {
                 let f = ata[r][c] / p;
-                for k in c..3 {
-                    ata[r][k] -= f * ata[c][k];
+                let pivot_row = ata[c];
+                for (a, b) in ata[r].iter_mut().zip(pivot_row).skip(c) {
+                    *a -= f * b;
                 }
                 atb[r] -= f * atb[c];
             }
