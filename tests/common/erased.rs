@@ -7,7 +7,7 @@
 //! trait object, so the walks are compiled once per estimator, whatever the medium.
 //!
 //! Nothing of the medium is lost on the way: `density` and `optical_depth` are forwarded,
-//! the majorant segments are the medium's own iterator (boxed, still lazy), and
+//! the majorant segments (for every `SegmentUse`) are the medium's own iterator (boxed, still lazy), and
 //! `density_lanes` runs the medium's own lane lookup at the level of the walk that calls it
 //! (the sixteen points cross the trait object as arrays). Only the inlining of the medium
 //! into the walk differs, which changes no value: the lanes' densities are the medium's
@@ -16,7 +16,7 @@
 
 use nulltrack::simd::Vec3x16;
 use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdBase, SimdFrom, f32x16, mask32x16};
-use nulltrack::{MajorantSegment, Medium, Ray, Vec3};
+use nulltrack::{MajorantSegment, Medium, Ray, SegmentUse, Vec3};
 
 /// What [`Erased`] needs of a medium, as an object-safe trait (implemented for every
 /// [`Medium`]).
@@ -26,6 +26,12 @@ pub trait DynMedium: Sync {
         &'a self,
         ray: &Ray,
         t_max: f32,
+    ) -> Box<dyn Iterator<Item = MajorantSegment> + 'a>;
+    fn dyn_majorants_for<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+        use_: SegmentUse,
     ) -> Box<dyn Iterator<Item = MajorantSegment> + 'a>;
     fn dyn_density_lanes(&self, level: Level, p: &[[f32; 16]; 3], active: &[i32; 16])
     -> [f32; 16];
@@ -43,6 +49,15 @@ impl<M: Medium> DynMedium for M {
         t_max: f32,
     ) -> Box<dyn Iterator<Item = MajorantSegment> + 'a> {
         Box::new(self.majorants(ray, t_max))
+    }
+
+    fn dyn_majorants_for<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+        use_: SegmentUse,
+    ) -> Box<dyn Iterator<Item = MajorantSegment> + 'a> {
+        Box::new(self.majorants_for(ray, t_max, use_))
     }
 
     fn dyn_density_lanes(
@@ -98,6 +113,10 @@ impl Medium for Erased<'_> {
 
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         self.0.dyn_majorants(ray, t_max)
+    }
+
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        self.0.dyn_majorants_for(ray, t_max, use_)
     }
 
     #[inline(always)]
