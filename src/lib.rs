@@ -40,13 +40,13 @@ pub use medium::{
     VdbGrid, VdbMajorantKind, VolError, VoxelGrid,
 };
 pub use ray::Ray;
-pub use track::{ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking};
 pub use track::{
     AnyEstimator, DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking,
     NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking,
     RatioTracking, ResidualRatioTracking, Status, TransmittanceEstimator, UnbiasedRayMarching,
     UnknownEstimator,
 };
+pub use track::{ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking};
 
 /// The README's Rust examples, compiled and run as doc tests, so that the quick start and
 /// the batch example cannot drift from the API.

@@ -10,8 +10,8 @@
 //! seed, so a failure replays.
 
 use common::family::Family;
-use common::{ALPHA, Erased, Moments, fixed_sin2, fixed_voxel, voxel_ray, x_ray};
 use common::lanes::{density_lanes_at, levels};
+use common::{ALPHA, Erased, Moments, fixed_sin2, fixed_voxel, voxel_ray, x_ray};
 use nulltrack::batch::{self, Engine, Stats};
 use nulltrack::simd::fearless_simd::{Level, SimdMask, dispatch, mask32x16};
 use nulltrack::simd::{EstimateRng, Vec3x16};
@@ -41,10 +41,6 @@ fn lookup_moments(s: &Stats) -> Moments {
 
 // ---------------------------------------------------------------------------------------
 // The media of the statistical tests.
-
-
-
-
 
 // ---------------------------------------------------------------------------------------
 // (d) The scalar path, the batched path and the instruction sets agree.

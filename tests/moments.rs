@@ -923,9 +923,6 @@ fn second_moments_through_the_batch_api_statistics() {
     family.finish();
 }
 
-
-
-
 /// `batch::Stats`' moments of the square of the value.
 fn square_moments(s: &BatchStats) -> Moments {
     Moments {

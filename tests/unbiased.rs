@@ -427,10 +427,6 @@ impl Medium for Swirl {
     }
 }
 
-
-
-
-
 /// The media of [`for_each_medium`].
 const FIXED_MEDIA: usize = 5;
 
@@ -470,7 +466,12 @@ macro_rules! for_each_medium {
             $body
         }
         {
-            let ($name, $m, $ray, $t) = ("user medium, no lane override", Swirl, common::x_ray(), 1.2f32);
+            let ($name, $m, $ray, $t) = (
+                "user medium, no lane override",
+                Swirl,
+                common::x_ray(),
+                1.2f32,
+            );
             $body
         }
     }};

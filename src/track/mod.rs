@@ -56,9 +56,7 @@ pub(crate) mod null_collision;
 pub(crate) mod walk;
 
 pub use any::{AnyEstimator, UnknownEstimator};
-pub use chromatic::{
-    ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking,
-};
+pub use chromatic::{ChromaticEstimate, ChromaticEstimator, SpectralNorm, SpectralTracking};
 pub use marching::{
     DebiasedRayMarching, PowerSeriesCmf, PowerSeriesCumulative, UnbiasedRayMarching,
 };

@@ -33,8 +33,7 @@ pub trait DynMedium: Sync {
         t_max: f32,
         use_: SegmentUse,
     ) -> Box<dyn Iterator<Item = MajorantSegment> + 'a>;
-    fn dyn_density_lanes(&self, level: Level, p: &[[f32; 16]; 3], active: &[i32; 16])
-    -> [f32; 16];
+    fn dyn_density_lanes(&self, level: Level, p: &[[f32; 16]; 3], active: &[i32; 16]) -> [f32; 16];
     fn dyn_optical_depth(&self, ray: &Ray, t_max: f32) -> Option<f64>;
 }
 
@@ -60,12 +59,7 @@ impl<M: Medium> DynMedium for M {
         Box::new(self.majorants_for(ray, t_max, use_))
     }
 
-    fn dyn_density_lanes(
-        &self,
-        level: Level,
-        p: &[[f32; 16]; 3],
-        active: &[i32; 16],
-    ) -> [f32; 16] {
+    fn dyn_density_lanes(&self, level: Level, p: &[[f32; 16]; 3], active: &[i32; 16]) -> [f32; 16] {
         fearless_simd::dispatch!(level, simd => lanes(simd, self, p, active))
     }
 
@@ -123,7 +117,9 @@ impl Medium for Erased<'_> {
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
         let simd = p.x.simd;
         let q = [*p.x.as_array(), *p.y.as_array(), *p.z.as_array()];
-        let d = self.0.dyn_density_lanes(simd.level(), &q, &<[i32; 16]>::from(active));
+        let d = self
+            .0
+            .dyn_density_lanes(simd.level(), &q, &<[i32; 16]>::from(active));
         f32x16::simd_from(simd, d)
     }
 

@@ -13,7 +13,7 @@ pub use stack::{ChannelStack, StackMajorants};
 pub use tinted::{TintedMajorants, TintedMedium};
 pub use voxel::ChromaticVoxelGrid;
 
-use super::{MajorantSegment, Medium};
+use super::{MajorantSegment, Medium, SegmentUse};
 use crate::Ray;
 use crate::error::ParamError;
 use glam::Vec3;
@@ -245,6 +245,15 @@ pub trait ChromaticMedium<const N: usize>: Sync {
     /// The majorant segments along `ray` over `[0, t_max]`, in increasing `t`.
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_>;
 
+    /// The segments as an estimator that uses them for `use_` wants them, as
+    /// [`Medium::majorants_for`]: the default is [`majorants`](Self::majorants); the
+    /// built-in media built from monochrome ones ask those with the same use, so that a
+    /// chromatic walk sees the structure its monochrome twin does.
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        let _ = use_;
+        self.majorants(ray, t_max)
+    }
+
     /// Every channel's exact optical depth over `[0, t_max]` of `ray`, where the medium
     /// knows them in closed form; `None` otherwise. [`Channel`] hands channel `c`'s to
     /// [`reference`](crate::reference).
@@ -268,6 +277,11 @@ impl<const N: usize, M: ChromaticMedium<N> + ?Sized> ChromaticMedium<N> for &M {
     #[inline(always)]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         (**self).majorants(ray, t_max)
+    }
+
+    #[inline(always)]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        (**self).majorants_for(ray, t_max, use_)
     }
 
     fn optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; N]> {
@@ -344,6 +358,13 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for Gray<M, N> {
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         GrayMajorants {
             inner: self.inner.majorants(ray, t_max),
+        }
+    }
+
+    #[inline(always)]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        GrayMajorants {
+            inner: self.inner.majorants_for(ray, t_max, use_),
         }
     }
 
@@ -425,6 +446,14 @@ impl<M: ChromaticMedium<N>, const N: usize> Medium for Channel<M, N> {
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         ChannelMajorants {
             inner: self.inner.majorants(ray, t_max),
+            c: self.c,
+        }
+    }
+
+    #[inline(always)]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        ChannelMajorants {
+            inner: self.inner.majorants_for(ray, t_max, use_),
             c: self.c,
         }
     }

@@ -1,6 +1,6 @@
 use super::{ChromaticMedium, ChromaticSegment};
 use crate::Ray;
-use crate::medium::{MajorantSegment, Medium};
+use crate::medium::{MajorantSegment, Medium, SegmentUse};
 use glam::Vec3;
 
 /// `N` monochrome media as the `N` channels of one chromatic medium: channel `c`'s density
@@ -148,6 +148,12 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for ChannelStack<M, N> {
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         StackMajorants::new(core::array::from_fn(|c| {
             self.channels[c].majorants(ray, t_max)
+        }))
+    }
+
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        StackMajorants::new(core::array::from_fn(|c| {
+            self.channels[c].majorants_for(ray, t_max, use_)
         }))
     }
 

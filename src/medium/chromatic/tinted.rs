@@ -1,7 +1,7 @@
 use super::{ChromaticMedium, ChromaticSegment, non_negative_channels};
 use crate::Ray;
 use crate::error::ParamError;
-use crate::medium::{MajorantSegment, Medium};
+use crate::medium::{MajorantSegment, Medium, SegmentUse};
 use glam::Vec3;
 
 /// Any monochrome medium times a per-channel extinction `sigma`: channel `c`'s density is
@@ -91,6 +91,14 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for TintedMedium<M, N> {
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         TintedMajorants {
             inner: self.inner.majorants(ray, t_max),
+            sigma: self.sigma,
+        }
+    }
+
+    #[inline(always)]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        TintedMajorants {
+            inner: self.inner.majorants_for(ray, t_max, use_),
             sigma: self.sigma,
         }
     }

@@ -1,7 +1,7 @@
 use super::{ChannelStack, ChromaticMedium, StackMajorants};
 use crate::Ray;
 use crate::error::ParamError;
-use crate::medium::{Aabb, Medium, VoxelGrid, VoxelMajorants};
+use crate::medium::{Aabb, Medium, SegmentUse, VoxelGrid, VoxelMajorants};
 use glam::Vec3;
 
 /// A dense grid of `N` densities per voxel over an axis-aligned box, each channel
@@ -157,5 +157,10 @@ impl<const N: usize> ChromaticMedium<N> for ChromaticVoxelGrid<N> {
     #[inline]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         self.stack.majorants(ray, t_max)
+    }
+
+    #[inline]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        self.stack.majorants_for(ray, t_max, use_)
     }
 }

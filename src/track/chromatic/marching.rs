@@ -68,6 +68,19 @@ impl<M: ChromaticMedium<N> + ?Sized, const N: usize> Medium for SharedRate<'_, M
         }
         self.0.majorants(ray, t_max).map(shared::<N> as fn(_) -> _)
     }
+
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: crate::SegmentUse) -> Self::Majorants<'_> {
+        fn shared<const N: usize>(s: crate::medium::ChromaticSegment<N>) -> MajorantSegment {
+            if s.is_valid() {
+                s.shared()
+            } else {
+                MajorantSegment::new(s.t_min, s.t_max, f32::NAN)
+            }
+        }
+        self.0
+            .majorants_for(ray, t_max, use_)
+            .map(shared::<N> as fn(_) -> _)
+    }
 }
 
 /// One draw of the caller's stream.

@@ -225,6 +225,8 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
     type State: Copy;
     /// Which shared rate the walk samples at.
     const RATE: RateKind;
+    /// What the walk uses the segments for ([`Medium::majorants_for`](crate::Medium)).
+    const USE: crate::SegmentUse;
     /// Whether the rule draws a uniform at each collision.
     const DECIDES: bool;
     /// Whether the estimate still depends on the rate's depth after the walk stopped.
@@ -247,6 +249,7 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
 impl<E: Tracker, const N: usize> ChannelRule<N> for E {
     type State = E::State<Channels<N>>;
     const RATE: RateKind = E::RATE;
+    const USE: crate::SegmentUse = E::USE;
     const DECIDES: bool = E::DECIDES;
     const TAIL: bool = E::TAIL;
 

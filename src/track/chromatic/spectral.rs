@@ -127,6 +127,8 @@ impl<const N: usize> ChannelRule<N> for SpectralTracking {
     /// The channels' weights.
     type State = Channels<N>;
     const RATE: RateKind = RateKind::Majorant;
+    // Its probabilities come from the densities under the shared bound, as delta tracking's.
+    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 

@@ -54,7 +54,7 @@ where
     let mut stopped = false;
     let mut clip = Clip::new(t_max);
 
-    for seg in medium.majorants(ray, t_max) {
+    for seg in medium.majorants_for(ray, t_max, E::USE) {
         if !seg.is_valid() {
             est.walk_status = Status::InvalidMedium;
             break;
