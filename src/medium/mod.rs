@@ -118,10 +118,14 @@ impl MajorantSegment {
 #[non_exhaustive]
 pub enum SegmentUse {
     /// Collisions at the majorant, a density above it a violation: delta tracking,
-    /// next-flight delta tracking, ratio-then-delta tracking.
+    /// next-flight delta tracking, ratio-then-delta tracking; and next-flight ratio
+    /// tracking, which is unbiased at any rate but whose variance does not fall with a
+    /// looser one as ratio tracking's does (the efficiency sweep: under ratio tracking's
+    /// loose rate its default fell to 0.04 to 0.17 of the best per second on wavefronts),
+    /// so it walks the tight structure.
     Bound,
     /// Collisions at the majorant, any positive rate unbiased, a looser one lower in
-    /// variance: ratio tracking, next-flight ratio tracking.
+    /// variance: ratio tracking.
     Rate,
     /// Collisions at the residual majorant around the control: residual ratio tracking.
     Residual,

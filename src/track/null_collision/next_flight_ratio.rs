@@ -75,7 +75,8 @@ pub(crate) fn carried<V: Real>(a: V, last: V, depth: V) -> V {
 impl Tracker for NextFlightRatioTracking {
     type State<V: Real> = NextFlight<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
+    // The tight structure: see `SegmentUse::Bound`.
+    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
     const DECIDES: bool = false;
     const TAIL: bool = true;
 
