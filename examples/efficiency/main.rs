@@ -627,7 +627,7 @@ fn sweep_subjects(args: &Args, size: &sweep::Size) -> Result<Vec<sweep::Subject>
     if let Some(path) = &args.vol {
         let grid = nulltrack::VoxelGrid::read_vol(path)
             .map_err(|e| AppError::Read(path.clone(), e.to_string()))?;
-        return user(stem(path), path, Grid::Voxel(grid));
+        return user(stem(path), path, Grid::Voxel(Box::new(grid)));
     }
     if let Some(path) = &args.vdb {
         let grid = match &args.grid {
@@ -636,20 +636,20 @@ fn sweep_subjects(args: &Args, size: &sweep::Size) -> Result<Vec<sweep::Subject>
         }
         .map_err(|e| AppError::Read(path.clone(), e.to_string()))?;
         let name = format!("{}-{}", stem(path), grid.name());
-        return user(name, path, Grid::Vdb(grid));
+        return user(name, path, Grid::Vdb(Box::new(grid)));
     }
     if ray.is_some() {
         return Err(AppError::Usage(
             "--ray is for a grid of --vol or --vdb; the study's grids have their rays".into(),
         ));
     }
-    let spiky = Grid::Voxel(study::spiky_grid()?);
+    let spiky = Grid::Voxel(Box::new(study::spiky_grid()?));
     let spiky_title = format!(
         "the study's spiky grid ({}), along the study ray",
         spiky.describe()
     );
     let n = args.cloud as usize;
-    let cloud = Grid::Voxel(cloud::cloud_grid(n).map_err(StudyError::from)?);
+    let cloud = Grid::Voxel(Box::new(cloud::cloud_grid(n).map_err(StudyError::from)?));
     let cloud_title = format!(
         "a procedural cloud ({}), along a ray through its centre",
         cloud.describe()

@@ -50,9 +50,9 @@ pub const RAY_DIR: [f32; 3] = [1.0, 0.31, 0.17];
 #[derive(Clone)]
 pub enum Grid {
     /// A dense grid.
-    Voxel(VoxelGrid),
-    /// A sparse grid.
-    Vdb(VdbGrid),
+    Voxel(Box<VoxelGrid>),
+    /// A sparse grid (both boxed: the two differ in size several times over).
+    Vdb(Box<VdbGrid>),
 }
 
 /// A majorant structure of the sweep.
@@ -73,19 +73,19 @@ macro_rules! on_medium {
     ($grid:expr, $k:expr, |$m:ident| $body:expr) => {
         match ($grid, $k) {
             (Grid::Voxel(g), None) => {
-                let $m = g;
+                let $m = &**g;
                 $body
             }
             (Grid::Voxel(g), Some(k)) => {
-                let $m = &Loosened::new(g, k)?;
+                let $m = &Loosened::new(&**g, k)?;
                 $body
             }
             (Grid::Vdb(g), None) => {
-                let $m = g;
+                let $m = &**g;
                 $body
             }
             (Grid::Vdb(g), Some(k)) => {
-                let $m = &Loosened::new(g, k)?;
+                let $m = &Loosened::new(&**g, k)?;
                 $body
             }
         }
@@ -181,16 +181,17 @@ impl Grid {
     pub fn build(&self, s: Structure) -> Result<Cow<'_, Grid>, StudyError> {
         Ok(match (self, s) {
             (_, Structure::AsRead) => Cow::Borrowed(self),
-            (Grid::Voxel(g), Structure::Resolution(r)) => Cow::Owned(Grid::Voxel(
-                g.clone()
+            (Grid::Voxel(g), Structure::Resolution(r)) => Cow::Owned(Grid::Voxel(Box::new(
+                (**g)
+                    .clone()
                     .with_majorant_resolution(clamp(r, g.resolution()))?,
-            )),
-            (Grid::Vdb(g), Structure::Resolution(r)) => Cow::Owned(Grid::Vdb(
-                g.clone().with_majorants(VdbMajorantKind::Grid(r))?,
-            )),
-            (Grid::Vdb(g), Structure::Tree) => {
-                Cow::Owned(Grid::Vdb(g.clone().with_majorants(VdbMajorantKind::Tree)?))
-            }
+            ))),
+            (Grid::Vdb(g), Structure::Resolution(r)) => Cow::Owned(Grid::Vdb(Box::new(
+                (**g).clone().with_majorants(VdbMajorantKind::Grid(r))?,
+            ))),
+            (Grid::Vdb(g), Structure::Tree) => Cow::Owned(Grid::Vdb(Box::new(
+                (**g).clone().with_majorants(VdbMajorantKind::Tree)?,
+            ))),
             (Grid::Voxel(_), Structure::Tree) => Cow::Borrowed(self),
         })
     }
@@ -199,7 +200,7 @@ impl Grid {
     pub fn exact_tau(&self, ray: &Ray, t_max: f32) -> Result<f64, StudyError> {
         Ok(match self {
             Grid::Voxel(g) => reference::voxel_optical_depth(g, ray, t_max)?,
-            Grid::Vdb(g) => reference::optical_depth(g, ray, t_max, 1e-10)?,
+            Grid::Vdb(g) => reference::optical_depth(&**g, ray, t_max, 1e-10)?,
         })
     }
 }

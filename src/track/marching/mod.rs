@@ -803,9 +803,9 @@ mod tests {
         for width in [1, 2, 4, 8, 16] {
             let mut v = v0.clone();
             fold(&mut v, 32, width);
-            for c in 0..width {
+            for (c, &got) in v.iter().enumerate().take(width) {
                 let want: f64 = (c..32).step_by(width).map(|i| v0[i]).sum();
-                assert_eq!(v[c], want, "width {width}, residue {c}");
+                assert_eq!(got, want, "width {width}, residue {c}");
             }
         }
     }
