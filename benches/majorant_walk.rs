@@ -1,5 +1,5 @@
 //! The majorant walk's cost: estimates per second of delta and ratio tracking on the
-//! study's spiky 32^3 voxel grid, scalar and on the lanes, one thread, along one ray
+//! spiky 32^3 voxel grid (the study's smooth field, 40 spikes at hashed voxels), scalar and on the lanes, one thread, along one ray
 //! (`estimate_stats`) and on a wavefront of 1024 rays (`estimate_batch`, each ray its own
 //! walk), under the structure the cost model chose (`as-read`), the grid's own 16^3
 //! majorant grid (`cells16`, one segment per cell: the walk before the model) and one

@@ -277,7 +277,7 @@ mod walk_cost {
         TransmittanceEstimator, Vec3, VoxelGrid, batch,
     };
 
-    /// The study's spiky grid: smooth density in [0.1, 1.9] on 32^3 with 40 voxels at 40.
+    /// A spiky grid like the study's (the same smooth field; its spikes at hashed voxels): smooth density in [0.1, 1.9] on 32^3 with 40 voxels at 40.
     fn spiky() -> VoxelGrid {
         let n = 32;
         let c = |i: usize| (i as f32 + 0.5) / n as f32;

@@ -13,7 +13,8 @@ use nulltrack::{
 };
 use proptest::prelude::*;
 
-/// The efficiency study's spiky grid (`examples/efficiency/study.rs`): smooth density in
+/// A spiky grid like the efficiency study's (`examples/efficiency/study.rs`: the same smooth
+/// field, but its 40 spikes at hashed voxels, not the study's fixed ones): smooth density in
 /// [0.1, 1.9] on 32^3 with isolated voxels at 40.
 fn study_spiky() -> VoxelGrid {
     let n = 32;

@@ -54,7 +54,7 @@
 //!
 //! | grid, rays | ratio tracking | delta tracking |
 //! | --- | --- | --- |
-//! | study spiky 32^3, one ray | 34x (1.01x the best) | 2.0x (2.0x) |
+//! | spiky 32^3 (the study's smooth field, 40 spikes at hashed voxels), one ray | 34x (1.01x the best) | 2.0x (2.0x) |
 //! | spiky, wavefront of 4096 rays | 64x (1.00x) | 1.8x (1.25x) |
 //! | blob 40 x 24 x 16, one ray | 5.0x (1.21x) | 1.06x (0.79x) |
 //! | blob, wavefront | 41x (1.47x) | 2.4x (0.97x) |
@@ -68,7 +68,7 @@ use crate::SegmentUse;
 /// The fixed cost of one estimate, in lookups (lanes: set-up, refill, finish).
 ///
 /// Measured before this model existed, on one core (`taskset -c 1 cargo run --release
-/// --example throughput -- --walk`, commit 14a8bfa, thread CPU time, the study's spiky
+/// --example throughput -- --walk`, commit 14a8bfa, thread CPU time, a spiky
 /// 32^3 grid): the fit `ns = a + b lookups + c segments` over ratio tracking at majorant
 /// resolutions 1 to 32 and k = 1, 4 gave, on the lanes, `a = 101 ns`, `b = 24.5 ns`,
 /// `c = 34.6 ns` along one ray (`estimate_stats`) and `a = 173 ns`, `b = 25.5 ns`,
