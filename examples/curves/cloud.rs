@@ -2,8 +2,8 @@
 //! one image per estimator, each given the same wall time.
 
 use nulltrack::{
-    Aabb, AnyEstimator, Estimate, ParamError, Ray, TransmittanceEstimator, Vec3, VoxelGrid,
-    reference,
+    Aabb, AnyEstimator, Estimate, Medium, ParamError, Ray, TransmittanceEstimator, VdbGrid, Vec3,
+    VoxelGrid, reference,
 };
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -68,10 +68,10 @@ fn fbm(p: Vec3) -> f32 {
 }
 
 /// The procedural cloud's largest density.
-const PEAK: f32 = 4.0;
+pub const PEAK: f32 = 4.0;
 
 /// The cloud's density at `p`: soft spheres, eroded at their edges by the noise.
-fn cloud_density(p: Vec3) -> f32 {
+pub fn cloud_density(p: Vec3) -> f32 {
     const BLOBS: [(Vec3, f32); 4] = [
         (Vec3::new(-0.45, -0.1, 0.0), 0.55),
         (Vec3::new(0.35, -0.05, 0.1), 0.55),
@@ -89,10 +89,61 @@ fn cloud_density(p: Vec3) -> f32 {
     PEAK * (d * 2.2).clamp(0.0, 1.0) * base
 }
 
+/// A medium the equal-time picture can be made through: a box for the camera to frame and
+/// the exact optical depth of the reference image.
+pub trait Scene: Medium {
+    /// The world-space box the content spans.
+    fn frame(&self) -> Result<Aabb, String>;
+    /// The exact optical depth over `[0, t_max]` of `ray`.
+    fn exact_depth(&self, ray: &Ray, t_max: f32) -> Result<f64, String>;
+}
+
+impl Scene for VoxelGrid {
+    fn frame(&self) -> Result<Aabb, String> {
+        Ok(self.bounds())
+    }
+
+    /// [`reference::voxel_optical_depth`]: Gauss–Legendre between the planes where the
+    /// trilinear density has kinks.
+    fn exact_depth(&self, ray: &Ray, t_max: f32) -> Result<f64, String> {
+        reference::voxel_optical_depth(self, ray, t_max).map_err(|e| e.to_string())
+    }
+}
+
+impl Scene for VdbGrid {
+    /// The active voxels' index box, one voxel wider on each side (the trilinear density
+    /// reaches the neighbours of the outermost voxels), through the file's transform.
+    fn frame(&self) -> Result<Aabb, String> {
+        let (lo, hi) = self
+            .index_bounds()
+            .ok_or_else(|| format!("the grid '{}' has no active voxel to look at", self.name()))?;
+        let (s, t) = (self.voxel_size(), self.translation());
+        let (mut min, mut max) = (Vec3::ZERO, Vec3::ZERO);
+        for a in 0..3 {
+            let w = |i: i32| i as f64 * s[a] + t[a];
+            let (x, y) = (w(lo[a] - 1), w(hi[a] + 1));
+            min[a] = x.min(y) as f32;
+            max[a] = x.max(y) as f32;
+        }
+        Aabb::new(min, max).map_err(|e| format!("the grid's world bounds: {e}"))
+    }
+
+    /// The grid's own exact optical depth (`Medium::optical_depth`: Gauss–Legendre between
+    /// its voxel planes, in `f64`).
+    fn exact_depth(&self, ray: &Ray, t_max: f32) -> Result<f64, String> {
+        self.optical_depth(ray, t_max)
+            .ok_or_else(|| "the sparse grid gave no optical depth".to_string())
+    }
+}
+
 /// The procedural cloud, baked into a voxel grid.
 pub fn procedural_cloud() -> Result<VoxelGrid, ParamError> {
-    let bounds = Aabb::new(Vec3::new(-1.0, -0.6, -0.7), Vec3::new(1.0, 0.75, 0.7))?;
-    VoxelGrid::from_fn(CLOUD_RESOLUTION, bounds, cloud_density)
+    VoxelGrid::from_fn(CLOUD_RESOLUTION, procedural_bounds()?, cloud_density)
+}
+
+/// The box of the procedural cloud.
+pub fn procedural_bounds() -> Result<Aabb, ParamError> {
+    Aabb::new(Vec3::new(-1.0, -0.6, -0.7), Vec3::new(1.0, 0.75, 0.7))
 }
 
 /// A pinhole camera framing a box.
@@ -162,6 +213,16 @@ impl Camera {
         }
     }
 
+    /// The image's width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// The image's height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
     /// The ray through the centre of pixel `(x, y)`, `y` down from the top.
     pub fn ray(&self, x: usize, y: usize) -> Result<Ray, nulltrack::InputError> {
         let aspect = self.width as f32 / self.height as f32;
@@ -182,12 +243,12 @@ impl Camera {
     }
 }
 
-/// The exact transmittance through every pixel, from the optical depth of
-/// [`reference::voxel_optical_depth`] (Gauss–Legendre between the planes where the trilinear
-/// density has kinks: exact, and about a thousand times faster than adaptive quadrature at
-/// the same accuracy).
-pub fn exact_image(
-    grid: &VoxelGrid,
+/// The exact transmittance through every pixel, from [`Scene::exact_depth`] (for a voxel
+/// grid [`reference::voxel_optical_depth`], Gauss–Legendre between the planes where the
+/// trilinear density has kinks: exact, and about a thousand times faster than adaptive
+/// quadrature at the same accuracy).
+pub fn exact_image<M: Scene + ?Sized>(
+    grid: &M,
     camera: &Camera,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<f32>, String> {
@@ -196,7 +257,8 @@ pub fn exact_image(
     out.par_chunks_mut(w).enumerate().try_for_each(|(y, row)| {
         for (x, px) in row.iter_mut().enumerate() {
             let ray = camera.ray(x, y).map_err(|e| e.to_string())?;
-            let tau = reference::voxel_optical_depth(grid, &ray, camera.far)
+            let tau = grid
+                .exact_depth(&ray, camera.far)
                 .map_err(|e| format!("exact optical depth of pixel ({x}, {y}): {e}"))?;
             *px = (-tau).exp() as f32;
         }
@@ -218,6 +280,15 @@ pub struct RenderStats {
 }
 
 impl RenderStats {
+    /// `e`'s counts added: `lookups` the walk's, `violations` over every channel.
+    pub fn add_counts(self, lookups: u32, clean: bool, violations: u64) -> RenderStats {
+        RenderStats {
+            lookups: self.lookups + lookups as u64,
+            failed: self.failed + !clean as u64,
+            violations: self.violations + violations,
+        }
+    }
+
     fn add(self, e: &Estimate) -> RenderStats {
         RenderStats {
             lookups: self.lookups + e.lookups as u64,
@@ -226,7 +297,7 @@ impl RenderStats {
         }
     }
 
-    fn merge(self, o: RenderStats) -> RenderStats {
+    pub fn merge(self, o: RenderStats) -> RenderStats {
         RenderStats {
             lookups: self.lookups + o.lookups,
             failed: self.failed + o.failed,
@@ -236,8 +307,8 @@ impl RenderStats {
 }
 
 /// The mean of `spp` estimates at pixel `index`, from the pixel's own generator.
-fn pixel(
-    grid: &VoxelGrid,
+fn pixel<M: Medium + ?Sized>(
+    grid: &M,
     walker: &AnyEstimator,
     ray: &Ray,
     far: f32,
@@ -259,8 +330,8 @@ fn pixel(
 /// samples each, rows in parallel. Each pixel's generator is seeded from the run's seed, the
 /// estimator's name and the pixel's index, so the image does not depend on the threads.
 /// Pixels left out are 0.
-pub fn render(
-    grid: &VoxelGrid,
+pub fn render<M: Medium + ?Sized>(
+    grid: &M,
     camera: &Camera,
     spec: &Spec,
     spp: u32,
@@ -298,21 +369,33 @@ pub fn render(
 /// time it on every `stride`-th pixel (about a thousand pixels), doubling the samples until
 /// the measurement takes at least 0.1 s, and scale. Returns the samples per pixel and the
 /// measured cost of one sample of one pixel, in seconds.
-pub fn calibrate(
-    grid: &VoxelGrid,
+pub fn calibrate<M: Medium + ?Sized>(
+    grid: &M,
     camera: &Camera,
     spec: &Spec,
     seed: u64,
     budget: f64,
 ) -> Result<(u32, f64), String> {
+    let none = |_: u64| {};
+    calibrate_with(camera, budget, |spp, stride| {
+        render(grid, camera, spec, spp, seed, stride, &none).map(|_| ())
+    })
+}
+
+/// [`calibrate`] for any renderer: `render(spp, stride)` renders every `stride`-th pixel
+/// with `spp` samples each.
+pub fn calibrate_with(
+    camera: &Camera,
+    budget: f64,
+    render: impl Fn(u32, usize) -> Result<(), String>,
+) -> Result<(u32, f64), String> {
     let pixels = camera.width * camera.height;
     let stride = (pixels / 1024).max(1);
     let timed = pixels.div_ceil(stride);
-    let none = |_: u64| {};
     let mut spp = 1u32;
     loop {
         let start = Instant::now();
-        render(grid, camera, spec, spp, seed, stride, &none)?;
+        render(spp, stride)?;
         let seconds = start.elapsed().as_secs_f64();
         if seconds >= 0.1 || spp >= 1 << 20 {
             let cost = seconds / (timed as f64 * spp as f64);

@@ -8,6 +8,10 @@
 //! 2. An equal-time picture: the transmittance through a voxel cloud from a pinhole camera,
 //!    one image per estimator, each estimator given the same wall time: `cloud.exr`,
 //!    `cloud.svg` (side by side, with the differences from the exact image) and PNGs.
+//! 3. A colour picture from the same camera through a 3-channel medium (the chromatic cloud,
+//!    or the user's grid tinted by an RGB sigma), every estimate of the three channels from
+//!    one walk (`estimate_channels`): an RGB EXR and PNG per estimator, the exact RGB image,
+//!    and `cloud_rgb.png` with them side by side.
 //!
 //! The layout of the files is described in `examples/curves/README.md` and in each file's
 //! attributes.
@@ -20,20 +24,24 @@ mod estimators;
 mod layout;
 mod plot;
 mod png;
+mod rgb;
 mod scene;
 
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use nulltrack::VoxelGrid;
+use nulltrack::medium::TintedMedium;
+use nulltrack::{VdbGrid, VoxelGrid};
 use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+use crate::cloud::Scene;
 use crate::curves::{Config, Figure, Rows, k_label};
 use crate::estimators::{ESTIMATORS, Spec};
 use crate::layout::{Table, Value};
+use crate::rgb::RgbScene;
 use crate::scene::MediumKind;
 
 /// The most distance samples times walks per estimator: 16 Mi values, 64 MiB per channel.
@@ -99,12 +107,36 @@ struct Args {
     spp: Option<u32>,
 
     /// Render the image through this Mitsuba .vol grid instead of the procedural cloud.
-    #[arg(long, value_name = "FILE", conflicts_with = "no_image")]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["no_image", "vdb"])]
     vol: Option<PathBuf>,
 
-    /// Skip the equal-time image.
+    /// Render the image through this OpenVDB .vdb or NanoVDB .nvdb file's float grid (the
+    /// one named density, or the only one; see --grid), framed by its active voxels.
+    #[arg(long, value_name = "FILE", conflicts_with = "no_image")]
+    vdb: Option<PathBuf>,
+
+    /// The grid of the --vdb file to read.
+    #[arg(long, value_name = "NAME", requires = "vdb")]
+    grid: Option<String>,
+
+    /// Skip the images (grey and colour).
     #[arg(long)]
     no_image: bool,
+
+    /// Skip the colour image (the chromatic cloud, or the --vol/--vdb grid tinted by an
+    /// RGB sigma, 3 channels from one walk).
+    #[arg(long)]
+    no_rgb: bool,
+
+    /// Wall time each estimator gets for the colour image, in seconds.
+    #[arg(long, value_name = "S", default_value_t = 0.5, value_parser = parse_seconds)]
+    rgb_seconds: f64,
+}
+
+/// The grid the images look through (boxed: their sizes differ several-fold).
+enum Subject {
+    Voxel(Box<VoxelGrid>),
+    Vdb(Box<VdbGrid>),
 }
 
 fn parse_estimator(s: &str) -> Result<&'static Spec, String> {
@@ -258,15 +290,37 @@ fn run(args: &Args) -> Result<(), String> {
         ));
     }
     // Read the grid before any work, so that a bad file fails at once.
-    let grid = match (&args.vol, args.no_image) {
-        (_, true) => None,
-        (Some(path), false) => Some((
-            VoxelGrid::read_vol(path)
-                .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+    let grid = match (&args.vol, &args.vdb, args.no_image) {
+        (_, _, true) => None,
+        (Some(path), _, false) => Some((
+            Subject::Voxel(Box::new(
+                VoxelGrid::read_vol(path)
+                    .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+            )),
             format!("Mitsuba .vol grid {}", path.display()),
         )),
-        (None, false) => Some((
-            cloud::procedural_cloud().map_err(|e| format!("procedural cloud: {e}"))?,
+        (None, Some(path), false) => {
+            let g = match &args.grid {
+                Some(name) => VdbGrid::open_grid(path, name),
+                None => VdbGrid::open(path),
+            }
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            // Fail now on a grid with nothing to look at, not after the figures.
+            g.frame()
+                .map_err(|e| format!("cannot frame {}: {e}", path.display()))?;
+            let what = format!(
+                "VDB grid '{}' of {} ({} leaves, {:?} majorants)",
+                g.name(),
+                path.display(),
+                g.leaf_count(),
+                g.majorant_kind()
+            );
+            Some((Subject::Vdb(Box::new(g)), what))
+        }
+        (None, None, false) => Some((
+            Subject::Voxel(Box::new(
+                cloud::procedural_cloud().map_err(|e| format!("procedural cloud: {e}"))?,
+            )),
             cloud::CLOUD_DESCRIPTION.to_string(),
         )),
     };
@@ -322,7 +376,35 @@ fn run(args: &Args) -> Result<(), String> {
     }
 
     if let Some((grid, description)) = &grid {
-        image(args, &specs, grid, description, &mut out)?;
+        let own = args.vol.is_none() && args.vdb.is_none();
+        match grid {
+            Subject::Voxel(g) => image(args, &specs, &**g, description, &mut out)?,
+            Subject::Vdb(g) => image(args, &specs, &**g, description, &mut out)?,
+        }
+        if !args.no_rgb {
+            let tinted = |what: &str| {
+                format!(
+                    "{what}, tinted by sigma = ({}, {}, {}) (TintedMedium: one lookup for the three channels)",
+                    rgb::SIGMA[0],
+                    rgb::SIGMA[1],
+                    rgb::SIGMA[2]
+                )
+            };
+            match grid {
+                Subject::Voxel(_) if own => {
+                    let c = rgb::rgb_cloud().map_err(|e| format!("chromatic cloud: {e}"))?;
+                    rgb_image(args, &specs, &c, rgb::RGB_CLOUD_DESCRIPTION, &mut out)?
+                }
+                Subject::Voxel(g) => {
+                    let t = TintedMedium::new(&**g, rgb::SIGMA).map_err(|e| e.to_string())?;
+                    rgb_image(args, &specs, &t, &tinted(description), &mut out)?
+                }
+                Subject::Vdb(g) => {
+                    let t = TintedMedium::new(&**g, rgb::SIGMA).map_err(|e| e.to_string())?;
+                    rgb_image(args, &specs, &t, &tinted(description), &mut out)?
+                }
+            }
+        }
     }
 
     let mut index = String::from(
@@ -340,7 +422,11 @@ fn run(args: &Args) -> Result<(), String> {
         dir.display(),
         start.elapsed().as_secs_f64(),
         k_label(ks[0]),
-        if grid.is_some() { " and cloud.svg" } else { "" }
+        match (&grid, args.no_rgb) {
+            (Some(_), false) => ", cloud.svg and cloud_rgb.png",
+            (Some(_), true) => " and cloud.svg",
+            (None, _) => "",
+        }
     );
     Ok(())
 }
@@ -410,15 +496,15 @@ fn figures(
 }
 
 /// The equal-time images through the cloud.
-fn image(
+fn image<M: Scene>(
     args: &Args,
     specs: &[&'static Spec],
-    grid: &VoxelGrid,
+    grid: &M,
     description: &str,
     out: &mut Written,
 ) -> Result<(), String> {
     let (w, h) = args.image;
-    let camera = cloud::Camera::framing(grid.bounds(), w, h);
+    let camera = cloud::Camera::framing(grid.frame()?, w, h);
     let pb = bar(h as u64, "exact image");
     let exact = cloud::exact_image(grid, &camera, &|n| pb.inc(n))?;
     pb.finish_and_clear();
@@ -484,7 +570,7 @@ fn image(
         Value::Text(
             "pixel (x, y), y down from the top: channel e is the mean of e.spp estimates by \
              estimator e of the transmittance along the camera ray through the pixel centre; \
-             channel exact is that transmittance, exp(-optical depth) integrated exactly piece by piece of the trilinear density (nulltrack::reference::voxel_optical_depth)"
+             channel exact is that transmittance, exp(-optical depth) integrated exactly piece by piece of the trilinear density (nulltrack::reference::voxel_optical_depth for a voxel grid, VdbGrid's optical_depth for a sparse grid)"
                 .into(),
         ),
     );
@@ -522,6 +608,157 @@ fn image(
         "equal-time transmittance images through the cloud, a channel per estimator, plus exact",
     )?;
     cloud_pictures(&exact, &panels, w, h, args, out)
+}
+
+/// The colour images: per estimator the mean of 3-channel estimates from one walk each,
+/// each estimator given `--rgb-seconds` (or `--spp`), as an RGB EXR and PNG; the exact RGB
+/// image; and `cloud_rgb.png`, the exact image and then every estimator's, side by side.
+fn rgb_image<C: RgbScene>(
+    args: &Args,
+    specs: &[&'static Spec],
+    scene: &C,
+    description: &str,
+    out: &mut Written,
+) -> Result<(), String> {
+    let (w, h) = args.image;
+    let camera = cloud::Camera::framing(scene.frame()?, w, h);
+    let pb = bar(h as u64, "exact RGB image");
+    let exact = rgb::exact_rgb(scene, &camera, &|n| pb.inc(n))?;
+    pb.finish_and_clear();
+    match args.spp {
+        Some(spp) => println!(
+            "colour image: {w}x{h}, 3 channels from one walk, {spp} samples per pixel each"
+        ),
+        None => println!(
+            "colour image: {w}x{h}, 3 channels from one walk, {:.1} s per estimator (equal time)",
+            args.rgb_seconds
+        ),
+    }
+    let common = |table: &mut Table| {
+        table.set(
+            "layout",
+            Value::Text(
+                "pixel (x, y), y down from the top; channels R, G, B: the transmittance of each colour                  channel of the medium along the camera ray through the pixel centre"
+                    .into(),
+            ),
+        );
+        table.set("medium", Value::Text(description.into()));
+        table.set("camera", Value::Text(camera.describe()));
+        table.set("seed", Value::Text(args.seed.to_string()));
+    };
+    let mut exact_table = Table::new("image", w, h);
+    for (name, plane) in ["R", "G", "B"].iter().zip(&exact) {
+        exact_table.channels.insert(name.to_string(), plane.clone());
+    }
+    common(&mut exact_table);
+    exact_table.set(
+        "exact",
+        Value::Text(
+            "exp(-optical depth) of each channel, integrated exactly piece by piece of its trilinear              density (reference::voxel_optical_depth per channel grid; a tinted grid: sigma times the              grid's exact depth)"
+                .into(),
+        ),
+    );
+    out.table(
+        "cloud_rgb_exact.exr",
+        &exact_table,
+        "the exact colour image: channels R, G, B, each channel's exact transmittance",
+    )?;
+    let exact_png = rgb::srgb_bytes(&exact);
+    out.bytes(
+        "cloud_rgb_exact.png",
+        &png::encode(w as u32, h as u32, 3, &exact_png)?,
+        "the exact colour image (sRGB, 8 bits a channel)",
+    )?;
+    let mut montage = vec![exact_png];
+    for &spec in specs {
+        let n = spec.name;
+        let none = |_: u64| {};
+        let (spp, cost) = match args.spp {
+            Some(spp) => (spp, None),
+            None => {
+                let (spp, cost) =
+                    cloud::calibrate_with(&camera, args.rgb_seconds, |spp, stride| {
+                        rgb::render_rgb(scene, &camera, spec, spp, args.seed, stride, &none)
+                            .map(|_| ())
+                    })?;
+                (spp, Some(cost))
+            }
+        };
+        let pb = bar(h as u64, n);
+        let t0 = Instant::now();
+        let (img, stats) =
+            rgb::render_rgb(scene, &camera, spec, spp, args.seed, 1, &|k| pb.inc(k))?;
+        let seconds = t0.elapsed().as_secs_f64();
+        pb.finish_and_clear();
+        let rmse: Vec<f64> = (0..3).map(|c| cloud::rmse(&img[c], &exact[c])).collect();
+        let lookups = stats.lookups as f64 / (w * h) as f64 / spp as f64;
+        println!(
+            "  {n:<18} {spp:>6} spp  {seconds:>6.2} s  {lookups:>7.1} lookups/sample  rmse R {:.5} G {:.5} B {:.5}",
+            rmse[0], rmse[1], rmse[2]
+        );
+        if stats.failed > 0 {
+            println!("  warning: {} estimates did not end normally", stats.failed);
+        }
+        let mut table = Table::new("image", w, h);
+        for (name, plane) in ["R", "G", "B"].iter().zip(&img) {
+            table.channels.insert(name.to_string(), plane.clone());
+        }
+        common(&mut table);
+        table.set("estimator", Value::Text(n.into()));
+        table.set(
+            "seeding",
+            Value::Text(format!(
+                "pixel p = y * width + x: Pcg64::seed_from_u64(stream_seed(seed, \"{n}\", {}, p)), \
+                 see examples/curves/estimators.rs; each sample is one estimate_channels walk",
+                rgb::RGB_SALT
+            )),
+        );
+        table.set("spp", Value::I32(spp as i32));
+        table.set("seconds", Value::F64(seconds));
+        if let Some(cost) = cost {
+            table.set("sample_cost", Value::F64(cost));
+        }
+        table.set("budget_seconds", Value::F64(args.rgb_seconds));
+        for (c, name) in ["R", "G", "B"].iter().enumerate() {
+            table.set(&format!("rmse_{name}"), Value::F64(rmse[c]));
+        }
+        table.set("lookups", Value::F64(lookups));
+        table.set(
+            "failed",
+            Value::I32(stats.failed.min(i32::MAX as u64) as i32),
+        );
+        table.set(
+            "violations",
+            Value::I32(stats.violations.min(i32::MAX as u64) as i32),
+        );
+        out.table(
+            &format!("cloud_rgb_{n}.exr"),
+            &table,
+            format!(
+                "{}: the colour image, channels R, G, B from one walk per sample",
+                spec.title
+            ),
+        )?;
+        let bytes = rgb::srgb_bytes(&img);
+        out.bytes(
+            &format!("cloud_rgb_{n}.png"),
+            &png::encode(w as u32, h as u32, 3, &bytes)?,
+            format!(
+                "{}: {spp} spp, {seconds:.2} s (sRGB, 8 bits a channel)",
+                spec.title
+            ),
+        )?;
+        montage.push(bytes);
+    }
+    let (mw, mh, bytes) = rgb::montage(&montage, w, h, PANELS_PER_ROW, 4);
+    out.bytes(
+        "cloud_rgb.png",
+        &png::encode(mw as u32, mh as u32, 3, &bytes)?,
+        format!(
+            "the exact colour image, then each estimator's ({}), {PANELS_PER_ROW} to a row",
+            specs.iter().map(|s| s.name).collect::<Vec<_>>().join(", ")
+        ),
+    )
 }
 
 /// One estimator's image and what to write under it.
@@ -609,12 +846,10 @@ fn cloud_pictures(
     let _ = writeln!(
         svg,
         r#"<text x="{gap}" y="28" font-size="20" font-weight="bold">Transmittance through {}, {budget}</text>"#,
-        xml(&args
-            .vol
-            .as_ref()
-            .map_or("the procedural cloud".to_string(), |p| p
-                .display()
-                .to_string()))
+        xml(&match (&args.vol, &args.vdb) {
+            (Some(p), _) | (None, Some(p)) => p.display().to_string(),
+            (None, None) => "the procedural cloud".to_string(),
+        })
     );
     let _ = writeln!(
         svg,

@@ -1,4 +1,4 @@
-//! A minimal PNG encoder: 8-bit greyscale, no filtering, and a zlib stream of stored
+//! A minimal PNG encoder: 8-bit greyscale or RGB, no filtering, and a zlib stream of stored
 //! (uncompressed) deflate blocks, so it needs no compression library. Files are about the
 //! size of the raw pixels, which for the example's images is a few hundred kilobytes.
 //! Follows the PNG specification (ISO/IEC 15948) and RFC 1950/1951.
@@ -64,10 +64,25 @@ pub fn zlib_stored(data: &[u8]) -> Vec<u8> {
 
 /// An 8-bit greyscale PNG of `width x height` pixels, row-major from the top.
 pub fn encode_grey(width: u32, height: u32, pixels: &[u8]) -> Result<Vec<u8>, String> {
-    let (w, h) = (width as usize, height as usize);
+    encode(width, height, 1, pixels)
+}
+
+/// An 8-bit PNG of `width x height` pixels of `channels` bytes each, row-major from the
+/// top: 1 is greyscale (colour type 0), 3 is RGB (colour type 2).
+pub fn encode(width: u32, height: u32, channels: usize, pixels: &[u8]) -> Result<Vec<u8>, String> {
+    let colour_type = match channels {
+        1 => 0u8,
+        3 => 2,
+        _ => {
+            return Err(format!(
+                "a PNG pixel has 1 or 3 channels here, not {channels}"
+            ));
+        }
+    };
+    let (w, h) = (width as usize * channels, height as usize);
     if width == 0 || height == 0 || pixels.len() != w * h {
         return Err(format!(
-            "a {width} x {height} PNG needs {} pixels, got {}",
+            "a {width} x {height} PNG of {channels} channels needs {} bytes, got {}",
             w * h,
             pixels.len()
         ));
@@ -82,8 +97,8 @@ pub fn encode_grey(width: u32, height: u32, pixels: &[u8]) -> Result<Vec<u8>, St
     let mut ihdr = Vec::with_capacity(13);
     ihdr.extend_from_slice(&width.to_be_bytes());
     ihdr.extend_from_slice(&height.to_be_bytes());
-    // Bit depth 8, colour type 0 (greyscale), deflate, adaptive filtering, no interlace.
-    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+    // Bit depth 8, the colour type, deflate, adaptive filtering, no interlace.
+    ihdr.extend_from_slice(&[8, colour_type, 0, 0, 0]);
     chunk(&mut out, b"IHDR", &ihdr);
     chunk(&mut out, b"IDAT", &zlib_stored(&raw));
     chunk(&mut out, b"IEND", &[]);
