@@ -17,7 +17,12 @@
 //! runs the majorant sweep instead (see the `sweep` module): every estimator's `Default` on
 //! a grid as built or read, against majorant resolutions x looseness chosen by hand, on a
 //! single ray and on a wavefront, timed in CPU seconds of one thread.
+//!
+//! The chromatic rows (the `chromatic` module; `--chromatic` for them alone, and a small
+//! version after the study in every run): one 3-channel walk against three monochrome
+//! walks on the study's media tinted to three channels and a chromatic cloud, per channel.
 
+mod chromatic;
 mod cloud;
 mod output;
 mod plot;
@@ -149,6 +154,18 @@ struct Args {
     /// `<!-- sweep:begin -->` and `<!-- sweep:end -->` (e.g. examples/efficiency/README.md).
     #[arg(long, value_name = "FILE")]
     sweep_readme: Option<PathBuf>,
+
+    /// Run only the chromatic rows, at full size: one 3-channel walk against three
+    /// monochrome walks, for every chromatic estimator on the study's media tinted to RGB
+    /// and a chromatic cloud (every run of the study ends with a smaller version of them).
+    #[arg(long, conflicts_with_all = ["sweep", "vol", "vdb"])]
+    chromatic: bool,
+
+    /// Also write the chromatic rows into this Markdown file, between the lines
+    /// `<!-- chromatic:begin -->` and `<!-- chromatic:end -->` (e.g.
+    /// examples/efficiency/README.md).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["sweep", "vol", "vdb"])]
+    chromatic_readme: Option<PathBuf>,
 }
 
 /// The `--engine` choices.
@@ -342,6 +359,9 @@ fn main() -> Result<(), AppError> {
     let args = Args::parse();
     if args.sweep || args.vol.is_some() || args.vdb.is_some() {
         return run_sweep(&args);
+    }
+    if args.chromatic {
+        return run_chromatic(&args, ChromaticSize::Full);
     }
     let started = Instant::now();
     let ks: Vec<f32> = if args.quick {
@@ -564,13 +584,148 @@ fn main() -> Result<(), AppError> {
             checks.untested.len()
         );
     }
-    if checks.problems.is_empty() {
-        println!(
-            "checks passed: every row finite and clean, |z| of the mean <= {z_mean:.2}, closed-form variances |z| <= {z_var:.2}"
-        );
+    if !checks.problems.is_empty() {
+        return Err(AppError::Check(checks.problems));
+    }
+    println!(
+        "checks passed: every row finite and clean, |z| of the mean <= {z_mean:.2}, closed-form variances |z| <= {z_var:.2}\n"
+    );
+    run_chromatic(
+        &args,
+        if args.quick {
+            ChromaticSize::Quick
+        } else {
+            ChromaticSize::Study
+        },
+    )
+}
+
+// ---------------------------------------------------------------------------------------
+// The chromatic rows (--chromatic, and after the study)
+// ---------------------------------------------------------------------------------------
+
+/// The lines around the chromatic rows in a Markdown file (`--chromatic-readme`).
+const CHROMATIC_BEGIN: &str = "<!-- chromatic:begin -->";
+const CHROMATIC_END: &str = "<!-- chromatic:end -->";
+
+/// How many chromatic rows, how big.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ChromaticSize {
+    /// `--quick`: three tinted media and the cloud, 4096 estimates a side.
+    Quick,
+    /// After the study: every medium, 8192 estimates a side.
+    Study,
+    /// `--chromatic`: every medium, 65536 estimates a side (or `--samples`).
+    Full,
+}
+
+fn run_chromatic(args: &Args, size: ChromaticSize) -> Result<(), AppError> {
+    let started = Instant::now();
+    let n = match size {
+        ChromaticSize::Quick => 4096,
+        ChromaticSize::Study => 8192,
+        ChromaticSize::Full => args.samples.unwrap_or(1 << 16),
+    };
+    let ray = study::study_ray()?;
+    let all_cases = study::cases(&ray)?;
+    let cases: Vec<Case> = if size == ChromaticSize::Quick && args.media.is_empty() {
+        all_cases
+            .into_iter()
+            .filter(|c| ["ramp-2", "sin2-2", "spiky-grid"].contains(&c.name))
+            .collect()
+    } else {
+        pick(&all_cases, |c| c.name, &args.media, "medium")?
+            .into_iter()
+            .cloned()
+            .collect()
+    };
+    let cloud = chromatic::chromatic_cloud()?;
+    let subjects = chromatic::subjects(&cases, Some(&cloud), &ray)?;
+    let all = chromatic::Walker::all();
+    let walkers: Vec<chromatic::Walker> = pick(&all, |w| w.name(), &args.estimators, "estimator")?
+        .into_iter()
+        .copied()
+        .collect();
+    make_dir(&args.out)?;
+    let bar = ProgressBar::new((subjects.len() * walkers.len()) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} chromatic rows  {elapsed_precise}  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let rows = chromatic::run(&subjects, &walkers, &ray, n, args.seed, |m| {
+        bar.set_message(m.to_string());
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    let measured = started.elapsed().as_secs_f64();
+    let (problems, z, tested, means) = chromatic::check(&rows, ALPHA);
+    let command = match size {
+        ChromaticSize::Full => format!(
+            "cargo run --release --example efficiency -- {}",
+            std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+        ),
+        _ => format!(
+            "cargo run --release --example efficiency -- {} (the chromatic rows after the study)",
+            std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+        ),
+    };
+    let media: String = subjects
+        .iter()
+        .map(|s| {
+            format!(
+                "- `{}`: {}; tau (R, G, B) = ({:.3}, {:.3}, {:.3})\n",
+                s.name, s.title, s.tau[0], s.tau[1], s.tau[2]
+            )
+        })
+        .collect();
+    let verdict = if problems.is_empty() {
+        format!(
+            "all passed (no walk without a sample, no lookup above a bound, every channel's mean of both sides within |z| <= {z:.2} of the exact answer, alpha = {ALPHA} Sidak-corrected over the {tested} of {means} means with 30 effective or expected samples and a second moment not carried by fewer than 30 estimates)"
+        )
+    } else {
+        format!(
+            "{} failed:\n\n{}",
+            problems.len(),
+            problems
+                .iter()
+                .map(|p| format!("- {p}\n"))
+                .collect::<String>()
+        )
+    };
+    let block = format!(
+        "Regenerate with `{command}` (seed {}, {n} estimates a side a row, {} rows in {measured:.0} s, scalar walks on one thread; \
+         times are the best of {} interleaved windows of one run).\n\n{media}\n\
+         c is one 3-channel walk, m three monochrome walks (one per channel, each with its channel's own bounds); \
+         costs are of all three channels. `eff c/m` per channel is `(var_m cost_m) / (var_c cost_c)`: \
+         above 1 the 3-channel walk is the better buy for that channel. `-`: a variance at rounding level.\n\n{}\n\
+         Checks: {verdict}\n",
+        args.seed,
+        rows.len(),
+        chromatic::WINDOWS,
+        chromatic::table(&rows),
+    );
+    write(&args.out.join("chromatic.csv"), &chromatic::csv(&rows))?;
+    write(
+        &args.out.join("chromatic.md"),
+        &format!("# The chromatic rows\n\n{block}"),
+    )?;
+    if let Some(path) = &args.chromatic_readme {
+        replace_block(path, CHROMATIC_BEGIN, CHROMATIC_END, &block)?;
+    }
+    println!(
+        "{} chromatic rows ({} media x {} estimators, {n} estimates a side) in {measured:.1} s; written to {}",
+        rows.len(),
+        subjects.len(),
+        walkers.len(),
+        args.out.join("chromatic.md").display()
+    );
+    if problems.is_empty() {
+        println!("chromatic checks passed: {verdict}");
         Ok(())
     } else {
-        Err(AppError::Check(checks.problems))
+        Err(AppError::Check(problems))
     }
 }
 
@@ -674,23 +829,24 @@ fn sweep_subjects(args: &Args, size: &sweep::Size) -> Result<Vec<sweep::Subject>
     ])
 }
 
-/// Replaces the text between [`SWEEP_BEGIN`] and [`SWEEP_END`] in the file at `path`.
-fn replace_block(path: &Path, block: &str) -> Result<(), AppError> {
+/// Replaces the text between the lines `begin` and `end` (such as [`SWEEP_BEGIN`] and
+/// [`SWEEP_END`]) in the file at `path`.
+fn replace_block(path: &Path, begin: &str, end: &str, block: &str) -> Result<(), AppError> {
     let text =
         fs::read_to_string(path).map_err(|e| AppError::Read(path.to_path_buf(), e.to_string()))?;
-    let (Some(a), Some(b)) = (text.find(SWEEP_BEGIN), text.find(SWEEP_END)) else {
+    let (Some(a), Some(b)) = (text.find(begin), text.find(end)) else {
         return Err(AppError::Usage(format!(
-            "{} has no lines {SWEEP_BEGIN} and {SWEEP_END} to write the sweep between",
+            "{} has no lines {begin} and {end} to write the tables between",
             path.display()
         )));
     };
     if b < a {
         return Err(AppError::Usage(format!(
-            "{}: {SWEEP_END} comes before {SWEEP_BEGIN}",
+            "{}: {end} comes before {begin}",
             path.display()
         )));
     }
-    let new = format!("{}{SWEEP_BEGIN}\n{block}{}", &text[..a], &text[b..]);
+    let new = format!("{}{begin}\n{block}{}", &text[..a], &text[b..]);
     write(path, &new)
 }
 
@@ -811,7 +967,7 @@ fn run_sweep(args: &Args) -> Result<(), AppError> {
     write(&args.out.join("sweep.csv"), &sweep::csv(&rows))?;
     write(&args.out.join("sweep.md"), &md)?;
     if let Some(path) = &args.sweep_readme {
-        replace_block(path, &block)?;
+        replace_block(path, SWEEP_BEGIN, SWEEP_END, &block)?;
     }
     let mut charts = Vec::new();
     for s in &subjects {
