@@ -57,8 +57,9 @@ const BASELINE_K: f32 = 2.0;
 /// grid), every estimator,
 /// k = 1, 2, 4, 8, 16, 64; each row gets as many estimates as --lookups allows, between
 /// 4096 and --samples, and more for rare-event rows (delta tracking at T = 3e-4) up to 200
-/// effective samples; timed on one thread with the batch API's SIMD lanes; everything is
-/// written to out/efficiency.
+/// effective samples; timed on one thread with the batch API's SIMD lanes; then the
+/// chromatic rows (one 3-channel walk against three monochrome walks, 8192 estimates a
+/// side; see --chromatic); everything is written to out/efficiency.
 #[derive(Parser, Debug)]
 #[command(name = "efficiency", version, about, long_about)]
 struct Args {
