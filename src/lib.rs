@@ -36,8 +36,8 @@ pub use batch::{BatchError, Stats, estimate_batch, estimate_stats};
 pub use error::{InputError, ParamError};
 pub use glam::Vec3;
 pub use medium::{
-    Aabb, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, SegmentUse, Split, VdbError,
-    VdbGrid, VdbMajorantKind, VolError, VoxelGrid,
+    Aabb, ChromaticVdbGrid, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, SegmentUse,
+    Split, VdbError, VdbGrid, VdbMajorantKind, VolError, VoxelGrid,
 };
 pub use ray::Ray;
 pub use track::{

@@ -26,8 +26,10 @@ pub use loosened::{Loosened, LoosenedMajorants};
 pub use procedural::{DensityField, Gaussian, Procedural, Ramp, Sin2, Step};
 pub use split::{Split, SplitMajorants};
 #[doc(hidden)]
-pub use vdb::{__vdb_grid_names_for_tests, __vdb_read_for_tests, VdbReadForTests};
-pub use vdb::{VdbError, VdbGrid, VdbMajorantKind, VdbMajorants};
+pub use vdb::{
+    __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbReadForTests,
+};
+pub use vdb::{ChromaticVdbGrid, VdbError, VdbGrid, VdbMajorantKind, VdbMajorants};
 pub use voxel::{VolError, VoxelGrid, VoxelMajorants};
 
 use crate::Ray;

@@ -55,6 +55,17 @@ pub enum VdbError {
         /// The names of the float grids.
         float_grids: Vec<String>,
     },
+    /// No grid name was given and the file has no Vec3 grid for a
+    /// [`ChromaticVdbGrid`](crate::medium::ChromaticVdbGrid) to take.
+    NoVec3Grid {
+        /// The file's grids, as (name, type).
+        available: Vec<(String, String)>,
+    },
+    /// No grid name was given, no Vec3 grid is named `density` and there are several.
+    AmbiguousVec3Grid {
+        /// The names of the Vec3 grids.
+        vec3_grids: Vec<String>,
+    },
 }
 
 impl fmt::Display for VdbError {
@@ -77,8 +88,27 @@ impl fmt::Display for VdbError {
                 write!(
                     f,
                     "no float grid in the file; it has (name, type) {available:?}"
-                )
+                )?;
+                let vec3 = |t: &str| {
+                    let t = t.to_ascii_lowercase();
+                    t.contains("vec3s") || t == "vec3f"
+                };
+                if available.iter().any(|(_, t)| vec3(t)) {
+                    write!(
+                        f,
+                        " (ChromaticVdbGrid reads its Vec3 grids, one channel per component)"
+                    )?;
+                }
+                Ok(())
             }
+            VdbError::NoVec3Grid { available } => write!(
+                f,
+                "no Vec3 grid in the file; it has (name, type) {available:?}"
+            ),
+            VdbError::AmbiguousVec3Grid { vec3_grids } => write!(
+                f,
+                "no Vec3 grid named \"density\" and several Vec3 grids: {vec3_grids:?}; name one"
+            ),
             VdbError::AmbiguousGrid { float_grids } => write!(
                 f,
                 "no float grid named \"density\" and several float grids: {float_grids:?}; name one"

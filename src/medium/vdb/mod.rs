@@ -1,8 +1,9 @@
 //! Sparse volumes from OpenVDB (`.vdb`) and NanoVDB (`.nvdb`) files: [`VdbGrid`], a
 //! [`Medium`] that looks its densities up in a sparse tree and walks that tree's per-node
-//! bounds as its majorants.
+//! bounds as its majorants, and [`ChromaticVdbGrid`], a Vec3 grid as three such channels.
 
 mod bytes;
+mod chromatic;
 mod codec;
 mod depth;
 mod error;
@@ -14,10 +15,13 @@ mod read;
 mod transform;
 mod tree;
 
+pub use chromatic::ChromaticVdbGrid;
 pub use error::VdbError;
 pub use majorants::{VdbMajorantKind, VdbMajorants};
 #[doc(hidden)]
-pub use read::{__vdb_grid_names_for_tests, __vdb_read_for_tests, VdbReadForTests};
+pub use read::{
+    __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbReadForTests,
+};
 
 use self::majorants::Hierarchy;
 use self::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};

@@ -1,12 +1,14 @@
 //! The NanoVDB file format (`.nvdb`, NanoVDB 32.x as `nanovdb_convert` and
-//! `nanovdb::io::writeGrid` write it), read for its float grids.
+//! `nanovdb::io::writeGrid` write it), read for its float and Vec3f grids.
 //!
 //! A file is a sequence of segments (`nanovdb/io/IO.h`): a 16-byte header (magic number,
 //! version, grid count, codec), one 176-byte `FileMetaData` per grid followed by the grid's
 //! name, then each grid's buffer, raw, as one zlib stream after its `u64` size (ZIP), or as
 //! Blosc frames of at most 2^30 bytes each after its `u64` size (BLOSC).
 //!
-//! A grid's buffer is the in-memory tree (`nanovdb/NanoVDB.h`, float build): `GridData`
+//! A grid's buffer is the in-memory tree (`nanovdb/NanoVDB.h`; the offsets of a float grid,
+//! [`FLOAT_LAYOUT`]; a Vec3f grid's, [`VEC3_LAYOUT`], differ where a value or a slot is
+//! larger): `GridData`
 //! (672 bytes: the map at 296, the grid type at 636), `TreeData` (64 bytes: the byte offsets
 //! of the first leaf, lower node, upper node and the root from the tree, and the node
 //! counts), the root (64 bytes; the table size at 24, the background at 28) and its 32-byte
@@ -27,7 +29,7 @@ use super::VdbError;
 use super::bytes::{Cursor, Mask};
 use super::codec;
 use super::error::{corrupt, unsupported};
-use super::raw::{RawGrid, RawLeaf, RawTile};
+use super::raw::{RawGrid, RawLeaf, RawTile, Value};
 use super::transform;
 
 /// "NanoVDB" followed by '0' (files and grids of NanoVDB 32.0 to 32.6), '1' (grids) or '2'
@@ -49,23 +51,12 @@ const SLACK: u64 = 1 << 16;
 
 const GRID_DATA: usize = 672;
 const TREE_DATA: usize = 64;
+/// The smallest root (a float grid's).
 const ROOT_DATA: usize = 64;
 const ROOT_TILE: usize = 32;
-const UPPER: Node = Node {
-    log2_dim: 5,
-    child_total: 7,
-    size: 270_400,
-    table: 8256,
-};
-const LOWER: Node = Node {
-    log2_dim: 4,
-    child_total: 3,
-    size: 33_856,
-    table: 1088,
-};
-const LEAF_SIZE: usize = 2144;
+/// Where a root tile's value lies in it (after its key, child offset and state).
+const ROOT_TILE_VALUE: usize = 20;
 const LEAF_MASK: usize = 16;
-const LEAF_VALUES: usize = 96;
 
 /// The layout of an internal node.
 struct Node {
@@ -73,6 +64,84 @@ struct Node {
     child_total: u32,
     size: usize,
     table: usize,
+}
+
+/// The sizes and offsets of a grid's nodes that depend on its value type (every structure
+/// is aligned to 32 bytes).
+struct Layout {
+    /// The grid type (`GridType`).
+    grid_type: u32,
+    /// The root's size before its tiles (`RootData`: bounding box, table size, background,
+    /// minimum, maximum, average, standard deviation).
+    root: usize,
+    upper: Node,
+    lower: Node,
+    /// An internal node's table slot (`union { ValueT value; int64_t child; }`).
+    slot: usize,
+    leaf_size: usize,
+    /// Where a leaf's 512 values start (after its minimum, maximum, average and deviation).
+    leaf_values: usize,
+}
+
+/// A float grid's layout.
+const FLOAT_LAYOUT: Layout = Layout {
+    grid_type: FLOAT,
+    root: 64,
+    upper: Node {
+        log2_dim: 5,
+        child_total: 7,
+        size: 270_400,
+        table: 8256,
+    },
+    lower: Node {
+        log2_dim: 4,
+        child_total: 3,
+        size: 33_856,
+        table: 1088,
+    },
+    slot: 8,
+    leaf_size: 2144,
+    leaf_values: 96,
+};
+
+/// A Vec3f grid's layout: 12-byte values, 16-byte table slots, statistics (average and
+/// deviation) in `f32`.
+const VEC3_LAYOUT: Layout = Layout {
+    grid_type: VEC3F,
+    root: 96,
+    upper: Node {
+        log2_dim: 5,
+        child_total: 7,
+        size: 532_544,
+        table: 8256,
+    },
+    lower: Node {
+        log2_dim: 4,
+        child_total: 3,
+        size: 66_624,
+        table: 1088,
+    },
+    slot: 16,
+    leaf_size: 6272,
+    leaf_values: 128,
+};
+
+/// The layout of the grids whose values are `V`.
+fn layout<V: Value>() -> &'static Layout {
+    if V::COMPONENTS == 3 {
+        &VEC3_LAYOUT
+    } else {
+        &FLOAT_LAYOUT
+    }
+}
+
+/// The value of `V::COMPONENTS` little-endian `f32`s at the start of `b` (which holds them).
+fn value_at<V: Value>(b: &[u8]) -> V {
+    let mut c = [0.0f32; 3];
+    for (i, x) in c[..V::COMPONENTS].iter_mut().enumerate() {
+        *x = f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
+    }
+    V::from_components(&c)
 }
 
 /// NanoVDB's grid type names (`toStr(GridType)`).
@@ -105,7 +174,8 @@ const TYPE_NAMES: [&str; 27] = [
     "Vec3u16",
     "UInt8",
 ];
-const FLOAT: u32 = 1;
+pub(super) const FLOAT: u32 = 1;
+pub(super) const VEC3F: u32 = 6;
 
 /// The name of what a grid of NanoVDB type `t` holds, for [`VdbError::Unsupported`].
 pub(super) fn type_feature(t: u32) -> String {
@@ -206,9 +276,9 @@ fn check_version(v: u32) -> Result<(), VdbError> {
     Ok(())
 }
 
-/// The float grid of `e` in `bytes`.
-pub(super) fn read(bytes: &[u8], e: &Entry) -> Result<RawGrid, VdbError> {
-    if e.grid_type != FLOAT {
+/// The grid of `e` in `bytes`: a float grid for `V = f32`, a Vec3f grid for `V = [f32; 3]`.
+pub(super) fn read<V: Value>(bytes: &[u8], e: &Entry) -> Result<RawGrid<V>, VdbError> {
+    if e.grid_type != layout::<V>().grid_type {
         return Err(unsupported(type_feature(e.grid_type)));
     }
     let at = e.data;
@@ -274,23 +344,35 @@ pub(super) fn read(bytes: &[u8], e: &Entry) -> Result<RawGrid, VdbError> {
     read_buffer(buffer, &e.name)
 }
 
+/// `V::COMPONENTS` `f32`s at `pos`.
+fn read_value_at<V: Value>(b: &[u8], pos: usize, what: &'static str) -> Result<V, VdbError> {
+    let mut cur = Cursor::at(b, pos);
+    let mut c = [0.0f32; 3];
+    for x in &mut c[..V::COMPONENTS] {
+        *x = cur.f32(what)?;
+    }
+    Ok(V::from_components(&c))
+}
+
 /// The cursor's bytes at `pos` as a little-endian number.
 fn u32_at(b: &[u8], pos: usize, what: &'static str) -> Result<u32, VdbError> {
     Ok(u32::from_le_bytes(Cursor::at(b, pos).array(what)?))
 }
 
-/// The tree of a float grid's buffer.
-fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
+/// The tree of a grid's buffer.
+fn read_buffer<V: Value>(b: &[u8], name: &str) -> Result<RawGrid<V>, VdbError> {
+    let lay = layout::<V>();
     let magic = Cursor::at(b, 0).take(8, "a grid's magic number")?;
     if !is_magic(magic) {
         return Err(corrupt("a grid without NanoVDB's magic number", 0));
     }
     check_version(u32_at(b, 16, "a grid's version")?)?;
     let grid_type = u32_at(b, 636, "a grid's type")?;
-    if grid_type != FLOAT {
+    if grid_type != lay.grid_type {
         return Err(corrupt(
             format!(
-                "a float grid whose buffer holds a {} grid",
+                "a {} grid whose buffer holds a {} grid",
+                type_name(lay.grid_type),
                 type_name(grid_type)
             ),
             636,
@@ -332,16 +414,16 @@ fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
             )),
         }
     };
-    let leaves_at = array(0, LEAF_SIZE)?;
-    let lowers_at = array(1, LOWER.size)?;
-    let uppers_at = array(2, UPPER.size)?;
+    let leaves_at = array(0, lay.leaf_size)?;
+    let lowers_at = array(1, lay.lower.size)?;
+    let uppers_at = array(2, lay.upper.size)?;
     let root = (tree as u64)
         .checked_add(offsets[3])
-        .filter(|&r| r + (ROOT_DATA as u64) <= b.len() as u64)
+        .filter(|&r| r + (lay.root as u64) <= b.len() as u64)
         .ok_or_else(|| corrupt("a root past the grid's end", tree))? as usize;
     let table_size = u32_at(b, root + 24, "the root's table size")? as usize;
-    let background = f32::from_bits(u32_at(b, root + 28, "the background")?);
-    if table_size > (b.len() - root - ROOT_DATA) / ROOT_TILE {
+    let background: V = read_value_at(b, root + 28, "the background")?;
+    if table_size > (b.len() - root - lay.root) / ROOT_TILE {
         return Err(corrupt(
             format!("a root table of {table_size} tiles past the grid's end"),
             root,
@@ -349,6 +431,7 @@ fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
     }
     let mut walk = Walk {
         b,
+        lay,
         background,
         tiles: Vec::new(),
         leaves: Vec::new(),
@@ -361,12 +444,13 @@ fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
     };
     let mut origins = Vec::new();
     for n in 0..table_size {
-        let tile = root + ROOT_DATA + n * ROOT_TILE;
+        let tile = root + lay.root + n * ROOT_TILE;
         let mut cur = Cursor::at(b, tile);
         let key = cur.i64("a root tile")? as u64;
         let child = cur.i64("a root tile")?;
         let state = cur.u32("a root tile")?;
-        let value = cur.f32("a root tile")?;
+        // The tile lies in the buffer (checked with the table size).
+        let value = value_at::<V>(&b[tile + ROOT_TILE_VALUE..tile + ROOT_TILE]);
         // Keys hold 21 bits per axis of the coordinates' top 20 bits.
         let field = |s: u32| (key >> s) & ((1 << 21) - 1);
         if [0, 21, 42].iter().any(|&s| field(s) >= 1 << 20) || key >> 63 != 0 {
@@ -386,8 +470,8 @@ fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
                 },
             );
         } else {
-            let node = walk.child(root, child, 2, UPPER.size, tile)?;
-            walk.internal(node, origin, &UPPER)?;
+            let node = walk.child(root, child, 2, lay.upper.size, tile)?;
+            walk.internal(node, origin, &lay.upper)?;
         }
     }
     origins.sort_unstable();
@@ -404,25 +488,26 @@ fn read_buffer(b: &[u8], name: &str) -> Result<RawGrid, VdbError> {
 }
 
 /// A tile kept in the grid: one that is active or does not hold the background.
-fn keep(tiles: &mut Vec<RawTile>, background: f32, tile: RawTile) {
-    if tile.active || tile.value.to_bits() != background.to_bits() {
+fn keep<V: Value>(tiles: &mut Vec<RawTile<V>>, background: V, tile: RawTile<V>) {
+    if tile.active || !tile.value.same_bits(background) {
         tiles.push(tile);
     }
 }
 
 /// The walk down a grid's tree.
-struct Walk<'a> {
+struct Walk<'a, V> {
     b: &'a [u8],
-    background: f32,
-    tiles: Vec<RawTile>,
-    leaves: Vec<RawLeaf>,
+    lay: &'static Layout,
+    background: V,
+    tiles: Vec<RawTile<V>>,
+    leaves: Vec<RawLeaf<V>>,
     /// Per level (leaf, lower, upper): the array's start and node count.
     arrays: [(usize, usize); 3],
     /// Per level: which nodes the walk has reached.
     used: [Vec<bool>; 3],
 }
 
-impl Walk<'_> {
+impl<V: Value> Walk<'_, V> {
     /// The node a child offset `offset` from `from` points at: the start of an unused node
     /// of `level`'s array.
     fn child(
@@ -458,7 +543,7 @@ impl Walk<'_> {
     /// An internal node at `node` whose first voxel is `origin`.
     fn internal(&mut self, node: usize, origin: [i32; 3], n: &Node) -> Result<(), VdbError> {
         let slots = 1usize << (3 * n.log2_dim);
-        let b = self.b;
+        let (b, lay) = (self.b, self.lay);
         // The node lies in the buffer (checked with its array).
         let value_mask = Mask(&b[node + 32..node + 32 + slots / 8]);
         let child_mask = Mask(&b[node + 32 + slots / 8..node + 32 + slots / 4]);
@@ -466,20 +551,22 @@ impl Walk<'_> {
         for s in 0..slots {
             let local = [s >> (2 * n.log2_dim), (s >> n.log2_dim) & dim, s & dim];
             let o = [0, 1, 2].map(|a| origin[a] + ((local[a] as i32) << n.child_total));
-            let slot = node + n.table + 8 * s;
-            let word: [u8; 8] = b[slot..slot + 8].try_into().unwrap();
+            let slot = node + n.table + lay.slot * s;
+            let word = &b[slot..slot + lay.slot];
             if child_mask.on(s) {
-                let offset = i64::from_le_bytes(word);
-                if n.log2_dim == UPPER.log2_dim {
-                    let child = self.child(node, offset, 1, LOWER.size, slot)?;
-                    self.internal(child, o, &LOWER)?;
+                let offset = i64::from_le_bytes(word[..8].try_into().unwrap());
+                if n.log2_dim == lay.upper.log2_dim {
+                    let child = self.child(node, offset, 1, lay.lower.size, slot)?;
+                    self.internal(child, o, &lay.lower)?;
                 } else {
-                    let leaf = self.child(node, offset, 0, LEAF_SIZE, slot)?;
+                    let leaf = self.child(node, offset, 0, lay.leaf_size, slot)?;
                     let _ = LEAF_MASK; // (the leaf's value mask: values suffice)
-                    let mut values = Box::new([0.0f32; 512]);
-                    let src = &b[leaf + LEAF_VALUES..leaf + LEAF_VALUES + 2048];
-                    for (v, w) in values.iter_mut().zip(src.chunks_exact(4)) {
-                        *v = f32::from_le_bytes([w[0], w[1], w[2], w[3]]);
+                    let mut values = Box::new([V::ZERO; 512]);
+                    let width = 4 * V::COMPONENTS;
+                    let at = leaf + lay.leaf_values;
+                    let src = &b[at..at + 512 * width];
+                    for (v, w) in values.iter_mut().zip(src.chunks_exact(width)) {
+                        *v = value_at(w);
                     }
                     self.leaves.push(RawLeaf { origin: o, values });
                 }
@@ -490,7 +577,7 @@ impl Walk<'_> {
                     RawTile {
                         origin: o,
                         log2_size: n.child_total,
-                        value: f32::from_le_bytes([word[0], word[1], word[2], word[3]]),
+                        value: value_at(word),
                         active: value_mask.on(s),
                     },
                 );

@@ -1,5 +1,6 @@
 //! The OpenVDB file format (`.vdb`, file format versions 222 to 224: OpenVDB 3 and later),
-//! read for its float grids (`Tree_float_5_4_3`).
+//! read for its float grids (`Tree_float_5_4_3`) and Vec3 grids (`Tree_vec3s_5_4_3`, whose
+//! values are three `f32`s, or three `f16`s when saved as half floats, `x` first).
 //!
 //! A file is a header (magic number, format and library versions, a flag for grid offsets, a
 //! UUID), the file's metadata, then one descriptor per grid (unique name, type name, the
@@ -19,18 +20,19 @@
 //! background, root tiles and left-out inactive values stay `f32`.
 //!
 //! Cost: one pass over the grid's bytes (and the descriptors); the decoded values of one
-//! node at a time (at most 32768 floats) besides the grid itself. Every count read from the
+//! node at a time (at most 32768 values) besides the grid itself. Every count read from the
 //! file is checked against the bytes left before anything is allocated for it, and every
 //! decoded chunk has the size the topology gives it, so the memory is bounded by the file's
-//! size: a 2 KiB leaf costs at least 129 bytes of the file (16 times), a 24-byte tile at
-//! least a bit of each of its node's two masks (at most 96 times, for a node whose every
-//! slot is a tile holding another value than the background).
+//! size: a 2 KiB leaf (6 KiB for a Vec3 grid) costs at least 129 bytes of the file (16
+//! times; 48), a 24-byte tile (32 bytes) at least a bit of each of its node's two masks (at
+//! most 96 times; 128, for a node whose every slot is a tile holding another value than
+//! the background).
 
 use super::VdbError;
 use super::bytes::{Cursor, Mask};
 use super::codec;
 use super::error::{corrupt, unsupported};
-use super::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};
+use super::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile, Value};
 use super::transform;
 
 /// The first 8 bytes of an OpenVDB file (the magic number `0x56444220` as an `i64`).
@@ -44,6 +46,17 @@ const NEWEST_VERSION: u32 = 224;
 
 /// The type of the float grids read.
 pub(super) const FLOAT_TREE: &str = "Tree_float_5_4_3";
+/// The type of the Vec3 grids read (OpenVDB's `Vec3SGrid`, `Vec3fGrid`).
+pub(super) const VEC3_TREE: &str = "Tree_vec3s_5_4_3";
+
+/// The tree type whose values are `V`.
+fn tree_type<V: Value>() -> &'static str {
+    if V::COMPONENTS == 3 {
+        VEC3_TREE
+    } else {
+        FLOAT_TREE
+    }
+}
 /// The suffix of a type name whose grid is saved as half floats.
 const HALF_SUFFIX: &str = "_HalfFloat";
 /// The separator of a unique name's suffix (`GridDescriptor::SEP`).
@@ -198,11 +211,12 @@ pub(super) fn type_feature(type_name: &str) -> String {
 }
 
 impl File<'_> {
-    /// The float grid of descriptor `index`, its tree read from the grid it shares a tree
-    /// with, if any.
-    pub fn read(&self, index: usize) -> Result<RawGrid, VdbError> {
+    /// The grid of descriptor `index` (a float grid for `V = f32`, a Vec3 grid for `V =
+    /// [f32; 3]`), its tree read from the grid it shares a tree with, if any.
+    pub fn read<V: Value>(&self, index: usize) -> Result<RawGrid<V>, VdbError> {
         let d = &self.descriptors[index];
-        if d.type_name != FLOAT_TREE {
+        let tree = tree_type::<V>();
+        if d.type_name != tree {
             return Err(unsupported(type_feature(&d.type_name)));
         }
         let mut cur = Cursor::at(self.bytes, d.grid_pos);
@@ -234,9 +248,9 @@ impl File<'_> {
                 d.grid_pos,
             ));
         }
-        if t.type_name != FLOAT_TREE {
+        if t.type_name != tree {
             return Err(corrupt(
-                format!("a float grid sharing the tree of a {} grid", t.type_name),
+                format!("a {tree} grid sharing the tree of a {} grid", t.type_name),
                 t.grid_pos,
             ));
         }
@@ -244,7 +258,7 @@ impl File<'_> {
         let compression = read_compression(&mut cur)?;
         skip_metadata(&mut cur)?;
         read_transform(&mut cur)?;
-        let (background, tiles, leaves) = read_tree(&mut cur, compression, t.half)?;
+        let (background, tiles, leaves) = read_tree::<V>(&mut cur, compression, t.half)?;
         Ok(RawGrid {
             name: d.name.clone(),
             background,
@@ -304,19 +318,28 @@ fn read_transform(cur: &mut Cursor) -> Result<IndexToWorld, VdbError> {
     }
 }
 
+/// One value of `V::COMPONENTS` full floats.
+fn read_value<V: Value>(cur: &mut Cursor, what: &'static str) -> Result<V, VdbError> {
+    let mut c = [0.0f32; 3];
+    for x in &mut c[..V::COMPONENTS] {
+        *x = cur.f32(what)?;
+    }
+    Ok(V::from_components(&c))
+}
+
 /// How a grid's values are stored.
-struct Values {
+struct Values<V> {
     compression: u32,
     half: bool,
-    background: f32,
-    /// The decoded values of one node (reused).
+    background: V,
+    /// The decoded components of one node (reused).
     scratch: Vec<f32>,
 }
 
-impl Values {
+impl<V: Value> Values<V> {
     /// `io::readCompressedValues` for a node of `out.len()` values whose value mask is
     /// `mask`.
-    fn read(&mut self, cur: &mut Cursor, out: &mut [f32], mask: &Mask) -> Result<(), VdbError> {
+    fn read(&mut self, cur: &mut Cursor, out: &mut [V], mask: &Mask) -> Result<(), VdbError> {
         let n = out.len();
         let at = cur.pos();
         let code = cur.u8("a node's mask-compression code")?;
@@ -328,7 +351,7 @@ impl Values {
             if code == NO_MASK_OR_INACTIVE_VALS {
                 bg
             } else {
-                -bg
+                bg.negative()
             },
             bg,
         ];
@@ -336,9 +359,9 @@ impl Values {
             code,
             NO_MASK_AND_ONE_INACTIVE_VAL | MASK_AND_ONE_INACTIVE_VAL | MASK_AND_TWO_INACTIVE_VALS
         ) {
-            inactive[0] = cur.f32("a node's inactive value")?;
+            inactive[0] = read_value(cur, "a node's inactive value")?;
             if code == MASK_AND_TWO_INACTIVE_VALS {
-                inactive[1] = cur.f32("a node's second inactive value")?;
+                inactive[1] = read_value(cur, "a node's second inactive value")?;
             }
         }
         let selection = if matches!(
@@ -356,14 +379,17 @@ impl Values {
         scratch.clear();
         let read = self.read_data(cur, count, &mut scratch);
         if read.is_ok() {
+            let k = V::COMPONENTS;
             if count == n {
-                out.copy_from_slice(&scratch);
+                for (v, c) in out.iter_mut().zip(scratch.chunks_exact(k)) {
+                    *v = V::from_components(c);
+                }
             } else {
-                let mut next = scratch.iter();
+                let mut next = scratch.chunks_exact(k);
                 for (i, v) in out.iter_mut().enumerate() {
                     *v = if mask.on(i) {
                         // `count` values for `count` bits on.
-                        *next.next().unwrap_or(&bg)
+                        next.next().map_or(bg, V::from_components)
                     } else {
                         inactive[selection.as_ref().is_some_and(|s| s.on(i)) as usize]
                     };
@@ -374,7 +400,8 @@ impl Values {
         read
     }
 
-    /// `io::readData`: `count` values as `f32` or `f16`, raw or in a ZIP or Blosc chunk.
+    /// `io::readData`: `count` values of `V::COMPONENTS` `f32` or `f16` each, raw or in a
+    /// ZIP or Blosc chunk.
     fn read_data(
         &self,
         cur: &mut Cursor,
@@ -386,7 +413,8 @@ impl Values {
             return Ok(());
         }
         let size = if self.half { 2 } else { 4 };
-        let bytes = count * size;
+        // `count` is at most a node's 32768 slots.
+        let bytes = count * size * V::COMPONENTS;
         let decoded;
         let raw: &[u8] = if self.compression & (COMPRESS_BLOSC | COMPRESS_ZIP) != 0 {
             let at = cur.pos();
@@ -442,26 +470,27 @@ fn slot_origin(origin: [i32; 3], n: usize, log2_dim: u32, child_total: u32) -> [
 }
 
 /// A tile kept in the grid: one that is active or does not hold the background.
-fn keep(tiles: &mut Vec<RawTile>, background: f32, tile: RawTile) {
-    if tile.active || tile.value.to_bits() != background.to_bits() {
+fn keep<V: Value>(tiles: &mut Vec<RawTile<V>>, background: V, tile: RawTile<V>) {
+    if tile.active || !tile.value.same_bits(background) {
         tiles.push(tile);
     }
 }
 
 /// A tree: its background, tiles and leaves (`Tree::readTopology`, then
 /// `Tree::readBuffers`).
-fn read_tree(
+#[allow(clippy::type_complexity)]
+fn read_tree<V: Value>(
     cur: &mut Cursor,
     compression: u32,
     half: bool,
-) -> Result<(f32, Vec<RawTile>, Vec<RawLeaf>), VdbError> {
+) -> Result<(V, Vec<RawTile<V>>, Vec<RawLeaf<V>>), VdbError> {
     let at = cur.pos();
     let buffers = cur.i32("a tree's buffer count")?;
     if buffers != 1 {
         return Err(corrupt(format!("a tree with {buffers} buffers"), at));
     }
     // The root's background and tiles are full floats even in a half-float grid.
-    let background = cur.f32("the background value")?;
+    let background: V = read_value(cur, "the background value")?;
     let num_tiles = cur.u32("the root's tile count")?;
     let num_children = cur.u32("the root's child count")?;
     let mut tiles = Vec::new();
@@ -469,7 +498,7 @@ fn read_tree(
     for _ in 0..num_tiles {
         let at = cur.pos();
         let origin = cur.coord("a root tile")?;
-        let value = cur.f32("a root tile")?;
+        let value = read_value(cur, "a root tile")?;
         let active = cur.u8("a root tile")? != 0;
         roots.push((origin, at));
         keep(
@@ -491,7 +520,7 @@ fn read_tree(
     };
     // Leaves in topology order: their origins, then their buffers in the same order.
     let mut leaf_origins = Vec::new();
-    let mut node_values = vec![0.0f32; 1 << 15];
+    let mut node_values = vec![V::ZERO; 1 << 15];
     for _ in 0..num_children {
         let at = cur.pos();
         let origin = cur.coord("a root child's origin")?;
@@ -530,7 +559,7 @@ fn read_tree(
         let mask = Mask(cur.take(64, "a leaf's value mask")?);
         let mut leaf = RawLeaf {
             origin,
-            values: Box::new([0.0; 512]),
+            values: Box::new([V::ZERO; 512]),
         };
         values.read(cur, &mut leaf.values[..], &mask)?;
         leaves.push(leaf);
@@ -548,13 +577,13 @@ enum Level {
 
 /// An internal node's topology (`InternalNode::readTopology`): its child mask, its value
 /// mask, the values of all its slots, then its children's topology.
-fn read_internal(
+fn read_internal<V: Value>(
     cur: &mut Cursor,
     origin: [i32; 3],
     level: Level,
-    values: &mut Values,
-    node_values: &mut [f32],
-    tiles: &mut Vec<RawTile>,
+    values: &mut Values<V>,
+    node_values: &mut [V],
+    tiles: &mut Vec<RawTile<V>>,
     leaf_origins: &mut Vec<[i32; 3]>,
 ) -> Result<(), VdbError> {
     let (log2_dim, child_total) = match level {

@@ -1,0 +1,290 @@
+//! [`ChromaticVdbGrid`]: a sparse Vec3 grid as a three-channel [`ChromaticMedium`].
+
+use super::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};
+use super::{VdbError, VdbGrid, VdbMajorantKind, VdbMajorants, read};
+use crate::Ray;
+use crate::medium::{ChannelStack, ChromaticMedium, Medium, SegmentUse, StackMajorants};
+use glam::Vec3;
+use std::fmt;
+use std::path::Path;
+
+/// A sparse grid of three densities per voxel from an OpenVDB or NanoVDB Vec3 grid (OpenVDB's
+/// `Vec3SGrid`, `Tree_vec3s_5_4_3`, full or half floats; NanoVDB's `Vec3f`): component `c` of
+/// a voxel's vector is channel `c`'s extinction density, as renderers read a Vec3 grid as RGB
+/// extinction (`sigma_t`): Houdini's and Blender's coloured smoke, Mitsuba 3's RGB volumes.
+///
+/// # Convention
+///
+/// Every channel is exactly the [`VdbGrid`] of its component ([`channel`](Self::channel)):
+/// OpenVDB's index convention (voxel `(i, j, k)` at index coordinate `(i, j, k)`), trilinear
+/// interpolation in index space of the eight voxels around a point, tiles and background as
+/// values, the file's scale-and-translate map to world space. Channel `c`'s density is
+/// bitwise what the float grid of the same component values gives.
+///
+/// # Design: one tree per channel over a shared topology
+///
+/// The grid holds three float trees built from the same leaves and tiles (so the same
+/// frame, top, tables and stored blocks, slot for slot) with the component values, rather
+/// than one tree whose voxels hold vectors. This reuses, unchanged, everything the float
+/// grid has and tests: its padded lookups, its per-node majorant hierarchy and its exact
+/// optical depth. The cost is the topology held three times: memory is `3 x 2916` bytes
+/// per leaf (the file's vectors take 6144) plus `3 x 16384` per region table; a lookup
+/// locates the point once (the channels share the frame) and descends each tree, three
+/// times a float lookup's table reads. A tree generic over its value would share the
+/// descent and the tables, at the price of a generic majorant hierarchy too.
+///
+/// # Majorants
+///
+/// Each channel's tree carries its own per-node maxima and minima
+/// ([`VdbMajorantKind::Tree`] by default), so channel `c`'s bound on a segment is the
+/// largest voxel of channel `c` the segment's node can interpolate; the shared sampling
+/// rate is the largest channel bound ([`ChromaticSegment::from_channels`]). The channels'
+/// walks are merged as [`ChannelStack`] merges them: each channel's hierarchy refines where
+/// its own bounds pay, and a merged segment starts wherever a channel's does.
+///
+/// [`ChromaticSegment::from_channels`]: crate::medium::ChromaticSegment::from_channels
+///
+/// ```
+/// use nulltrack::medium::{ChromaticMedium, ChromaticVdbGrid};
+/// use nulltrack::{Ray, Vec3};
+/// // One leaf at the origin, unit voxels: red is the x index, green 1, blue twice the x index.
+/// let values = Box::new(std::array::from_fn(|n| {
+///     let x = (n >> 6) as f32;
+///     [x, 1.0, 2.0 * x]
+/// }));
+/// let grid = ChromaticVdbGrid::from_leaves([0.0; 3], [1.0; 3], [0.0; 3], vec![([0, 0, 0], values)], vec![])
+///     .unwrap();
+/// assert_eq!(grid.densities(Vec3::new(2.5, 3.0, 4.0)), [2.5, 1.0, 5.0]);
+/// let ray = Ray::new(Vec3::new(-5.0, 3.5, 3.5), Vec3::X).unwrap();
+/// // Over the leaf each channel is bounded by its own largest voxel; the walk by the largest.
+/// let over_leaf: Vec<_> = grid
+///     .majorants(&ray, f32::INFINITY)
+///     .filter(|s| s.t_min >= 5.0 && s.t_max <= 12.0)
+///     .collect();
+/// assert!(!over_leaf.is_empty());
+/// for s in over_leaf {
+///     assert!(s.bounds[0] >= 7.0 && s.bounds[1] >= 1.0 && s.bounds[2] >= 14.0);
+///     assert_eq!(s.majorant, s.bounds[2]);
+/// }
+/// ```
+#[derive(Clone)]
+pub struct ChromaticVdbGrid {
+    stack: ChannelStack<VdbGrid, 3>,
+    /// Whether the channels' frames are the same (they are, built from the same nodes and
+    /// map): then a lookup locates the point once.
+    shared: bool,
+}
+
+/// Whether a point has the same frame coordinates in `a` as in `b`.
+fn same_frame(a: &VdbGrid, b: &VdbGrid) -> bool {
+    a.frame_world == b.frame_world
+        && a.inv_voxel == b.inv_voxel
+        && a.frame_extent == b.frame_extent
+        && a.gathers == b.gathers
+        && a.map == b.map
+        && a.tree.origin == b.tree.origin
+        && a.tree.extent == b.tree.extent
+        && std::mem::discriminant(&a.tree.top) == std::mem::discriminant(&b.tree.top)
+}
+
+impl ChromaticVdbGrid {
+    fn of(channels: [VdbGrid; 3]) -> ChromaticVdbGrid {
+        let shared =
+            same_frame(&channels[0], &channels[1]) && same_frame(&channels[0], &channels[2]);
+        ChromaticVdbGrid {
+            stack: ChannelStack::new(channels),
+            shared,
+        }
+    }
+}
+
+impl ChromaticVdbGrid {
+    /// The Vec3 grid named `density` of the `.vdb` or `.nvdb` file at `path` (told apart by
+    /// its content), or else the file's only Vec3 grid. Errors as [`VdbGrid::open`], with
+    /// [`VdbError::NoVec3Grid`] and [`VdbError::AmbiguousVec3Grid`] for the choice; a
+    /// component that is negative, NaN or infinite is [`VdbError::InvalidGrid`], naming it
+    /// (velocity grids, whose components are signed, are not densities).
+    pub fn open(path: impl AsRef<Path>) -> Result<ChromaticVdbGrid, VdbError> {
+        let bytes = std::fs::read(path)?;
+        ChromaticVdbGrid::from_raw(read::read_grid(&bytes, None)?)
+    }
+
+    /// The Vec3 grid named `name` of the `.vdb` or `.nvdb` file at `path`; a float grid of
+    /// that name is [`VdbError::Unsupported`] (a [`VdbGrid`] reads it).
+    pub fn open_grid(path: impl AsRef<Path>, name: &str) -> Result<ChromaticVdbGrid, VdbError> {
+        let bytes = std::fs::read(path)?;
+        ChromaticVdbGrid::from_raw(read::read_grid(&bytes, Some(name))?)
+    }
+
+    /// A grid built from its nodes, as [`VdbGrid::from_leaves`] with a vector per voxel and
+    /// per tile (component `c` for channel `c`). Errors as that does, naming the component.
+    pub fn from_leaves(
+        background: [f32; 3],
+        voxel_size: [f64; 3],
+        translation: [f64; 3],
+        leaves: Vec<([i32; 3], Box<[[f32; 3]; 512]>)>,
+        tiles: Vec<([i32; 3], u32, [f32; 3])>,
+    ) -> Result<ChromaticVdbGrid, VdbError> {
+        ChromaticVdbGrid::from_raw(RawGrid {
+            name: "density".into(),
+            background,
+            index_to_world: IndexToWorld {
+                scale: voxel_size,
+                translation,
+            },
+            tiles: tiles
+                .into_iter()
+                .map(|(origin, log2_size, value)| RawTile {
+                    origin,
+                    log2_size,
+                    value,
+                    active: true,
+                })
+                .collect(),
+            leaves: leaves
+                .into_iter()
+                .map(|(origin, values)| RawLeaf { origin, values })
+                .collect(),
+        })
+    }
+
+    /// The medium of a Vec3 grid as a reader produced it: one float grid per component.
+    fn from_raw(grid: RawGrid<[f32; 3]>) -> Result<ChromaticVdbGrid, VdbError> {
+        let channel = |c: usize| {
+            VdbGrid::from_raw(grid.component(c)).map_err(|e| match e {
+                VdbError::InvalidGrid { grid, reason } => VdbError::InvalidGrid {
+                    grid,
+                    reason: format!("component {c} (channel {c}): {reason}"),
+                },
+                other => other,
+            })
+        };
+        Ok(ChromaticVdbGrid::of([
+            channel(0)?,
+            channel(1)?,
+            channel(2)?,
+        ]))
+    }
+
+    /// The same grid with every channel's majorants of `kind` (see [`VdbMajorantKind`] and
+    /// [`VdbGrid::with_majorants`] for the errors).
+    pub fn with_majorants(self, kind: VdbMajorantKind) -> Result<ChromaticVdbGrid, VdbError> {
+        let [a, b, c] = self.stack.channels().clone();
+        Ok(ChromaticVdbGrid::of([
+            a.with_majorants(kind)?,
+            b.with_majorants(kind)?,
+            c.with_majorants(kind)?,
+        ]))
+    }
+
+    /// Channel `c` (component `c` of the vectors) as a monochrome grid: its densities,
+    /// majorants and exact optical depth are this grid's channel `c`.
+    ///
+    /// # Panics
+    ///
+    /// When `c >= 3`.
+    pub fn channel(&self, c: usize) -> &VdbGrid {
+        &self.stack.channels()[c]
+    }
+
+    /// The grid's name in its file.
+    pub fn name(&self) -> &str {
+        self.channel(0).name()
+    }
+
+    /// The value of every voxel no leaf or tile holds, also outside the grid.
+    pub fn background(&self) -> [f32; 3] {
+        std::array::from_fn(|c| self.channel(c).background())
+    }
+
+    /// The voxel size along each axis (the index-to-world scale).
+    pub fn voxel_size(&self) -> [f64; 3] {
+        self.channel(0).voxel_size()
+    }
+
+    /// Where index `(0, 0, 0)` lies in world space.
+    pub fn translation(&self) -> [f64; 3] {
+        self.channel(0).translation()
+    }
+
+    /// The vector of voxel `index`, which is also the densities at index coordinate `index`.
+    pub fn voxel(&self, index: [i32; 3]) -> [f32; 3] {
+        std::array::from_fn(|c| self.channel(c).voxel(index))
+    }
+
+    /// The voxels the grid's leaves and tiles cover, as [`VdbGrid::index_bounds`].
+    pub fn index_bounds(&self) -> Option<([i32; 3], [i32; 3])> {
+        self.channel(0).index_bounds()
+    }
+
+    /// The stored leaves (each held once per channel).
+    pub fn leaf_count(&self) -> usize {
+        self.channel(0).leaf_count()
+    }
+
+    /// The bytes the medium holds on the heap: the three channels' trees and majorants.
+    pub fn heap_bytes(&self) -> usize {
+        self.stack.channels().iter().map(VdbGrid::heap_bytes).sum()
+    }
+
+    /// The kind of majorants the channels walk.
+    pub fn majorant_kind(&self) -> VdbMajorantKind {
+        self.channel(0).majorant_kind()
+    }
+}
+
+impl fmt::Debug for ChromaticVdbGrid {
+    /// The grid's shape, not its values.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("ChromaticVdbGrid")
+            .field("name", &self.name())
+            .field("background", &self.background())
+            .field("index_bounds", &self.index_bounds())
+            .field("leaves", &self.leaf_count())
+            .field("majorants", &self.majorant_kind())
+            .finish_non_exhaustive()
+    }
+}
+
+impl ChromaticMedium<3> for ChromaticVdbGrid {
+    type Majorants<'a> = StackMajorants<VdbMajorants<'a>, 3>;
+
+    /// The point located once in the shared frame, then each channel's tree descended:
+    /// bitwise each channel's [`VdbGrid::density`].
+    #[inline]
+    fn densities(&self, p: Vec3) -> [f32; 3] {
+        let [r, g, b] = self.stack.channels();
+        if !self.shared {
+            return [r.density(p), g.density(p), b.density(p)];
+        }
+        // The channels share their frame (the same nodes and map): one location serves all.
+        match r.locate(p) {
+            Some((c, f)) => [
+                r.cell_density(c, f),
+                g.cell_density(c, f),
+                b.cell_density(c, f),
+            ],
+            None => [r.background(), g.background(), b.background()],
+        }
+    }
+
+    #[inline]
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        self.stack.majorants(ray, t_max)
+    }
+
+    #[inline]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        self.stack.majorants_for(ray, t_max, use_)
+    }
+
+    /// Each channel's exact optical depth ([`VdbGrid`]'s: the trilinear field integrated
+    /// cell by cell in `f64`).
+    fn optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; 3]> {
+        let mut out = [0.0; 3];
+        for (o, g) in out.iter_mut().zip(self.stack.channels()) {
+            *o = g.optical_depth(ray, t_max)?;
+        }
+        Some(out)
+    }
+}
