@@ -10,7 +10,8 @@ Needs Debian's python3-openvdb, libnanovdb-tools and, for the helper that rewrit
 with other compression flags (pyopenvdb always writes Blosc + active mask), libopenvdb-dev,
 libboost-dev and g++ (--expected-only needs python3-openvdb alone).
 
-Writes the fixtures and expected.txt: per grid its type, background, leaf and tile counts
+Writes the fixtures and expected.txt (float grids) and expected_vec3.txt (Vec3 grids, read as
+three density channels): per grid its type, background, leaf and tile counts
 and transform, every tile, every leaf with a hash of its 512 values, voxel values that
 OpenVDB's accessor reads back from the written file, and trilinear values computed from the
 8 stored neighbours (OpenVDB's index convention: voxel (i, j, k) at index coordinate
@@ -256,6 +257,8 @@ def expected(out, files):
 PACKED = ["small_none.vdb", "small_half_none.vdb", "small.nvdb", "cloud_blosc_nomask.vdb",
           "cloud_zip.vdb", "cloud_zip_nomask.vdb", "cloud_mask.vdb", "cloud_half.vdb",
           "cloud_half_zip.vdb", "transforms.vdb"]
+PACKED_VEC3 = ["rgb_zip.vdb", "rgb_none.vdb", "rgb_blosc_nomask.vdb", "rgb_half_zip.vdb",
+               "rgb_zip.nvdb", "two_vec3.vdb"]
 
 
 def pack(name):
@@ -268,7 +271,7 @@ def pack(name):
 
 def open_fixture(name):
     """A path pyopenvdb can open: the fixture, or its inflated copy."""
-    if name not in PACKED:
+    if name not in PACKED + PACKED_VEC3:
         return path(name)
     with open(path(name + ".zlib"), "rb") as f:
         data = zlib.decompress(f.read())
@@ -304,23 +307,214 @@ VARIANTS = {
 }
 
 
+# The Vec3 grids' expectations and variants (the .nvdb files are compared with their .vdb by
+# tests/vdb_files.rs).
+EXPECTED_VEC3_FILES = [
+    ("rgb_blosc.vdb", {"density": "uniform_translate", "albedo": "uniform"}),
+    ("rgb_half.vdb", {"density": "uniform_translate"}),
+    ("two_vec3.vdb", {"a": "uniform", "b": "uniform"}),
+]
+VARIANTS_VEC3 = {
+    "rgb_zip.vdb": "rgb_blosc.vdb",
+    "rgb_none.vdb": "rgb_blosc.vdb",
+    "rgb_blosc_nomask.vdb": "rgb_blosc.vdb",
+    "rgb_half_zip.vdb": "rgb_half.vdb",
+}
+
+
 def signature(fname):
     out = {}
     for g in vdb.readAll(open_fixture(fname))[0]:
-        leaves, tiles = nodes(g)
+        vec3 = g.valueTypeName == "vec3s"
+        leaves, tiles = vec3_nodes(g) if vec3 else nodes(g)
         acc = g.getConstAccessor()
-        hashes = [fnv1a([acc.getValue((x + i, y + j, z + k)) for i in range(8)
-                         for j in range(8) for k in range(8)]) for x, y, z in leaves]
-        out[g.name] = (bits(g.background), leaves, hashes,
-                       [(o, l, bits(v), a) for o, l, v, a in tiles])
+        hashes = [fnv1a([c for i in range(8) for j in range(8) for k in range(8)
+                         for c in components(acc.getValue((x + i, y + j, z + k)))])
+                  for x, y, z in leaves]
+        out[g.name] = (vbits(g.background), leaves, hashes,
+                       [(o, l, vbits(v), a) for o, l, v, a in tiles])
     return out
 
 
 def write_expected():
-    for variant, base in VARIANTS.items():
+    for variant, base in list(VARIANTS.items()) + list(VARIANTS_VEC3.items()):
         assert signature(variant) == signature(base), (variant, base)
     with open(path("expected.txt"), "w") as out:
         expected(out, EXPECTED_FILES)
+    with open(path("expected_vec3.txt"), "w") as out:
+        expected_vec3(out, EXPECTED_VEC3_FILES)
+
+
+def vbits(v):
+    """A float's or a vector's f32 bits, as hex (components joined by commas)."""
+    if isinstance(v, (tuple, list)):
+        return ",".join(f"{bits(c):08x}" for c in v)
+    return f"{bits(v):08x}"
+
+
+def components(v):
+    return list(v) if isinstance(v, (tuple, list)) else [v]
+
+
+def vec3_nodes(grid):
+    """nodes() of a Vec3 grid: tiles compared with the background component by component."""
+    bg = vbits(grid.background)
+    leaves, tiles = set(), []
+    for it in grid.iterAllValues():
+        if it.count == 1:
+            leaves.add(tuple(c & ~7 for c in it.min))
+        elif it.active or vbits(it.value) != bg:
+            tiles.append((tuple(it.min), LOG2[it.depth], tuple(it.value), it.active))
+    return sorted(leaves), sorted(tiles)
+
+
+def rgb_grid():
+    """A Vec3 cloud whose three components are three different fields (red a blob, green a
+    wider blob beside it, blue a ramp along x over a box), leaves whose inactive voxels hold
+    vectors that exercise the mask-compression codes, an active and an inactive tile of a
+    lower node and a tile of an upper node, each of three different components."""
+    g = vdb.Vec3SGrid((0.0, 0.0, 0.0))
+    g.name = "density"
+    g.transform = linear("uniform_translate")
+    acc = g.getAccessor()
+    field = {}
+
+    def add(ijk, c, v):
+        field.setdefault(ijk, [0.0, 0.0, 0.0])[c] += v
+
+    for c, (centre, radius, peak) in enumerate([((6, 7, 5), 4.0, 1.5), ((11, 5, 9), 5.0, 3.0)]):
+        cx, cy, cz = centre
+        r = int(math.ceil(radius))
+        for i in range(cx - r, cx + r + 1):
+            for j in range(cy - r, cy + r + 1):
+                for k in range(cz - r, cz + r + 1):
+                    d = math.sqrt((i - cx) ** 2 + (j - cy) ** 2 + (k - cz) ** 2)
+                    if d < radius:
+                        add((i, j, k), c, peak * (1.0 - d / radius) ** 0.5)
+    for i in range(0, 14):
+        for j in range(2, 10):
+            for k in range(3, 11):
+                add((i, j, k), 2, 0.25 + 0.125 * i)
+    for ijk, v in sorted(field.items()):
+        acc.setValueOn(ijk, tuple(v))
+    # Leaves along x = 32.. whose inactive voxels hold one, two or three other vectors.
+    for n, inactive in enumerate(
+        [[(0.5, 0.25, 0.0)], [(0.0, 0.0, 0.0), (0.5, 1.0, 0.25)],
+         [(0.25, 0.0, 0.5), (0.5, 0.5, 0.5), (0.75, 0.0, 0.0)]]
+    ):
+        ox = 32 + 8 * n
+        for x in range(8):
+            for y in range(8):
+                for z in range(8):
+                    ijk = (ox + x, y, z)
+                    if (x + 2 * y + 3 * z) % 5 == 0:
+                        acc.setValueOn(ijk, (0.1 * (x + 1), 0.01 * y + 0.5, 0.001 * z))
+                    else:
+                        acc.setValueOff(ijk, inactive[(x + y + z) % len(inactive)])
+    g.fill((0, 64, 0), (7, 71, 7), (0.75, 0.25, 1.5), True)
+    g.fill((8, 64, 0), (15, 71, 7), (0.3, 0.0, 0.1), False)
+    g.fill((128, 0, 0), (255, 127, 127), (0.625, 0.125, 0.25), True)
+    return g
+
+
+def tiny_vec3(name, value):
+    g = vdb.Vec3SGrid((0.0, 0.0, 0.0))
+    g.name = name
+    g.transform = linear("uniform")
+    g.fill((0, 0, 0), (3, 5, 7), value, True)
+    return g
+
+
+def vec3_fnv1a(acc, x, y, z):
+    """FNV-1a of a leaf's 512 vectors as the accessor reads them, components fastest."""
+    vals = []
+    for i in range(8):
+        for j in range(8):
+            for k in range(8):
+                vals.extend(acc.getValue((x + i, y + j, z + k)))
+    return fnv1a(vals)
+
+
+def expected_vec3(out, files):
+    """expected() for the Vec3 grids: every value a vector of three components."""
+    rng = random.Random(20261219)
+    out.write(
+        "# Written by scripts/vdb_fixtures.py from what OpenVDB reads back (Vec3 grids).\n"
+        "# grid FILE NAME type=T background=B0,B1,B2 leaves=N tiles=N active=N"
+        " scale=X,Y,Z translation=X,Y,Z\n"
+        "# tile FILE NAME X Y Z LOG2 B0,B1,B2 ACTIVE   (active, or not the background)\n"
+        "# leaf FILE NAME X Y Z FNV1A64   (of the 512 vectors' f32 bits, x<<6|y<<3|z, component"
+        " fastest)\n"
+        "# voxel FILE NAME I J K B0,B1,B2              (the accessor's value, f32 bits in hex)\n"
+        "# trilinear FILE NAME X Y Z V0,V1,V2         (index space, per component)\n"
+    )
+    for fname, kinds in files:
+        grids, _ = vdb.readAll(open_fixture(fname))
+        for g in sorted(grids, key=lambda g: g.name):
+            if g.name not in kinds:
+                continue
+            assert g.valueTypeName == "vec3s", g.valueTypeName
+            (sx, sy, sz), (tx, ty, tz) = TRANSFORMS[kinds[g.name]]
+            w = g.transform.indexToWorld((2, 3, 5))
+            assert all(
+                abs(a - b) < 1e-12 for a, b in zip(w, (2 * sx + tx, 3 * sy + ty, 5 * sz + tz)))
+            leaves, tiles = vec3_nodes(g)
+            assert len(leaves) == g.leafCount()
+            out.write(
+                f"grid {fname} {g.name} type={g.valueTypeName} background={vbits(g.background)}"
+                f" leaves={len(leaves)} tiles={len(tiles)} active={g.activeVoxelCount()}"
+                f" scale={sx!r},{sy!r},{sz!r} translation={tx!r},{ty!r},{tz!r}\n"
+            )
+            acc = g.getConstAccessor()
+            for (x, y, z), log2, v, active in tiles:
+                out.write(f"tile {fname} {g.name} {x} {y} {z} {log2} {vbits(v)} {int(active)}\n")
+            for x, y, z in leaves:
+                out.write(f"leaf {fname} {g.name} {x} {y} {z} {vec3_fnv1a(acc, x, y, z):016x}\n")
+            corners = leaves + [t[0] for t in tiles]
+            lo = [min(c[a] for c in corners) for a in range(3)]
+            hi = [max(c[a] for c in corners) + 7 for a in range(3)]
+            hi = [min(h, 80) for h in hi]
+            pts = {tuple(rng.randint(lo[a] - 2, hi[a] + 2) for a in range(3)) for _ in range(100)}
+            for (x, y, z), log2, v, active in tiles:
+                e = (1 << log2) - 1
+                pts |= {(x, y, z), (x + e, y + e, z + e)}
+            pts |= {(5000, 0, 0), (-5000, -5000, -5000), (0, 0, 0), (-1, -1, -1)}
+            for ijk in sorted(pts):
+                out.write(f"voxel {fname} {g.name} {ijk[0]} {ijk[1]} {ijk[2]}"
+                          f" {vbits(acc.getValue(ijk))}\n")
+            for _ in range(30):
+                p = [rng.uniform(lo[a] - 2, hi[a] + 2) for a in range(3)]
+                b = [math.floor(c) for c in p]
+                f = [c - fl for c, fl in zip(p, b)]
+                v = [0.0, 0.0, 0.0]
+                for dx in (0, 1):
+                    for dy in (0, 1):
+                        for dz in (0, 1):
+                            wgt = ((f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1])
+                                   * (f[2] if dz else 1 - f[2]))
+                            val = acc.getValue((b[0] + dx, b[1] + dy, b[2] + dz))
+                            for c in range(3):
+                                v[c] += wgt * val[c]
+                out.write(f"trilinear {fname} {g.name} {p[0]!r} {p[1]!r} {p[2]!r}"
+                          f" {v[0]!r},{v[1]!r},{v[2]!r}\n")
+
+
+def write_rgb():
+    """The Vec3 fixtures: one cloud with every codec, half floats and NanoVDB."""
+    rgb = rgb_grid()
+    albedo = tiny_vec3("albedo", (0.9, 0.5, 0.25))
+    cloud = [rgb, albedo]
+    write("rgb_blosc.vdb", cloud)
+    write("rgb_zip.vdb", cloud, ZIP | MASK)
+    write("rgb_none.vdb", cloud, NONE)
+    write("rgb_blosc_nomask.vdb", cloud, BLOSC)
+    half = rgb.deepCopy()
+    half.saveFloatAsHalf = True
+    write("rgb_half.vdb", [half])
+    write("rgb_half_zip.vdb", [half], ZIP | MASK)
+    write("two_vec3.vdb", [tiny_vec3("a", (1.0, 2.0, 3.0)), tiny_vec3("b", (0.5, 0.5, 0.5))])
+    nano("rgb_blosc.vdb", "rgb_zip.nvdb", "-z")
+    nano("rgb_blosc.vdb", "rgb_blosc.nvdb", "-b")
 
 
 def write_minus_background():
@@ -405,14 +599,22 @@ def main():
     nano("transforms.vdb", "transforms_zip.nvdb", "-z")
     nano("mixed.vdb", "mixed_zip.nvdb", "-z")
     nano("mixed.vdb", "fp16_zip.nvdb", "-z", "--fp16", "-g", "smoke")
+    write_rgb()
 
-    for name in PACKED:
+    for name in PACKED + PACKED_VEC3:
         pack(name)
     write_expected()
 
 
 if __name__ == "__main__":
     if sys.argv[2] == "--expected-only":
+        write_expected()
+    elif sys.argv[3:] == ["--vec3-only"]:
+        # The Vec3 fixtures alone, the float ones left as committed (for adding them without
+        # rewriting every file: OpenVDB writes a new UUID each time).
+        write_rgb()
+        for name in PACKED_VEC3:
+            pack(name)
         write_expected()
     else:
         main()
