@@ -470,11 +470,18 @@ def expected_vec3(out, files):
                 out.write(f"tile {fname} {g.name} {x} {y} {z} {log2} {vbits(v)} {int(active)}\n")
             for x, y, z in leaves:
                 out.write(f"leaf {fname} {g.name} {x} {y} {z} {vec3_fnv1a(acc, x, y, z):016x}\n")
+            # Points over the leaves and the tiles' corners (capped at 80), and as many over
+            # the box of the voxels of which a component exceeds 1 (the cloud's core).
             corners = leaves + [t[0] for t in tiles]
             lo = [min(c[a] for c in corners) for a in range(3)]
-            hi = [max(c[a] for c in corners) + 7 for a in range(3)]
-            hi = [min(h, 80) for h in hi]
-            pts = {tuple(rng.randint(lo[a] - 2, hi[a] + 2) for a in range(3)) for _ in range(100)}
+            hi = [min(max(c[a] for c in corners) + 7, 80) for a in range(3)]
+            mixed = [it.min for it in g.iterOnValues()
+                     if it.count == 1 and max(it.value) > 1.0] or leaves
+            flo = [min(c[a] for c in mixed) for a in range(3)]
+            fhi = [max(c[a] for c in mixed) for a in range(3)]
+            boxes = [(lo, hi), (flo, fhi)]
+            pts = {tuple(rng.randint(b0[a] - 2, b1[a] + 2) for a in range(3))
+                   for b0, b1 in boxes for _ in range(100)}
             for (x, y, z), log2, v, active in tiles:
                 e = (1 << log2) - 1
                 pts |= {(x, y, z), (x + e, y + e, z + e)}
@@ -482,8 +489,9 @@ def expected_vec3(out, files):
             for ijk in sorted(pts):
                 out.write(f"voxel {fname} {g.name} {ijk[0]} {ijk[1]} {ijk[2]}"
                           f" {vbits(acc.getValue(ijk))}\n")
-            for _ in range(30):
-                p = [rng.uniform(lo[a] - 2, hi[a] + 2) for a in range(3)]
+            for n in range(60):
+                b0, b1 = boxes[n % 2]
+                p = [rng.uniform(b0[a] - 2, b1[a] + 2) for a in range(3)]
                 b = [math.floor(c) for c in p]
                 f = [c - fl for c, fl in zip(p, b)]
                 v = [0.0, 0.0, 0.0]

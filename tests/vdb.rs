@@ -1208,3 +1208,387 @@ fn majorants_bound_the_density_along_random_rays() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Vec3 grids as three channels (`ChromaticVdbGrid`).
+
+/// Component `c` of a Vec3 file's grid `grid`, as the reader gives it, as the nodes of an
+/// oracle (and of a float grid).
+fn component_nodes(file: &str, grid: &str) -> [Nodes; 3] {
+    let bytes = std::fs::read(fixture(file)).unwrap();
+    let raw = nulltrack::medium::__vdb_read_vec3_for_tests(&bytes, Some(grid)).unwrap();
+    std::array::from_fn(|c| Nodes {
+        background: raw.background[c],
+        scale: raw.scale,
+        translation: raw.translation,
+        leaves: raw
+            .leaves
+            .iter()
+            .map(|(o, v)| (*o, Box::new(std::array::from_fn(|i| v[i][c]))))
+            .collect(),
+        tiles: raw.tiles.iter().map(|&(o, l, v, _)| (o, l, v[c])).collect(),
+    })
+}
+
+/// Whether `d`, a grid's density at `p`, is the oracle's within the rounding of the grid's
+/// f32 frame coordinates (as `lookups_equal_the_trilinear_of_the_stored_voxels` derives).
+fn near_oracle(nodes: &Nodes, g: &VdbGrid, o: &Oracle, p: Vec3, d: f32) -> bool {
+    let (exact, big) = o.density(p);
+    let u = o.index(p);
+    let (first, _) = g.index_bounds().unwrap();
+    let coord: f64 = (0..3)
+        .map(|a| {
+            let frame = first[a].abs() as f64 + 130.0;
+            let w = frame + (nodes.translation[a] / nodes.scale[a]).abs();
+            (w + 3.0 * (u[a].abs() + frame) + 2.0) * f32::EPSILON as f64
+        })
+        .sum();
+    (d as f64 - exact).abs() <= big * (coord + 8.0 * f32::EPSILON as f64) + 1e-30
+}
+
+#[test]
+fn vec3_files_are_three_channels_end_to_end() {
+    use nulltrack::ChromaticVdbGrid;
+    use nulltrack::medium::ChromaticMedium;
+    for (vdb, nvdb) in [
+        ("rgb_blosc.vdb", Some("rgb_blosc.nvdb")),
+        ("rgb_half.vdb", None),
+    ] {
+        let g = ChromaticVdbGrid::open(fixture(vdb)).unwrap();
+        assert_eq!(g.name(), "density");
+        let n = nvdb.map(|f| ChromaticVdbGrid::open(fixture(f)).unwrap());
+        let nodes = component_nodes(vdb, "density");
+        let floats: Vec<VdbGrid> = nodes.iter().map(Nodes::grid).collect();
+        let oracles: Vec<Oracle> = nodes.iter().map(Nodes::oracle).collect();
+        assert_eq!(
+            (g.voxel_size(), g.translation(), g.index_bounds()),
+            (
+                nodes[0].scale,
+                nodes[0].translation,
+                floats[0].index_bounds()
+            )
+        );
+        // Every stored voxel is its components.
+        for (origin, _) in &nodes[0].leaves {
+            for i in 0..512 {
+                let ijk = [
+                    origin[0] + (i >> 6) as i32,
+                    origin[1] + (i >> 3 & 7) as i32,
+                    origin[2] + (i & 7) as i32,
+                ];
+                let want: [f32; 3] = std::array::from_fn(|c| floats[c].voxel(ijk));
+                assert_eq!(g.voxel(ijk), want, "{vdb} voxel {ijk:?}");
+                if let Some(n) = &n {
+                    assert_eq!(n.voxel(ijk), want, "{nvdb:?} voxel {ijk:?}");
+                }
+            }
+        }
+        // Each channel's density is bitwise the float grid's of its component (one shared
+        // location, three descents), the NanoVDB file's, and the oracle's to rounding.
+        let (lo, hi) = world_box(&nodes[0], &floats[0], 4.0);
+        let mut r = rng(vdb);
+        let mut differ = 0;
+        for _ in 0..50_000 {
+            let p = point_in(&mut r, lo, hi);
+            let d = g.densities(p);
+            for c in 0..3 {
+                assert_eq!(
+                    d[c].to_bits(),
+                    floats[c].density(p).to_bits(),
+                    "{vdb} {c} {p}"
+                );
+                assert_eq!(d[c].to_bits(), g.channel(c).density(p).to_bits());
+                assert!(
+                    near_oracle(&nodes[c], &floats[c], &oracles[c], p, d[c]),
+                    "{vdb} channel {c} at {p}: {}",
+                    d[c]
+                );
+            }
+            if let Some(n) = &n {
+                assert_eq!(d.map(f32::to_bits), n.densities(p).map(f32::to_bits), "{p}");
+            }
+            differ += (d[0] != d[1] && d[1] != d[2]) as usize;
+        }
+        assert!(
+            differ > 1000,
+            "{vdb}: the channels differ at {differ} points"
+        );
+        // The exact optical depths, per channel, against the oracles'.
+        for (ray, t_max) in rays(&nodes[0], &floats[0], 60, "vec3 depth rays") {
+            let medium = g.optical_depths(&ray, t_max).unwrap();
+            for c in 0..3 {
+                let exact = oracles[c].depth_to(&ray, t_max);
+                assert!(
+                    (exact - medium[c]).abs() <= 1e-9 * exact.max(1.0),
+                    "{vdb} {ray:?} channel {c}: {exact} vs {}",
+                    medium[c]
+                );
+            }
+        }
+    }
+    // Choosing the grid, and the errors of choosing.
+    let albedo = ChromaticVdbGrid::open_grid(fixture("rgb_blosc.vdb"), "albedo").unwrap();
+    assert_eq!(albedo.name(), "albedo");
+    assert_eq!(
+        albedo.densities(Vec3::new(0.75, 1.25, 1.75)),
+        [0.9, 0.5, 0.25]
+    );
+    let mixed = ChromaticVdbGrid::open(fixture("mixed.vdb")).unwrap();
+    assert_eq!(
+        (mixed.name(), mixed.voxel([1, 1, 1])),
+        ("velocity", [1.0, 2.0, 3.0])
+    );
+    match VdbGrid::open(fixture("rgb_blosc.vdb")) {
+        Err(e @ VdbError::NoFloatGrid { .. }) => {
+            assert!(e.to_string().contains("ChromaticVdbGrid"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        VdbGrid::open_grid(fixture("rgb_blosc.vdb"), "density"),
+        Err(VdbError::Unsupported { .. })
+    ));
+    assert!(matches!(
+        ChromaticVdbGrid::open(fixture("two_floats.vdb")),
+        Err(VdbError::NoVec3Grid { .. })
+    ));
+    assert!(matches!(
+        ChromaticVdbGrid::open_grid(fixture("rgb_blosc.vdb"), "nothing"),
+        Err(VdbError::NoSuchGrid { .. })
+    ));
+    assert!(matches!(
+        ChromaticVdbGrid::open(fixture("no such file.vdb")),
+        Err(VdbError::Io(_))
+    ));
+}
+
+/// A Vec3 grid of three channels of different shapes over the cloud's nodes: red the
+/// cloud, green half of it in even blocks and twice in odd ones, blue the square of it
+/// but nothing in the leaves below `y = 0`; tiles of different values per channel.
+fn rgb_cloud() -> nulltrack::ChromaticVdbGrid {
+    let n = cloud();
+    let leaves = n
+        .leaves
+        .iter()
+        .map(|(o, v)| {
+            let odd = (o[0] >> 3) & 1 == 1;
+            let vec = Box::new(std::array::from_fn(|i| {
+                let x = v[i];
+                [
+                    x,
+                    if odd { 2.0 * x } else { 0.5 * x },
+                    if o[1] < 0 { 0.0 } else { x * x / 6.0 },
+                ]
+            }));
+            (*o, vec)
+        })
+        .collect();
+    let tiles = n
+        .tiles
+        .iter()
+        .map(|&(o, l, v)| (o, l, [v, 0.5 * v, 3.0 - v]))
+        .collect();
+    nulltrack::ChromaticVdbGrid::from_leaves([0.0; 3], n.scale, n.translation, leaves, tiles)
+        .unwrap()
+}
+
+/// For random rays and every kind of majorants, over a file's Vec3 grid and `rgb_cloud`: at
+/// random distances and at both ends of every segment, every channel's density lies within
+/// its own bounds (`<= bounds[c]`, `|density - controls[c]| <= residuals[c]`), the shared
+/// rate is the largest bound, and outside the segments every channel is 0. Fixed seed; 300
+/// rays per grid and kind.
+#[test]
+fn vec3_majorants_bound_every_channel_along_random_rays() {
+    use nulltrack::ChromaticVdbGrid;
+    use nulltrack::medium::ChromaticMedium;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+    let grids = [
+        (
+            "rgb file",
+            ChromaticVdbGrid::open(fixture("rgb_blosc.vdb")).unwrap(),
+        ),
+        ("rgb cloud", rgb_cloud()),
+    ];
+    for (name, base) in &grids {
+        let (first, last) = base.index_bounds().unwrap();
+        // The content box, capped where the file's 128^3 tile stretches it.
+        let w = |i: i32, a: usize| (i as f64 * base.voxel_size()[a] + base.translation()[a]) as f32;
+        let lo = Vec3::from([0, 1, 2].map(|a| w(first[a] - 6, a)));
+        let hi = Vec3::from([0, 1, 2].map(|a| w(last[a].min(first[a] + 200) + 6, a)));
+        let span = (hi - lo).length();
+        for kind in [
+            VdbMajorantKind::Tree,
+            VdbMajorantKind::Grid(64),
+            VdbMajorantKind::Global,
+        ] {
+            let g = base.clone().with_majorants(kind).unwrap();
+            assert_eq!(g.majorant_kind(), kind);
+            let label = format!("vec3 random rays {name} {kind:?}");
+            let config = Config {
+                cases: 300,
+                failure_persistence: None,
+                rng_algorithm: RngAlgorithm::ChaCha,
+                ..Config::default()
+            };
+            let mut runner = TestRunner::new_with_rng(
+                config,
+                TestRng::from_seed(RngAlgorithm::ChaCha, &common::seed_bytes(&label)),
+            );
+            let strategy = (
+                proptest::array::uniform3(-0.5f32..1.5),
+                proptest::array::uniform3(-1.0f32..1.0),
+                prop_oneof![Just(f32::INFINITY), 0.0f32..2.0],
+                proptest::collection::vec(0.0f32..1.0, 16),
+            );
+            let result = runner.run(&strategy, |(o, d, t_frac, fracs)| {
+                let origin = lo + (hi - lo) * Vec3::from(o);
+                let Ok(ray) = Ray::new(origin, Vec3::from(d)) else {
+                    return Ok(());
+                };
+                let t_max = t_frac * span;
+                let segs: Vec<_> = g.majorants(&ray, t_max).collect();
+                let mut last = 0.0f32;
+                for s in &segs {
+                    prop_assert!(s.is_valid() && s.t_min >= last && s.t_max <= t_max);
+                    prop_assert!(s.majorant == s.bounds.iter().copied().fold(0.0, f32::max));
+                    last = s.t_max;
+                    let end = s.t_max.min(2.0 * span);
+                    let ts = fracs.iter().map(|f| s.t_min + f * (end - s.t_min)).chain([
+                        s.t_min,
+                        end,
+                        s.t_min.next_up(),
+                        end.next_down(),
+                    ]);
+                    for t in ts.filter(|t| *t >= s.t_min && *t <= end) {
+                        let x = g.densities(ray.at(t));
+                        for c in 0..3 {
+                            if x[c] > s.bounds[c] || (x[c] - s.controls[c]).abs() > s.residuals[c] {
+                                return Err(TestCaseError::fail(format!(
+                                    "channel {c}: density {x:?} at t = {t} outside {s:?}"
+                                )));
+                            }
+                        }
+                    }
+                }
+                for f in &fracs {
+                    let t = f * t_max.min(2.0 * span);
+                    if segs.iter().any(|s| t >= s.t_min && t <= s.t_max) {
+                        continue;
+                    }
+                    let x = g.densities(ray.at(t));
+                    prop_assert!(
+                        x == [0.0; 3],
+                        "densities {:?} at t = {} between segments",
+                        x,
+                        t
+                    );
+                }
+                Ok(())
+            });
+            if let Err(e) = result {
+                panic!("{label}: {e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn invalid_vec3_grids_are_typed_errors_naming_the_component() {
+    use nulltrack::ChromaticVdbGrid;
+    let leaf = |c: usize, x: f32| {
+        let mut l = Box::new([[1.0f32; 3]; 512]);
+        l[77][c] = x;
+        l
+    };
+    for (label, c, grid) in [
+        (
+            "negative voxel",
+            1,
+            ChromaticVdbGrid::from_leaves(
+                [0.0; 3],
+                [1.0; 3],
+                [0.0; 3],
+                vec![([0; 3], leaf(1, -0.5))],
+                vec![],
+            ),
+        ),
+        (
+            "NaN voxel",
+            2,
+            ChromaticVdbGrid::from_leaves(
+                [0.0; 3],
+                [1.0; 3],
+                [0.0; 3],
+                vec![([0; 3], leaf(2, f32::NAN))],
+                vec![],
+            ),
+        ),
+        (
+            "infinite tile",
+            0,
+            ChromaticVdbGrid::from_leaves(
+                [0.0; 3],
+                [1.0; 3],
+                [0.0; 3],
+                vec![],
+                vec![([8, 0, 0], 3, [f32::INFINITY, 0.0, 0.0])],
+            ),
+        ),
+        (
+            "negative background",
+            2,
+            ChromaticVdbGrid::from_leaves([0.0, 0.0, -1.0], [1.0; 3], [0.0; 3], vec![], vec![]),
+        ),
+    ] {
+        match grid {
+            Err(VdbError::InvalidGrid { reason, .. }) => {
+                assert!(
+                    reason.contains(&format!("component {c}")),
+                    "{label}: {reason}"
+                )
+            }
+            other => panic!("{label}: {other:?}"),
+        }
+    }
+    // Misaligned and overlapping nodes, and a degenerate map, as the float grid's.
+    let ok = || Box::new([[1.0f32; 3]; 512]);
+    assert!(
+        ChromaticVdbGrid::from_leaves(
+            [0.0; 3],
+            [1.0; 3],
+            [0.0; 3],
+            vec![([4, 0, 0], ok())],
+            vec![]
+        )
+        .is_err()
+    );
+    assert!(
+        ChromaticVdbGrid::from_leaves(
+            [0.0; 3],
+            [1.0; 3],
+            [0.0; 3],
+            vec![([0; 3], ok()), ([0; 3], ok())],
+            vec![]
+        )
+        .is_err()
+    );
+    assert!(
+        ChromaticVdbGrid::from_leaves(
+            [0.0; 3],
+            [0.0, 1.0, 1.0],
+            [0.0; 3],
+            vec![([0; 3], ok())],
+            vec![]
+        )
+        .is_err()
+    );
+    // An empty grid is vacuum in every channel.
+    use nulltrack::medium::ChromaticMedium;
+    let empty =
+        ChromaticVdbGrid::from_leaves([0.0; 3], [1.0; 3], [0.0; 3], vec![], vec![]).unwrap();
+    let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+    assert_eq!(empty.majorants(&ray, f32::INFINITY).count(), 0);
+    assert_eq!(empty.densities(Vec3::ZERO), [0.0; 3]);
+    assert!(empty.with_majorants(VdbMajorantKind::Grid(0)).is_err());
+}

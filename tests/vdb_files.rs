@@ -3,7 +3,8 @@
 //! mutated and hostile files.
 
 use nulltrack::medium::{
-    __vdb_grid_names_for_tests, __vdb_read_for_tests, VdbError, VdbReadForTests,
+    __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbError,
+    VdbReadForTests,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -517,6 +518,28 @@ fn every_truncation_is_an_error_but_at_a_nanovdb_segment_end() {
         assert_eq!(oks, segments, "{file}");
         assert!(start.elapsed() < Duration::from_secs(60));
     }
+    // Vec3 grids: half floats with ZIP, and a NanoVDB file (nanovdb_convert wrote one
+    // segment per grid: the cut after the first keeps "albedo").
+    for (file, name, segments) in [
+        ("rgb_half_zip.vdb", "density", 0),
+        ("rgb_zip.nvdb", "albedo", 1),
+    ] {
+        let bytes = fixture(file);
+        let full = __vdb_read_vec3_for_tests(&bytes, Some(name)).unwrap();
+        let mut oks = 0;
+        for len in 0..bytes.len() {
+            let (r, peak) = peak_of(|| __vdb_read_vec3_for_tests(&bytes[..len], Some(name)));
+            assert!(
+                peak <= 64 * bytes.len() + (4 << 20),
+                "{file} cut at {len}: {peak}"
+            );
+            if let Ok(g) = r {
+                assert_eq!(g, full, "{file} cut at {len}");
+                oks += 1;
+            }
+        }
+        assert_eq!(oks, segments, "{file}");
+    }
 }
 
 #[test]
@@ -528,14 +551,19 @@ fn mutated_files_give_errors_or_grids_never_panics() {
     // 1032 times for a compressed NanoVDB grid; these files' decoded grids are under 4 MiB).
     let mut rng = Pcg64::seed_from_u64(0x5eed_0013);
     let mut outcomes = [0usize; 2];
-    for (file, name, mutations) in [
-        ("two_floats.vdb", "a", 2000),
-        ("small_half_none.vdb", "density", 500),
-        ("small.nvdb", "density", 1000),
-        ("transforms_zip.nvdb", "uniform", 1000),
-        ("cloud_blosc.nvdb", "temperature", 500),
-        ("cloud_blosc.vdb", "temperature", 500),
-        ("cloud_zip.vdb", "density", 500),
+    // (file, grid, mutations, whether it is a Vec3 grid).
+    for (file, name, mutations, vec3) in [
+        ("two_floats.vdb", "a", 2000, false),
+        ("small_half_none.vdb", "density", 500, false),
+        ("small.nvdb", "density", 1000, false),
+        ("transforms_zip.nvdb", "uniform", 1000, false),
+        ("cloud_blosc.nvdb", "temperature", 500, false),
+        ("cloud_blosc.vdb", "temperature", 500, false),
+        ("cloud_zip.vdb", "density", 500, false),
+        ("rgb_blosc.vdb", "density", 500, true),
+        ("rgb_half_zip.vdb", "density", 500, true),
+        ("rgb_blosc.nvdb", "density", 300, true),
+        ("rgb_zip.nvdb", "albedo", 300, true),
     ] {
         let original = fixture(file);
         for _ in 0..mutations {
@@ -562,11 +590,284 @@ fn mutated_files_give_errors_or_grids_never_panics() {
                 };
                 b[at..at + width].copy_from_slice(&v[..width]);
             }
-            let (r, peak) = peak_of(|| __vdb_read_for_tests(&b, Some(name)));
-            outcomes[r.is_ok() as usize] += 1;
+            let (ok, peak) = peak_of(|| {
+                if vec3 {
+                    __vdb_read_vec3_for_tests(&b, Some(name)).is_ok()
+                } else {
+                    __vdb_read_for_tests(&b, Some(name)).is_ok()
+                }
+            });
+            outcomes[ok as usize] += 1;
             assert!(peak <= 64 * b.len() + (4 << 20), "{file}: {peak} bytes");
         }
     }
     // Both outcomes occur (mutated values read; mutated structure refused).
     assert!(outcomes[0] > 100 && outcomes[1] > 100, "{outcomes:?}");
+}
+
+// ---- Vec3 grids (tests/data/vdb/rgb_*, expected_vec3.txt). ----
+
+#[derive(Default)]
+struct ExpectedVec3 {
+    background: [u32; 3],
+    leaves: usize,
+    tiles_count: usize,
+    scale: [f64; 3],
+    translation: [f64; 3],
+    tiles: Vec<([i32; 3], u32, [u32; 3], bool)>,
+    leaf_hashes: Vec<([i32; 3], u64)>,
+    voxels: Vec<([i32; 3], [u32; 3])>,
+    trilinear: Vec<([f64; 3], [f64; 3])>,
+}
+
+/// expected_vec3.txt by (file, grid).
+fn expected_vec3() -> BTreeMap<(String, String), ExpectedVec3> {
+    let text = String::from_utf8(fixture("expected_vec3.txt")).unwrap();
+    let mut out: BTreeMap<(String, String), ExpectedVec3> = BTreeMap::new();
+    for line in text.lines().filter(|l| !l.starts_with('#')) {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let e = out.entry((f[1].to_string(), f[2].to_string())).or_default();
+        let int = |s: &str| s.parse::<i32>().unwrap();
+        let three = |s: &str| -> [String; 3] {
+            let v: Vec<&str> = s.split(',').collect();
+            assert_eq!(v.len(), 3, "{s}");
+            [0, 1, 2].map(|c| v[c].to_string())
+        };
+        let hex3 = |s: &str| three(s).map(|x| u32::from_str_radix(&x, 16).unwrap());
+        let f64s = |s: &str| three(s).map(|x| x.parse::<f64>().unwrap());
+        match f[0] {
+            "grid" => {
+                for kv in &f[3..] {
+                    let (k, v) = kv.split_once('=').unwrap();
+                    match k {
+                        "type" => assert_eq!(v, "vec3s"),
+                        "background" => e.background = hex3(v),
+                        "leaves" => e.leaves = v.parse().unwrap(),
+                        "tiles" => e.tiles_count = v.parse().unwrap(),
+                        "scale" => e.scale = f64s(v),
+                        "translation" => e.translation = f64s(v),
+                        _ => {}
+                    }
+                }
+            }
+            "tile" => e.tiles.push((
+                [int(f[3]), int(f[4]), int(f[5])],
+                f[6].parse().unwrap(),
+                hex3(f[7]),
+                f[8] == "1",
+            )),
+            "leaf" => e.leaf_hashes.push((
+                [int(f[3]), int(f[4]), int(f[5])],
+                u64::from_str_radix(f[6], 16).unwrap(),
+            )),
+            "voxel" => e
+                .voxels
+                .push(([int(f[3]), int(f[4]), int(f[5])], hex3(f[6]))),
+            "trilinear" => e.trilinear.push((
+                [
+                    f[3].parse().unwrap(),
+                    f[4].parse().unwrap(),
+                    f[5].parse().unwrap(),
+                ],
+                f64s(f[6]),
+            )),
+            other => panic!("unknown line {other}"),
+        }
+    }
+    out
+}
+
+/// Check Vec3 grid `g`, read from `file`, against OpenVDB's expectations `e`, component by
+/// component.
+fn check_vec3(file: &str, g: &VdbReadForTests<[f32; 3]>, e: &ExpectedVec3) {
+    let at = format!("{file} {}", g.name);
+    let bits = |v: [f32; 3]| v.map(f32::to_bits);
+    assert_eq!(bits(g.background), e.background, "{at}: background");
+    assert_eq!(g.scale, e.scale, "{at}: scale");
+    assert_eq!(g.translation, e.translation, "{at}: translation");
+    let tiles: Vec<_> = g
+        .tiles
+        .iter()
+        .map(|&(o, l, v, a)| (o, l, bits(v), a))
+        .collect();
+    assert_eq!(tiles.len(), e.tiles_count, "{at}: tile count");
+    assert_eq!(tiles, e.tiles, "{at}: tiles");
+    assert_eq!(g.leaves.len(), e.leaves, "{at}: leaf count");
+    let hashes: Vec<_> = g
+        .leaves
+        .iter()
+        .map(|(o, v)| (*o, fnv1a(&v.iter().flatten().copied().collect::<Vec<_>>())))
+        .collect();
+    assert_eq!(hashes, e.leaf_hashes, "{at}: leaves");
+    assert!(e.voxels.len() > 50);
+    for &(ijk, want) in &e.voxels {
+        assert_eq!(bits(g.value(ijk)), want, "{at}: voxel {ijk:?}");
+    }
+    assert_eq!(e.trilinear.len(), 60);
+    for &(p, want) in &e.trilinear {
+        let b = p.map(|c| c.floor());
+        let f = [0, 1, 2].map(|a| p[a] - b[a]);
+        let mut v = [0.0; 3];
+        for corner in 0..8 {
+            let d = [corner >> 2 & 1, corner >> 1 & 1, corner & 1];
+            let w: f64 = (0..3)
+                .map(|a| if d[a] == 1 { f[a] } else { 1.0 - f[a] })
+                .product();
+            let x = g.value([0, 1, 2].map(|a| b[a] as i32 + d[a]));
+            for c in 0..3 {
+                v[c] += w * x[c] as f64;
+            }
+        }
+        for c in 0..3 {
+            assert!(
+                (v[c] - want[c]).abs() <= 1e-12 * want[c].abs().max(1.0),
+                "{at}: trilinear {p:?} component {c}: {} vs {}",
+                v[c],
+                want[c]
+            );
+        }
+    }
+}
+
+fn read_vec3(file: &str, bytes: &[u8], name: &str) -> VdbReadForTests<[f32; 3]> {
+    __vdb_read_vec3_for_tests(bytes, Some(name)).unwrap_or_else(|e| panic!("{file} {name}: {e}"))
+}
+
+/// Vec3 files holding the same grids as the expectations' file.
+const VARIANTS_VEC3: [(&str, &str); 6] = [
+    ("rgb_zip.vdb", "rgb_blosc.vdb"),
+    ("rgb_none.vdb", "rgb_blosc.vdb"),
+    ("rgb_blosc_nomask.vdb", "rgb_blosc.vdb"),
+    ("rgb_half_zip.vdb", "rgb_half.vdb"),
+    ("rgb_zip.nvdb", "rgb_blosc.vdb"),
+    ("rgb_blosc.nvdb", "rgb_blosc.vdb"),
+];
+
+#[test]
+fn every_vec3_fixture_reads_what_openvdb_reads() {
+    let expected = expected_vec3();
+    assert_eq!(expected.len(), 5);
+    let mut checked = 0;
+    for ((file, grid), e) in &expected {
+        let files = std::iter::once(file.as_str())
+            .chain(VARIANTS_VEC3.iter().filter(|v| v.1 == file).map(|v| v.0));
+        for f in files {
+            let bytes = fixture(f);
+            check_vec3(f, &read_vec3(f, &bytes, grid), e);
+            checked += 1;
+        }
+    }
+    // rgb_blosc.vdb's two grids in it and its five variants, rgb_half.vdb's one in two
+    // files, two_vec3.vdb's two.
+    assert_eq!(checked, 2 * 6 + 2 + 2);
+    // The cloud's three components are three different fields, and half floats round.
+    let e = &expected[&("rgb_blosc.vdb".to_string(), "density".to_string())];
+    let distinct = |c: usize, d: usize| e.voxels.iter().filter(|v| v.1[c] != v.1[d]).count();
+    assert!(distinct(0, 1) > 25 && distinct(1, 2) > 25 && distinct(0, 2) > 25);
+    let h = &expected[&("rgb_half.vdb".to_string(), "density".to_string())];
+    assert_ne!(e.leaf_hashes, h.leaf_hashes);
+}
+
+#[test]
+fn vec3_openvdb_and_nanovdb_give_the_same_grids() {
+    for (nano, open) in VARIANTS_VEC3.iter().filter(|v| v.0.ends_with(".nvdb")) {
+        let (nb, ob) = (fixture(nano), fixture(open));
+        let names = __vdb_grid_names_for_tests(&nb).unwrap();
+        assert_eq!(names.len(), 2, "{names:?}");
+        for (name, ty) in names {
+            assert_eq!(ty, "Vec3f");
+            let (n, o) = (read_vec3(nano, &nb, &name), read_vec3(open, &ob, &name));
+            let bits = |g: &VdbReadForTests<[f32; 3]>| {
+                (
+                    g.background.map(f32::to_bits),
+                    g.tiles
+                        .iter()
+                        .map(|t| (t.0, t.1, t.2.map(f32::to_bits), t.3))
+                        .collect::<Vec<_>>(),
+                    g.leaves
+                        .iter()
+                        .map(|l| {
+                            (
+                                l.0,
+                                l.1.iter().map(|v| v.map(f32::to_bits)).collect::<Vec<_>>(),
+                            )
+                        })
+                        .collect::<Vec<_>>(),
+                )
+            };
+            assert_eq!(bits(&n), bits(&o), "{nano} vs {open}: {name}");
+            assert_eq!(n, o, "{nano} vs {open}: {name}");
+        }
+    }
+}
+
+#[test]
+fn vec3_grids_are_chosen_by_name_density_or_the_only_vec3_grid() {
+    let rgb = fixture("rgb_blosc.vdb");
+    let names = __vdb_grid_names_for_tests(&rgb).unwrap();
+    assert!(names.iter().all(|n| n.1 == "Tree_vec3s_5_4_3"), "{names:?}");
+    assert_eq!(
+        __vdb_read_vec3_for_tests(&rgb, None).unwrap().name,
+        "density"
+    );
+    assert_eq!(read_vec3("rgb_blosc.vdb", &rgb, "albedo").name, "albedo");
+    // A half-float Vec3 grid's type, as the float grids', without the suffix.
+    let half = __vdb_grid_names_for_tests(&fixture("rgb_half.vdb")).unwrap();
+    assert_eq!(half[0].1, "Tree_vec3s_5_4_3");
+    let nano = fixture("rgb_blosc.nvdb");
+    assert_eq!(
+        __vdb_read_vec3_for_tests(&nano, None).unwrap().name,
+        "density"
+    );
+
+    // The float reader refuses a Vec3 grid, naming the medium that reads it.
+    match __vdb_read_for_tests(&rgb, None) {
+        Err(e @ VdbError::NoFloatGrid { .. }) => {
+            assert!(e.to_string().contains("ChromaticVdbGrid"), "{e}")
+        }
+        other => panic!("{other:?}"),
+    }
+    for bytes in [&rgb, &nano] {
+        let f = feature(__vdb_read_for_tests(bytes, Some("density")));
+        assert!(
+            f.contains("Vec3 grid") && f.contains("ChromaticVdbGrid"),
+            "{f}"
+        );
+    }
+    // And the Vec3 reader a float grid.
+    let two = fixture("two_floats.vdb");
+    match __vdb_read_vec3_for_tests(&two, None) {
+        Err(VdbError::NoVec3Grid { available }) => assert_eq!(available.len(), 2),
+        other => panic!("{other:?}"),
+    }
+    let f = match __vdb_read_vec3_for_tests(&two, Some("a")) {
+        Err(VdbError::Unsupported { feature }) => feature,
+        other => panic!("{other:?}"),
+    };
+    assert!(f.contains("float grid") && f.contains("VdbGrid"), "{f}");
+    match __vdb_read_vec3_for_tests(&fixture("two_vec3.vdb"), None) {
+        Err(VdbError::AmbiguousVec3Grid { mut vec3_grids }) => {
+            vec3_grids.sort();
+            assert_eq!(vec3_grids, ["a", "b"]);
+        }
+        other => panic!("{other:?}"),
+    }
+    // Files of a float grid and a Vec3 grid: each reader takes its own.
+    for file in ["mixed.vdb", "mixed_zip.nvdb"] {
+        let mixed = fixture(file);
+        let v = __vdb_read_vec3_for_tests(&mixed, None).unwrap();
+        assert_eq!(v.name, "velocity");
+        assert_eq!(v.value([1, 2, 3]), [1.0, 2.0, 3.0], "{file}");
+        assert_eq!(v.value([4, 0, 0]), [0.0; 3], "{file}");
+        assert_eq!(__vdb_read_for_tests(&mixed, None).unwrap().name, "smoke");
+    }
+    let vec3 = fixture("vec3.vdb");
+    assert_eq!(
+        __vdb_read_vec3_for_tests(&vec3, None).unwrap().name,
+        "velocity"
+    );
+    match __vdb_read_vec3_for_tests(&vec3, Some("mask")) {
+        Err(VdbError::Unsupported { feature }) => assert!(feature.contains("bool grid")),
+        other => panic!("{other:?}"),
+    }
 }
