@@ -217,6 +217,31 @@ fn equal_channels_reproduce_monochrome_bitwise() {
     );
     let stack = ChannelStack::new([steep_ramp(), steep_ramp(), steep_ramp()]);
     check_equal("stack", &stack, &steep_ramp(), &ray, 1.0);
+    // A sparse Vec3 grid of three equal components and the float grid of the same values:
+    // the same trees, so the same segments and densities.
+    let leaves: Vec<([i32; 3], Box<[f32; 512]>)> = [[0, 0, 0], [8, 0, 0], [8, 8, 0], [16, 0, 8]]
+        .into_iter()
+        .map(|o| {
+            let v = Box::new(std::array::from_fn(|n| {
+                let x = (o[0] as usize + (n >> 6)) as f32;
+                0.5 + 0.1 * x + ((n * 37 + o[1] as usize) % 11) as f32 * 0.07
+            }));
+            (o, v)
+        })
+        .collect();
+    let tiles = vec![([0, 8, 8], 3, 0.8f32)];
+    let (h, t) = ([0.125; 3], [-0.5, -0.25, 0.0]);
+    let mono = nulltrack::VdbGrid::from_leaves(0.0, h, t, leaves.clone(), tiles.clone()).unwrap();
+    let rgb = nulltrack::ChromaticVdbGrid::from_leaves(
+        [0.0; 3],
+        h,
+        t,
+        leaves.iter().map(|(o, v)| (*o, Box::new(v.map(|x| [x; 3])))).collect(),
+        tiles.iter().map(|&(o, l, v)| (o, l, [v; 3])).collect(),
+    )
+    .unwrap();
+    let vray = Ray::new(Vec3::new(-1.0, 0.3, 0.4), Vec3::new(1.0, 0.2, 0.3)).unwrap();
+    check_equal("vdb grid", &rgb, &mono, &vray, f32::INFINITY);
 }
 
 /// A chromatic medium whose shared rates are the channels' average bound and residual
@@ -317,6 +342,19 @@ fn every_channel_is_unbiased() {
     let tinted_grid = TintedMedium::new(&mono_grid, sigma).unwrap();
     let tau = reference::voxel_optical_depth(&mono_grid, &dray, 2.0).unwrap();
     let tinted_exact = sigma.map(|s| (-(s as f64) * tau).exp());
+    // The Vec3 cloud written by OpenVDB (three different fields), along its diagonal: the
+    // exact reference per channel is its channel's exact optical depth, through `Channel`.
+    let rgb = nulltrack::ChromaticVdbGrid::open(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/vdb/rgb_blosc.vdb"
+    ))
+    .unwrap();
+    let vray = Ray::new(Vec3::new(0.75, -2.75, 2.375), Vec3::ONE).unwrap();
+    let rgb_exact = exact(&rgb, &vray, 6.0);
+    assert!(
+        rgb_exact.iter().all(|t| *t > 0.02 && *t < 0.9) && rgb_exact[0] != rgb_exact[2],
+        "{rgb_exact:?}"
+    );
 
     // (label, exact T per channel, a closure running the estimator on the medium)
     type Run<'a> = Box<dyn Fn(Est, u64) -> ([Welford; 3], ChromaticEstimate<3>) + 'a>;
@@ -350,6 +388,18 @@ fn every_channel_is_unbiased() {
             tinted_exact,
             true,
             Box::new(|e, s| channel_moments(e, &tinted_grid, &dray, 2.0, s)),
+        ),
+        (
+            "vdb rgb cloud",
+            rgb_exact,
+            true,
+            Box::new(|e, s| channel_moments(e, &rgb, &vray, 6.0, s)),
+        ),
+        (
+            "vdb rgb cloud, average rate",
+            rgb_exact,
+            false,
+            Box::new(|e, s| channel_moments(e, &AverageRate(&rgb), &vray, 6.0, s)),
         ),
         (
             "homogeneous, average rate",
