@@ -236,7 +236,10 @@ fn equal_channels_reproduce_monochrome_bitwise() {
         [0.0; 3],
         h,
         t,
-        leaves.iter().map(|(o, v)| (*o, Box::new(v.map(|x| [x; 3])))).collect(),
+        leaves
+            .iter()
+            .map(|(o, v)| (*o, Box::new(v.map(|x| [x; 3]))))
+            .collect(),
         tiles.iter().map(|&(o, l, v)| (o, l, [v; 3])).collect(),
     )
     .unwrap();

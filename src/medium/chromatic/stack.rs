@@ -9,8 +9,8 @@ use glam::Vec3;
 /// Its segments merge the channels' own: a new segment starts wherever some channel's
 /// does, and a channel with no segment over a piece is vacuum there (bound, control and
 /// residual 0). Each lookup asks every channel once. Use it for channels of different
-/// shapes (three [`VdbGrid`](crate::VdbGrid)s of a Vec3 grid's components, a different
-/// procedural field per channel); a medium that computes its channels together, such as
+/// shapes (a different procedural field per channel; [`ChromaticVdbGrid`](crate::ChromaticVdbGrid)
+/// merges its three component trees' walks with it); a medium that computes its channels together, such as
 /// [`ChromaticProcedural`](super::ChromaticProcedural) with a [`Tinted`](super::Tinted)
 /// field, shares the work between them instead.
 ///

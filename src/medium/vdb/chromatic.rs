@@ -56,16 +56,11 @@ use std::path::Path;
 ///     .unwrap();
 /// assert_eq!(grid.densities(Vec3::new(2.5, 3.0, 4.0)), [2.5, 1.0, 5.0]);
 /// let ray = Ray::new(Vec3::new(-5.0, 3.5, 3.5), Vec3::X).unwrap();
-/// // Over the leaf each channel is bounded by its own largest voxel; the walk by the largest.
-/// let over_leaf: Vec<_> = grid
-///     .majorants(&ray, f32::INFINITY)
-///     .filter(|s| s.t_min >= 5.0 && s.t_max <= 12.0)
-///     .collect();
-/// assert!(!over_leaf.is_empty());
-/// for s in over_leaf {
-///     assert!(s.bounds[0] >= 7.0 && s.bounds[1] >= 1.0 && s.bounds[2] >= 14.0);
-///     assert_eq!(s.majorant, s.bounds[2]);
-/// }
+/// // Where the ray crosses the leaf's last voxels (x = 7.5, t = 12.5) each channel is bounded
+/// // by its own largest voxel, and the walk samples at the largest bound.
+/// let s = grid.majorants(&ray, f32::INFINITY).find(|s| s.t_min <= 12.5 && s.t_max > 12.5).unwrap();
+/// assert!(s.bounds[0] >= 7.0 && s.bounds[1] >= 1.0 && s.bounds[2] >= 14.0);
+/// assert_eq!(s.majorant, s.bounds[2]);
 /// ```
 #[derive(Clone)]
 pub struct ChromaticVdbGrid {

@@ -134,6 +134,12 @@ pub struct VdbGrid {
 impl VdbGrid {
     /// The grid named `density` of the `.vdb` or `.nvdb` file at `path` (told apart by its
     /// content), or else the file's only float grid.
+    ///
+    /// A Vec3 grid is not one density and is never taken: a file whose only grids are Vec3
+    /// grids gives [`VdbError::NoFloatGrid`] (its message names [`ChromaticVdbGrid`]), and
+    /// [`open_grid`](Self::open_grid) of a Vec3 grid [`VdbError::Unsupported`]. Read it with
+    /// [`ChromaticVdbGrid`], whose [`channel(c)`](ChromaticVdbGrid::channel) is component `c`
+    /// as a `VdbGrid`.
     pub fn open(path: impl AsRef<Path>) -> Result<VdbGrid, VdbError> {
         let bytes = std::fs::read(path)?;
         VdbGrid::from_raw(read::read_grid(&bytes, None)?)
