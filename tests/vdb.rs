@@ -1270,7 +1270,7 @@ fn vec3_files_are_three_channels_end_to_end() {
         );
         // Every stored voxel is its components.
         for (origin, _) in &nodes[0].leaves {
-            for i in 0..512 {
+            for i in 0..512usize {
                 let ijk = [
                     origin[0] + (i >> 6) as i32,
                     origin[1] + (i >> 3 & 7) as i32,

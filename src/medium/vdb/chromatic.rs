@@ -113,6 +113,8 @@ impl ChromaticVdbGrid {
 
     /// A grid built from its nodes, as [`VdbGrid::from_leaves`] with a vector per voxel and
     /// per tile (component `c` for channel `c`). Errors as that does, naming the component.
+    // The argument types are `VdbGrid::from_leaves`'s with a vector per value.
+    #[allow(clippy::type_complexity)]
     pub fn from_leaves(
         background: [f32; 3],
         voxel_size: [f64; 3],
