@@ -393,18 +393,6 @@ fn every_channel_is_unbiased() {
             Box::new(|e, s| channel_moments(e, &tinted_grid, &dray, 2.0, s)),
         ),
         (
-            "vdb rgb cloud",
-            rgb_exact,
-            true,
-            Box::new(|e, s| channel_moments(e, &rgb, &vray, 6.0, s)),
-        ),
-        (
-            "vdb rgb cloud, average rate",
-            rgb_exact,
-            false,
-            Box::new(|e, s| channel_moments(e, &AverageRate(&rgb), &vray, 6.0, s)),
-        ),
-        (
             "homogeneous, average rate",
             exact(&fog, &ray, 1.0),
             false,
@@ -428,8 +416,35 @@ fn every_channel_is_unbiased() {
             .iter()
             .filter(move |e| bounding || !e.needs_bound())
     };
-    let n_tests: usize = cases.iter().map(|c| runs(c.2).count() * 3).sum();
+    // The VDB cloud with the main families (its lookups cost several times the others'):
+    // ratio, residual ratio, delta and spectral tracking, and ratio tracking at the average
+    // rate.
+    let vdb_runs: [(Est, bool); 5] = [
+        (Est::Ratio, true),
+        (Est::Residual, true),
+        (Est::Delta, true),
+        (Est::Spectral, true),
+        (Est::Ratio, false),
+    ];
+    let n_tests: usize =
+        cases.iter().map(|c| runs(c.2).count() * 3).sum::<usize>() + vdb_runs.len() * 3;
     let family = Family::new("every_channel_is_unbiased", ALPHA, n_tests);
+    for (j, &(est, bounding)) in vdb_runs.iter().enumerate() {
+        let seed = 10_000 + j as u64;
+        let (m, _) = if bounding {
+            channel_moments(est, &rgb, &vray, 6.0, seed)
+        } else {
+            channel_moments(est, &AverageRate(&rgb), &vray, 6.0, seed)
+        };
+        for c in 0..3 {
+            let rate = if bounding { "" } else { ", average rate" };
+            let _ = family.mean(
+                &format!("vdb rgb cloud{rate}, {est:?}, channel {c}"),
+                &m[c].moments(),
+                rgb_exact[c],
+            );
+        }
+    }
     for (i, (label, t, bounding, run)) in cases.iter().enumerate() {
         for (j, &est) in runs(*bounding).enumerate() {
             let (m, _) = run(est, (i * 100 + j) as u64);
