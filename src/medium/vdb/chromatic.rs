@@ -23,15 +23,16 @@ use std::path::Path;
 ///
 /// # Design: one tree per channel over a shared topology
 ///
-/// The grid holds three float trees built from the same leaves and tiles (so the same
-/// frame, top, tables and stored blocks, slot for slot) with the component values, rather
-/// than one tree whose voxels hold vectors. This reuses, unchanged, everything the float
-/// grid has and tests: its padded lookups, its per-node majorant hierarchy and its exact
-/// optical depth. The cost is the topology held three times: memory is `3 x 2916` bytes
-/// per leaf (the file's vectors take 6144) plus `3 x 16384` per region table; a lookup
-/// locates the point once (the channels share the frame) and descends each tree, three
-/// times a float lookup's table reads. A tree generic over its value would share the
-/// descent and the tables, at the price of a generic majorant hierarchy too.
+/// The grid holds three float trees built from the same leaves and tiles with the component
+/// values (so the same frame, and the same stored blocks in the leaves' order), rather than
+/// one tree whose voxels hold vectors. This reuses, unchanged, everything the float grid
+/// has and tests: its padded lookups, its per-node majorant hierarchy and its exact optical
+/// depth. The cost is the topology held three times: memory is `3 x 2916` bytes per leaf
+/// (the file's vectors take 6144) plus `3 x 16384` per region table. A lookup locates the
+/// point once and, in a leaf's cell, descends one tree to the block that is the same in all
+/// three and interpolates each channel's eight voxels; in a constant region's cell each
+/// tree is descended. A tree generic over its value would share the tables too, at the
+/// price of a generic majorant hierarchy.
 ///
 /// # Majorants
 ///
@@ -65,12 +66,14 @@ use std::path::Path;
 #[derive(Clone)]
 pub struct ChromaticVdbGrid {
     stack: ChannelStack<VdbGrid, 3>,
-    /// Whether the channels' frames are the same (they are, built from the same nodes and
-    /// map): then a lookup locates the point once.
+    /// Whether the channels' frames and stored blocks are the same (they are, built from the
+    /// same nodes and map): then a lookup locates the point and finds its block once.
     shared: bool,
 }
 
-/// Whether a point has the same frame coordinates in `a` as in `b`.
+/// Whether a point has the same frame coordinates in `a` as in `b`, and block `k` holds the
+/// same leaf in both (the blocks are stored in the leaves' order, which the readers and
+/// `from_leaves` give every channel alike).
 fn same_frame(a: &VdbGrid, b: &VdbGrid) -> bool {
     a.frame_world == b.frame_world
         && a.inv_voxel == b.inv_voxel
@@ -80,6 +83,7 @@ fn same_frame(a: &VdbGrid, b: &VdbGrid) -> bool {
         && a.tree.origin == b.tree.origin
         && a.tree.extent == b.tree.extent
         && std::mem::discriminant(&a.tree.top) == std::mem::discriminant(&b.tree.top)
+        && a.tree.blocks.len() == b.tree.blocks.len()
 }
 
 impl ChromaticVdbGrid {
@@ -246,21 +250,27 @@ impl fmt::Debug for ChromaticVdbGrid {
 impl ChromaticMedium<3> for ChromaticVdbGrid {
     type Majorants<'a> = StackMajorants<VdbMajorants<'a>, 3>;
 
-    /// The point located once in the shared frame, then each channel's tree descended:
-    /// bitwise each channel's [`VdbGrid::density`].
+    /// The point located once in the shared frame and, in a leaf's cell, its stored block
+    /// found once (the same block in every channel) and each channel's eight voxels
+    /// interpolated; in a constant region each channel's tree descended: bitwise each
+    /// channel's [`VdbGrid::density`].
     #[inline]
     fn densities(&self, p: Vec3) -> [f32; 3] {
         let [r, g, b] = self.stack.channels();
         if !self.shared {
             return [r.density(p), g.density(p), b.density(p)];
         }
-        // The channels share their frame (the same nodes and map): one location serves all.
+        // The channels share their frame and blocks (the same nodes and map): one location
+        // and one descent to a leaf's block serve all.
         match r.locate(p) {
-            Some((c, f)) => [
-                r.cell_density(c, f),
-                g.cell_density(c, f),
-                b.cell_density(c, f),
-            ],
+            Some((c, f)) => match r.descend(c, f) {
+                Ok(s) => [
+                    r.block_density(s, c, f),
+                    g.block_density(s, c, f),
+                    b.block_density(s, c, f),
+                ],
+                Err(v) => [v, g.cell_density(c, f), b.cell_density(c, f)],
+            },
             None => [r.background(), g.background(), b.background()],
         }
     }
