@@ -1313,6 +1313,35 @@ fn vec3_files_are_three_channels_end_to_end() {
             differ > 1000,
             "{vdb}: the channels differ at {differ} points"
         );
+        // OpenVDB's own trilinear values (expected_vec3.txt, index space): the oracle gives
+        // them to f64 rounding, and the medium the oracle's at the point in world space.
+        let expected = std::fs::read_to_string(fixture("expected_vec3.txt")).unwrap();
+        let mut seen = 0;
+        for line in expected.lines() {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() != 7 || f[0] != "trilinear" || f[1] != vdb || f[2] != "density" {
+                continue;
+            }
+            let u: [f64; 3] = [0, 1, 2].map(|a| f[3 + a].parse().unwrap());
+            let want: Vec<f64> = f[6].split(',').map(|x| x.parse().unwrap()).collect();
+            let p = Vec3::from(
+                [0, 1, 2].map(|a| (u[a] * nodes[0].scale[a] + nodes[0].translation[a]) as f32),
+            );
+            let d = g.densities(p);
+            for c in 0..3 {
+                let at_u = oracles[c].density_at_index(u).0;
+                assert!(
+                    (at_u - want[c]).abs() <= 1e-12 * want[c].abs().max(1.0),
+                    "{line}"
+                );
+                assert!(
+                    near_oracle(&nodes[c], &floats[c], &oracles[c], p, d[c]),
+                    "{line}: {d:?}"
+                );
+            }
+            seen += 1;
+        }
+        assert_eq!(seen, 60, "{vdb}");
         // The exact optical depths, per channel, against the oracles'.
         for (ray, t_max) in rays(&nodes[0], &floats[0], 60, "vec3 depth rays") {
             let medium = g.optical_depths(&ray, t_max).unwrap();

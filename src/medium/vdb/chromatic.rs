@@ -115,6 +115,12 @@ impl ChromaticVdbGrid {
         ChromaticVdbGrid::from_raw(read::read_grid(&bytes, Some(name))?)
     }
 
+    /// The names and types of the grids of the file at `path`, as [`VdbGrid::grid_names`]
+    /// (Vec3 grids are `Tree_vec3s_5_4_3` in OpenVDB files, `Vec3f` in NanoVDB files).
+    pub fn grid_names(path: impl AsRef<Path>) -> Result<Vec<(String, String)>, VdbError> {
+        VdbGrid::grid_names(path)
+    }
+
     /// A grid built from its nodes, as [`VdbGrid::from_leaves`] with a vector per voxel and
     /// per tile (component `c` for channel `c`). Errors as that does, naming the component.
     // The argument types are `VdbGrid::from_leaves`'s with a vector per value.
