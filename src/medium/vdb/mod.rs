@@ -1,8 +1,9 @@
 //! Sparse volumes from OpenVDB (`.vdb`) and NanoVDB (`.nvdb`) files: [`VdbGrid`], a
 //! [`Medium`] that looks its densities up in a sparse tree and walks that tree's per-node
-//! bounds as its majorants.
+//! bounds as its majorants, and [`ChromaticVdbGrid`], a Vec3 grid as three such channels.
 
 mod bytes;
+mod chromatic;
 mod codec;
 mod depth;
 mod error;
@@ -14,10 +15,13 @@ mod read;
 mod transform;
 mod tree;
 
+pub use chromatic::ChromaticVdbGrid;
 pub use error::VdbError;
 pub use majorants::{VdbMajorantKind, VdbMajorants};
 #[doc(hidden)]
-pub use read::{__vdb_grid_names_for_tests, __vdb_read_for_tests, VdbReadForTests};
+pub use read::{
+    __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbReadForTests,
+};
 
 use self::majorants::Hierarchy;
 use self::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};
@@ -130,6 +134,12 @@ pub struct VdbGrid {
 impl VdbGrid {
     /// The grid named `density` of the `.vdb` or `.nvdb` file at `path` (told apart by its
     /// content), or else the file's only float grid.
+    ///
+    /// A Vec3 grid is not one density and is never taken: a file whose only grids are Vec3
+    /// grids gives [`VdbError::NoFloatGrid`] (its message names [`ChromaticVdbGrid`]), and
+    /// [`open_grid`](Self::open_grid) of a Vec3 grid [`VdbError::Unsupported`]. Read it with
+    /// [`ChromaticVdbGrid`], whose [`channel(c)`](ChromaticVdbGrid::channel) is component `c`
+    /// as a `VdbGrid`.
     pub fn open(path: impl AsRef<Path>) -> Result<VdbGrid, VdbError> {
         let bytes = std::fs::read(path)?;
         VdbGrid::from_raw(read::read_grid(&bytes, None)?)
