@@ -529,6 +529,7 @@ fn main() {
     let core = std::env::args().any(|a| a == "--core");
     let costs_only = std::env::args().any(|a| a == "--costs");
     let wide = std::env::args().any(|a| a == "--wide");
+    let walk_only = std::env::args().any(|a| a == "--walk");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -580,13 +581,6 @@ fn main() {
         let g = tree.clone().with_majorants(kind).unwrap();
         kinds.push((kind, g, start.elapsed().as_secs_f64()));
     }
-    let half = (0.5 * h) as f32;
-    let bounds = Aabb::new(Vec3::splat(-half), Vec3::splat(1.0 - half)).unwrap();
-    let start = Instant::now();
-    let voxel = VoxelGrid::new([n; 3], bounds, data).unwrap();
-    let voxel_built = start.elapsed().as_secs_f64();
-    let voxel_global = voxel.clone().with_majorant_resolution([1; 3]).unwrap();
-    let voxel_64 = voxel.with_majorant_resolution([64.min(n); 3]).unwrap();
 
     println!(
         "cloud: {leaf_count} leaves, {active} active voxels ({:.1} % of the leaves' voxels), generated in {generated:.2} s",
@@ -604,12 +598,6 @@ fn main() {
             g.heap_bytes() as f64 / 1e6
         );
     }
-    println!(
-        "dense VoxelGrid::new of the same voxels: {voxel_built:.2} s, {:.1} MB of samples ({:.2} bytes per active voxel)",
-        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / 1e6,
-        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
-    );
-
     let (rays, t_max) = wavefront(rays, reps, if wide { 0.5 } else { 0.2 });
     let ratio = RatioTracking::default();
     let delta = DeltaTracking::default();
@@ -649,6 +637,21 @@ fn main() {
             bound / exact
         );
     }
+    if walk_only {
+        return;
+    }
+    let half = (0.5 * h) as f32;
+    let bounds = Aabb::new(Vec3::splat(-half), Vec3::splat(1.0 - half)).unwrap();
+    let start = Instant::now();
+    let voxel = VoxelGrid::new([n; 3], bounds, data).unwrap();
+    let voxel_built = start.elapsed().as_secs_f64();
+    let voxel_global = voxel.clone().with_majorant_resolution([1; 3]).unwrap();
+    let voxel_64 = voxel.with_majorant_resolution([64.min(n); 3]).unwrap();
+    println!(
+        "  dense VoxelGrid::new of the same voxels: {voxel_built:.2} s, {:.1} MB of samples ({:.2} bytes per active voxel)",
+        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / 1e6,
+        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
+    );
     for (label, spacing) in [
         (
             "ratio tracking's spacing under the global bound",

@@ -46,9 +46,15 @@ pub enum VdbMajorantKind {
     Global,
 }
 
-/// The cost of a segment, in tentative collisions, in the refinement rule of [`VdbMajorantKind::Tree`]
-/// (see there for the measurement).
-const SEGMENT_COST: f64 = 2.0;
+/// The cost of a majorant segment to the trackers, in tentative collisions (`C_S`): the
+/// flight that overshoots a segment's end and the restart in the next one. Used by the
+/// refinement rule of [`VdbMajorantKind::Tree`] and by its walk's coalescing of
+/// neighbouring nodes.
+const SEGMENT_COST: f64 = 1.0;
+
+/// The cost of a node the walk steps through, in tentative collisions (`C_V`): one DDA
+/// step (an empty node or one merged into its neighbour's segment costs it too).
+const VISIT_COST: f64 = 0.3;
 
 /// The factor by which a non-constant node's maximum is rounded up (see
 /// [`VoxelGrid`](crate::VoxelGrid)'s notes: the seven lerps can round past their operands).
@@ -109,6 +115,16 @@ pub(super) struct Hierarchy {
     /// it is the regions.
     skip: usize,
     background: f32,
+    /// Each level's cell edge per axis and its inverse (index units).
+    sizes: [[f64; 3]; DEPTH],
+    inv_sizes: [[f64; 3]; DEPTH],
+    /// The index map, inverted: `index = (world - translation) * inv_scale`.
+    translation: [f64; 3],
+    inv_scale: [f64; 3],
+    /// Whether the walk coalesces neighbouring nodes of different bounds where that pays
+    /// ([`VdbMajorantKind::Tree`]; the fixed grid and the global bound walk as their
+    /// anchors do).
+    coalesce: bool,
 }
 
 impl Hierarchy {
@@ -124,7 +140,27 @@ impl Hierarchy {
             levels: Default::default(),
             skip: 0,
             background: 0.0,
+            sizes: [[1.0; 3]; DEPTH],
+            inv_sizes: [[1.0; 3]; DEPTH],
+            translation: [0.0; 3],
+            inv_scale: [1.0; 3],
+            coalesce: false,
         }
+    }
+
+    /// Fill in what the walk derives from the levels: each level's cell size, and the
+    /// index map.
+    fn finish(mut self, grid: &VdbGrid) -> Hierarchy {
+        self.sizes[0] = self.size;
+        for l in 1..DEPTH {
+            let e = CHILDREN[(l - 1 + self.skip).min(CHILDREN.len() - 1)].1;
+            self.sizes[l] = [e; 3];
+        }
+        self.inv_sizes = self.sizes.map(|s| s.map(|x| 1.0 / x));
+        self.translation = grid.translation();
+        self.inv_scale = grid.voxel_size().map(|s| 1.0 / s);
+        self.coalesce = self.kind == VdbMajorantKind::Tree;
+        self
     }
 
     pub fn heap_bytes(&self) -> usize {
@@ -136,6 +172,10 @@ impl Hierarchy {
 
     /// The bounds of `kind` over `grid`.
     pub fn build(grid: &VdbGrid, kind: VdbMajorantKind) -> Hierarchy {
+        Hierarchy::build_levels(grid, kind).finish(grid)
+    }
+
+    fn build_levels(grid: &VdbGrid, kind: VdbMajorantKind) -> Hierarchy {
         let tree = &grid.tree;
         let mut h = Hierarchy {
             kind,
@@ -153,6 +193,8 @@ impl Hierarchy {
             h.origin = h.lo;
             h.size = extent;
             h.dims = [1; 3];
+            h.skip = 0;
+            h.levels = Default::default();
             h.levels[0] = vec![Node::of(tree.box_bounds(lo, hi))];
         };
         match kind {
@@ -188,7 +230,11 @@ impl Hierarchy {
                     h.size = [128.0; 3];
                     h.dims = dims;
                     h.skip = 1;
-                    build_regions(&mut h, tree, first, h_len);
+                    let bests = build_regions(&mut h, tree, first, h_len);
+                    if !h.root_pays(&bests, h_len) {
+                        global(&mut h);
+                        h.kind = VdbMajorantKind::Tree;
+                    }
                     return h;
                 }
                 let top = lo.map(|c| c.div_euclid(4096));
@@ -201,24 +247,95 @@ impl Hierarchy {
                 h.origin = top.map(|c| (c * 4096) as f64);
                 h.size = [4096.0; 3];
                 h.dims = dims;
-                build_tree(&mut h, tree, top, h_len);
+                let bests = build_tree(&mut h, tree, top, h_len);
+                if !h.root_pays(&bests, h_len) {
+                    global(&mut h);
+                    h.kind = VdbMajorantKind::Tree;
+                }
             }
         }
         h
     }
 }
 
-/// The refinement rule of [`VdbMajorantKind::Tree`]: refine a node of edge `edge` (index
-/// units) into children of edge `child_edge` when the tentative collisions a random ray
-/// saves, `(mubar - mean(mubar_child))` times the node's mean chord `2 edge h / 3`, exceed
-/// the cost of the extra segments it crosses, `edge / child_edge - 1` on average (Cauchy's
-/// formulas for isotropic chords of a cube), at [`SEGMENT_COST`] lookups each.
-fn refine(node: &Node, children: &[Node], edge: f64, child_edge: f64, h: f64) -> bool {
-    if !(node.max > node.min) {
-        return false;
+impl Hierarchy {
+    /// Whether walking the top grid beats one bound over the whole content (the root, left
+    /// unrefined) for a random chord of the content box, by the costs of [`choose`]: a
+    /// chord of the box `B` crosses top cell `c` (clipped to the box) with probability
+    /// `S_c / S_B` (Cauchy–Crofton: surface areas), along a mean chord `4 V_c / S_c`, at a
+    /// visit and the cell's own best cost `bests[c]` (computed for the whole cell, scaled
+    /// by the chord of its clipped part).
+    fn root_pays(&self, bests: &[f64], h: f64) -> bool {
+        let Some(root) = self.levels[0].iter().copied().reduce(|a, b| Node {
+            max: a.max.max(b.max),
+            min: a.min.min(b.min),
+            child: LEAF,
+        }) else {
+            return false;
+        };
+        let surface = |e: [f64; 3]| 2.0 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
+        let extent = [0, 1, 2].map(|a| self.hi[a] - self.lo[a]);
+        let (s_box, v_box) = (surface(extent), extent[0] * extent[1] * extent[2]);
+        if !(s_box > 0.0) {
+            return false;
+        }
+        let flat = flat_cost(&root, 4.0 * v_box / s_box * h);
+        let [dx, dy, dz] = self.dims;
+        let full = 2.0 * self.size[0].max(self.size[1]).max(self.size[2]) / 3.0 * h;
+        let mut refined = 0.0;
+        let mut i = 0;
+        for x in 0..dx {
+            for y in 0..dy {
+                for z in 0..dz {
+                    let c = [x, y, z];
+                    let e = [0, 1, 2].map(|a| {
+                        let lo = self.origin[a] + c[a] as f64 * self.size[a];
+                        ((lo + self.size[a]).min(self.hi[a]) - lo.max(self.lo[a])).max(0.0)
+                    });
+                    let s = surface(e);
+                    if s > 0.0 {
+                        let chord = 4.0 * e[0] * e[1] * e[2] / s * h;
+                        let own = flat_cost(&self.levels[0][i], chord).min(bests[i] * chord / full);
+                        refined += s / s_box * (VISIT_COST + own);
+                    }
+                    i += 1;
+                }
+            }
+        }
+        refined < flat
     }
-    let mean = children.iter().map(|c| c.max as f64).sum::<f64>() / children.len() as f64;
-    (node.max as f64 - mean) * (2.0 / 3.0) * edge * h > (edge / child_edge - 1.0) * SEGMENT_COST
+}
+
+/// The expected cost, in tentative collisions, of a node walked as one segment by a random
+/// chord through it of mean length `chord` (world units): a segment and its bound's optical
+/// depth; nothing for an empty node.
+fn flat_cost(node: &Node, chord: f64) -> f64 {
+    if node.max > 0.0 {
+        SEGMENT_COST + chord * node.max as f64
+    } else {
+        0.0
+    }
+}
+
+/// The refinement rule of [`VdbMajorantKind::Tree`], bottom-up: a node of edge `edge`
+/// (index units) walked as one segment costs a random chord through it [`flat_cost`] at its
+/// mean chord `2 edge h / 3` (`h` the voxel size); walked through its children of edge
+/// `edge / ratio` it costs, per child a chord crosses (`ratio` of them on average; child
+/// `c` is hit with probability `S_c / S`, Cauchy's formulas for isotropic chords of a
+/// cube), a visit ([`VISIT_COST`]) and the child's own best cost, whose mean over the
+/// children is `mean_child`. Returns the smaller cost and whether it is the refined one;
+/// a constant node is never refined.
+fn choose(node: &Node, edge: f64, h: f64, mean_child: f64, ratio: f64) -> (f64, bool) {
+    let flat = flat_cost(node, 2.0 * edge / 3.0 * h);
+    if !(node.max > node.min) {
+        return (flat, false);
+    }
+    let refined = ratio * (VISIT_COST + mean_child);
+    if refined < flat {
+        (refined, true)
+    } else {
+        (flat, false)
+    }
 }
 
 /// The bounds of a node over its children's.
@@ -298,14 +415,25 @@ fn region_nodes(tree: &Tree, r: [i64; 3]) -> RegionNodes {
 }
 
 /// Append region `(node, children)` to the levels below the top, its quads and their
-/// blocks where [`refine`] says so; `levels[0]` is the regions' level.
-fn attach(levels: &mut [Vec<Node>], (mut r, children): RegionNodes, h_len: f64) {
+/// blocks where [`choose`] says so; `levels[0]` is the regions' level. Returns the region's
+/// best cost.
+fn attach(levels: &mut [Vec<Node>], (mut r, children): RegionNodes, h: f64) -> f64 {
     let (e_region, e_quad, e_block) = (CHILDREN[0].1, CHILDREN[1].1, CHILDREN[2].1);
-    if let Some((mut quads, blocks)) = children
-        && refine(&r, &quads, e_region, e_quad, h_len)
-    {
-        for (q, kids) in quads.iter_mut().zip(blocks.chunks(64)) {
-            if refine(q, kids, e_quad, e_block, h_len) {
+    let Some((mut quads, blocks)) = children else {
+        levels[0].push(r);
+        return flat_cost(&r, 2.0 * e_region / 3.0 * h);
+    };
+    let mut quad_best = [(0.0, false); 64];
+    for (best, (q, kids)) in quad_best.iter_mut().zip(quads.iter().zip(blocks.chunks(64))) {
+        let chord = 2.0 * e_block / 3.0 * h;
+        let mean = kids.iter().map(|b| flat_cost(b, chord)).sum::<f64>() / kids.len() as f64;
+        *best = choose(q, e_quad, h, mean, e_quad / e_block);
+    }
+    let mean = quad_best.iter().map(|b| b.0).sum::<f64>() / quad_best.len() as f64;
+    let (best, refine) = choose(&r, e_region, h, mean, e_region / e_quad);
+    if refine {
+        for ((q, kids), b) in quads.iter_mut().zip(blocks.chunks(64)).zip(quad_best) {
+            if b.1 {
                 q.child = levels[2].len() as u32;
                 levels[2].extend_from_slice(kids);
             }
@@ -314,82 +442,94 @@ fn attach(levels: &mut [Vec<Node>], (mut r, children): RegionNodes, h_len: f64) 
         levels[1].extend_from_slice(&quads);
     }
     levels[0].push(r);
+    best
 }
 
 /// The tree's nodes when the grid's content spans more regions than an upper node holds:
 /// for every upper node of the top grid its regions, for every region that holds a table
 /// (or is constant next to a different neighbour) its quads and their blocks, kept where
-/// [`refine`] says so.
-fn build_tree(h: &mut Hierarchy, tree: &Tree, top: [i64; 3], h_len: f64) {
+/// [`choose`] says so. Returns each upper node's best cost.
+fn build_tree(h: &mut Hierarchy, tree: &Tree, top: [i64; 3], h_len: f64) -> Vec<f64> {
     let [dx, dy, dz] = h.dims;
     let mut tops = Vec::with_capacity(dx * dy * dz);
+    let mut bests = Vec::with_capacity(dx * dy * dz);
     let mut below: [Vec<Node>; 3] = Default::default();
     for x in 0..dx as i64 {
         for y in 0..dy as i64 {
             for z in 0..dz as i64 {
                 let u = [top[0] + x, top[1] + y, top[2] + z];
-                let mut regions: Vec<RegionNodes> = Vec::with_capacity(32768);
+                let lens = below.each_ref().map(Vec::len);
+                let first = lens[0];
+                let mut mean = 0.0;
                 for rx in 0..32 {
                     for ry in 0..32 {
                         for rz in 0..32 {
-                            regions.push(region_nodes(
-                                tree,
-                                [(u[0] << 5) + rx, (u[1] << 5) + ry, (u[2] << 5) + rz],
-                            ));
+                            let r = [(u[0] << 5) + rx, (u[1] << 5) + ry, (u[2] << 5) + rz];
+                            mean += attach(&mut below, region_nodes(tree, r), h_len);
                         }
                     }
                 }
-                let nodes: Vec<Node> = regions.iter().map(|r| r.0).collect();
-                let mut node = over(&nodes);
-                if refine(&node, &nodes, 4096.0, CHILDREN[0].1, h_len) {
-                    node.child = below[0].len() as u32;
-                    for r in regions {
-                        attach(&mut below, r, h_len);
+                mean /= 32768.0;
+                let mut node = over(&below[0][first..]);
+                let (best, refine) = choose(&node, 4096.0, h_len, mean, 4096.0 / CHILDREN[0].1);
+                if refine {
+                    node.child = first as u32;
+                } else {
+                    for (level, len) in below.iter_mut().zip(lens) {
+                        level.truncate(len);
                     }
                 }
                 tops.push(node);
+                bests.push(best);
             }
         }
     }
     let [regions, quads, blocks] = below;
     h.levels = [tops, regions, quads, blocks];
+    bests
 }
 
 /// The tree's nodes when the content spans at most an upper node's worth of regions: the
 /// regions over the content are the top grid (no upper node to step through), each with
-/// its quads and blocks where [`refine`] says so.
-fn build_regions(h: &mut Hierarchy, tree: &Tree, first: [i64; 3], h_len: f64) {
+/// its quads and blocks where [`choose`] says so. Returns each region's best cost.
+fn build_regions(h: &mut Hierarchy, tree: &Tree, first: [i64; 3], h_len: f64) -> Vec<f64> {
     let [dx, dy, dz] = h.dims;
     let mut levels: [Vec<Node>; 3] = Default::default();
+    let mut bests = Vec::with_capacity(dx * dy * dz);
     for x in 0..dx as i64 {
         for y in 0..dy as i64 {
             for z in 0..dz as i64 {
-                attach(
+                bests.push(attach(
                     &mut levels,
                     region_nodes(tree, [first[0] + x, first[1] + y, first[2] + z]),
                     h_len,
-                );
+                ));
             }
         }
     }
     let [regions, quads, blocks] = levels;
     h.levels = [regions, quads, blocks, Vec::new()];
+    bests
 }
 
-/// One level's DDA over a grid of cells.
+/// One level's DDA over a grid of cells (Amanatides and Woo: the crossings advance by a
+/// fixed step per axis).
 #[derive(Clone, Copy, Debug, Default)]
-struct Frame {
-    level: u32,
-    /// The index of the grid's first node in its level.
-    base: u32,
+struct Frame<'a> {
+    /// The grid's nodes, `z` fastest.
+    nodes: &'a [Node],
     dims: [u32; 3],
     cell: [u32; 3],
+    /// The last cell along each axis in the ray's direction: the frame ends there.
+    stop: [u32; 3],
     /// A bound on the steps left, independent of the arithmetic.
     steps: u32,
+    /// The grid's first corner.
     origin: [f64; 3],
-    size: [f64; 3],
     /// Where the ray leaves the current cell across each axis.
     next: [f64; 3],
+    /// The `t` the ray takes to cross a cell along each axis.
+    delta: [f64; 3],
     t: f64,
     end: f64,
 }
@@ -397,29 +537,39 @@ struct Frame {
 /// What a frame's step stopped at: the node's index in its level, its cell in the frame,
 /// and its stretch of `t`.
 struct Stop {
-    index: usize,
+    node: Node,
     cell: [u32; 3],
     t0: f64,
     t1: f64,
 }
 
 /// The majorant segments of a [`VdbGrid`] along a ray: one per node the hierarchical DDA
-/// stops at (consecutive nodes of equal bounds merged, empty ones skipped), in increasing
-/// `t`, over the ray's passage through the grid's content clipped to `[0, t_max]`, and the
+/// stops at (consecutive nodes of equal bounds merged, empty ones skipped; with
+/// [`VdbMajorantKind::Tree`], neighbours of different bounds coalesced where the optical
+/// depth the merge adds is at most what the segments it removes cost), in increasing `t`,
+/// over the ray's passage through the grid's content clipped to `[0, t_max]`, and the
 /// background's segments before and after it when the background is not 0.
 ///
-/// Each segment carries its node's largest voxel as `majorant`, its smallest as `control`,
-/// and their difference as `residual`. The walk allocates nothing; each level's DDA ends
-/// after at most as many steps as its grid has cells along the three axes.
+/// Each segment carries its nodes' largest voxel as `majorant`, their smallest as `control`
+/// (0 where it spans an empty node), and their difference as `residual`. The walk
+/// allocates nothing; each level's DDA ends after at most as many steps as its grid has
+/// cells along the three axes.
 #[derive(Clone)]
 pub struct VdbMajorants<'a> {
     h: &'a Hierarchy,
     o: [f64; 3],
     d: [f64; 3],
     inv: [f64; 3],
-    frames: [Frame; DEPTH],
+    /// The cell step along each axis: 1, or `-1` as a wrapping `u32`.
+    dir: [u32; 3],
+    frames: [Frame<'a>; DEPTH],
     depth: usize,
     pending: Option<MajorantSegment>,
+    /// The pending segment's own optical depth (its nodes' bounds over their stretches)
+    /// and the boundaries its merges removed: a coalescing merge may add at most
+    /// [`SEGMENT_COST`] per boundary removed.
+    own: f64,
+    removed: f64,
     tail: Option<MajorantSegment>,
     /// The nodes the DDA has stepped through so far (for the cost measurements).
     visited: u32,
@@ -428,7 +578,9 @@ pub struct VdbMajorants<'a> {
 impl<'a> VdbMajorants<'a> {
     pub(super) fn new(grid: &'a VdbGrid, ray: &Ray, t_max: f32) -> VdbMajorants<'a> {
         let h = &grid.majorants;
-        let (o, d) = grid.index_ray(ray);
+        let (ro, rd) = (ray.origin(), ray.dir());
+        let o = [0, 1, 2].map(|a| (ro[a] as f64 - h.translation[a]) * h.inv_scale[a]);
+        let d = [0, 1, 2].map(|a| rd[a] as f64 * h.inv_scale[a]);
         let inv = d.map(|x| {
             if x != 0.0 && (1.0 / x).is_finite() {
                 1.0 / x
@@ -441,9 +593,12 @@ impl<'a> VdbMajorants<'a> {
             o,
             d,
             inv,
+            dir: inv.map(|x| if x < 0.0 { u32::MAX } else { 1 }),
             frames: [Frame::default(); DEPTH],
             depth: 0,
             pending: None,
+            own: 0.0,
+            removed: 0.0,
             tail: None,
             visited: 0,
         };
@@ -476,30 +631,21 @@ impl<'a> VdbMajorants<'a> {
         }
         let (s0, s1) = (t0 as f32, t1 as f32);
         walk.pending = bg(0.0, s0);
+        walk.own = walk.pending.map_or(0.0, |p| depth_of(&p));
         walk.tail = bg(s1, t_max);
-        walk.push(0, 0, h.dims.map(|n| n as u32), h.origin, h.size, t0, t1);
+        walk.push(&h.levels[0], h.dims.map(|n| n as u32), h.origin, t0, t1);
         walk
     }
 
-    /// Start the DDA of a grid of `dims` cells of `size` from `origin` over `[t0, t1]`.
-    #[allow(clippy::too_many_arguments)]
+    /// Start the DDA of the next level's grid of `dims` cells, `nodes`, from `origin` over
+    /// `[t0, t1]`.
     #[inline]
-    fn push(
-        &mut self,
-        level: u32,
-        base: u32,
-        dims: [u32; 3],
-        origin: [f64; 3],
-        size: [f64; 3],
-        t0: f64,
-        t1: f64,
-    ) {
+    fn push(&mut self, nodes: &'a [Node], dims: [u32; 3], origin: [f64; 3], t0: f64, t1: f64) {
+        let (size, inv_size) = (self.h.sizes[self.depth], self.h.inv_sizes[self.depth]);
         let mut f = Frame {
-            level,
-            base,
+            nodes,
             dims,
             origin,
-            size,
             t: t0,
             end: t1,
             steps: dims[0] + dims[1] + dims[2] + 3,
@@ -510,30 +656,32 @@ impl<'a> VdbMajorants<'a> {
         // then comes at once. (For `c >= 0` truncation is the floor; NaN goes to 0.)
         for a in 0..3 {
             let p = self.o[a] + self.d[a] * t0;
-            let c = (p - origin[a]) / size[a];
-            f.cell[a] = if c >= 0.0 {
+            let c = (p - origin[a]) * inv_size[a];
+            let cell = if c >= 0.0 {
                 (c as u32).min(dims[a] - 1)
             } else {
                 0
             };
-        }
-        for a in 0..3 {
-            f.next[a] = self.crossing(&f, a);
+            f.cell[a] = cell;
+            let inv = self.inv[a];
+            f.stop[a] = if inv < 0.0 { 0 } else { dims[a] - 1 };
+            if inv == 0.0 {
+                f.next[a] = f64::INFINITY;
+            } else {
+                let face = if inv > 0.0 { cell + 1 } else { cell };
+                let plane = origin[a] + face as f64 * size[a];
+                f.next[a] = ((plane - self.o[a]) * inv).max(t0);
+                f.delta[a] = size[a] * inv.abs();
+            }
         }
         self.frames[self.depth] = f;
         self.depth += 1;
-    }
-
-    #[inline]
-    fn crossing(&self, f: &Frame, a: usize) -> f64 {
-        crossing(self.o[a], self.d[a], self.inv[a], f, a)
     }
 
     /// The next node of the innermost frame; `None` when the frame is done. Advances the
     /// frame in place.
     #[inline(always)]
     fn step(&mut self) -> Option<Stop> {
-        let (o, d, inv) = (self.o, self.d, self.inv);
         let f = &mut self.frames[self.depth - 1];
         if !(f.t < f.end) || f.steps == 0 {
             return None;
@@ -548,24 +696,23 @@ impl<'a> VdbMajorants<'a> {
             2
         };
         let cell = f.cell;
-        let index = f.base as usize
-            + (cell[0] as usize * f.dims[1] as usize + cell[1] as usize) * f.dims[2] as usize
+        let index = (cell[0] as usize * f.dims[1] as usize + cell[1] as usize)
+            * f.dims[2] as usize
             + cell[2] as usize;
         let t0 = f.t;
         f.steps -= 1;
-        if f.next[axis] >= f.end {
+        let go = f.next[axis];
+        // At the last cell along the axis the frame ends, whatever the rounding of the
+        // accumulated crossings.
+        if go >= f.end || cell[axis] == f.stop[axis] {
             f.t = f.end;
         } else {
-            f.t = f.next[axis];
-            if d[axis] > 0.0 {
-                f.cell[axis] += 1;
-            } else {
-                f.cell[axis] -= 1;
-            }
-            f.next[axis] = crossing(o[axis], d[axis], inv[axis], f, axis);
+            f.t = go;
+            f.cell[axis] = cell[axis].wrapping_add(self.dir[axis]);
+            f.next[axis] = go + f.delta[axis];
         }
         Some(Stop {
-            index,
+            node: f.nodes[index],
             cell,
             t0,
             t1: f.t,
@@ -573,20 +720,10 @@ impl<'a> VdbMajorants<'a> {
     }
 }
 
-/// Where a ray of origin `o`, direction `d` and `1 / d` = `inv` along axis `a` leaves frame
-/// `f`'s current cell across that axis (never before `f.t`; infinity when it does not).
+/// A segment's majorant optical depth.
 #[inline(always)]
-fn crossing(o: f64, d: f64, inv: f64, f: &Frame, a: usize) -> f64 {
-    let c = f.cell[a];
-    let face = match (d > 0.0, inv == 0.0) {
-        (_, true) => return f64::INFINITY,
-        (true, false) if c + 1 == f.dims[a] => return f64::INFINITY,
-        (false, false) if c == 0 => return f64::INFINITY,
-        (true, false) => c + 1,
-        (false, false) => c,
-    };
-    let plane = f.origin[a] + face as f64 * f.size[a];
-    ((plane - o) * inv).max(f.t)
+fn depth_of(s: &MajorantSegment) -> f64 {
+    s.majorant as f64 * (s.t_max - s.t_min) as f64
 }
 
 impl Iterator for VdbMajorants<'_> {
@@ -594,26 +731,22 @@ impl Iterator for VdbMajorants<'_> {
 
     fn next(&mut self) -> Option<MajorantSegment> {
         while self.depth > 0 {
-            let Some(Stop {
-                index,
-                cell,
-                t0,
-                t1,
-            }) = self.step()
-            else {
+            let Some(Stop { node, cell, t0, t1 }) = self.step() else {
                 self.depth -= 1;
                 continue;
             };
             if !(t1 > t0) {
                 continue;
             }
-            let f = &self.frames[self.depth - 1];
-            let level = f.level as usize;
-            let node = self.h.levels[level][index];
             if node.child != LEAF && self.depth + self.h.skip < DEPTH {
-                let origin = [0, 1, 2].map(|k| f.origin[k] + cell[k] as f64 * f.size[k]);
-                let (n, edge) = CHILDREN[level + self.h.skip];
-                self.push(f.level + 1, node.child, [n; 3], origin, [edge; 3], t0, t1);
+                let level = self.depth - 1;
+                let size = self.h.sizes[level];
+                let origin = self.frames[level].origin;
+                let origin = [0, 1, 2].map(|k| origin[k] + cell[k] as f64 * size[k]);
+                let n = CHILDREN[level + self.h.skip].0;
+                let (first, len) = (node.child as usize, (n * n * n) as usize);
+                let nodes = &self.h.levels[level + 1][first..first + len];
+                self.push(nodes, [n; 3], origin, t0, t1);
                 continue;
             }
             if node.max == 0.0 {
@@ -648,32 +781,57 @@ impl VdbMajorants<'_> {
         self.visited
     }
 
-    /// Extend the pending segment with `seg` where they touch with equal bounds; otherwise
-    /// return the pending one and keep `seg`.
+    /// Extend the pending segment with `seg` where they touch with equal bounds, or (when
+    /// the walk coalesces) where the optical depth the merged bound adds over both, and
+    /// over the empty gap between them, is at most [`SEGMENT_COST`] per boundary the
+    /// merges removed; otherwise return the pending one and keep `seg`.
     #[inline]
     fn merge(&mut self, seg: MajorantSegment) -> Option<MajorantSegment> {
         if !(seg.t_max > seg.t_min) {
             return None;
         }
-        match &mut self.pending {
-            Some(p)
-                if p.t_max == seg.t_min
-                    && p.majorant == seg.majorant
-                    && p.control == seg.control =>
-            {
-                p.t_max = seg.t_max;
-                None
-            }
-            Some(p) => {
-                let mut seg = seg;
-                seg.t_min = seg.t_min.max(p.t_max);
-                std::mem::replace(p, seg).into()
-            }
-            None => {
-                self.pending = Some(seg);
-                None
+        let Some(p) = &mut self.pending else {
+            self.pending = Some(seg);
+            self.own = depth_of(&seg);
+            self.removed = 0.0;
+            return None;
+        };
+        let touching = p.t_max == seg.t_min;
+        let with = self.own + depth_of(&seg);
+        if touching && p.majorant == seg.majorant && p.control == seg.control {
+            p.t_max = seg.t_max;
+            self.own = with;
+            self.removed += 1.0;
+            return None;
+        }
+        if self.h.coalesce {
+            let hi = p.majorant.max(seg.majorant);
+            // The gap between them is empty nodes (density 0).
+            let lo = if touching {
+                p.control.min(seg.control)
+            } else {
+                0.0
+            };
+            let extra = hi as f64 * (seg.t_max - p.t_min) as f64 - with;
+            // A NaN extra (an infinite segment) never merges.
+            if extra <= SEGMENT_COST * (self.removed + 1.0) {
+                *p = MajorantSegment {
+                    t_min: p.t_min,
+                    t_max: seg.t_max,
+                    majorant: hi,
+                    control: lo,
+                    residual: hi - lo,
+                };
+                self.own = with;
+                self.removed += 1.0;
+                return None;
             }
         }
+        let mut seg = seg;
+        seg.t_min = seg.t_min.max(p.t_max);
+        self.own = depth_of(&seg);
+        self.removed = 0.0;
+        std::mem::replace(p, seg).into()
     }
 }
 
