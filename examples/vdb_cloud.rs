@@ -94,7 +94,7 @@ use nulltrack::medium::VdbMajorantKind;
 use nulltrack::simd::Vec3x16;
 use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
-    Aabb, DeltaTracking, Estimate, MajorantSegment, Medium, RatioTracking, Ray,
+    Aabb, DeltaTracking, Estimate, Loosened, MajorantSegment, Medium, RatioTracking, Ray,
     TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
@@ -121,6 +121,26 @@ const PEAK: f64 = 16.0;
 /// cloud's peak, as clouds and smoke plumes often have; the global bound is then twenty
 /// times looser over the rest of the cloud.
 const CORE: ([f64; 3], f64, f64) = ([0.56, 0.47, 0.52], 0.04, 20.0 * PEAK);
+
+/// With `--falloff`: the densest voxel of the production-like cloud, at the base of its
+/// largest ball's centre.
+const FALLOFF_PEAK: f64 = 64.0;
+
+/// With `--falloff`: the wisps' densest voxel, outside the balls' surfaces.
+const WISP_PEAK: f64 = 0.5;
+
+/// With `--falloff`: how far outside a ball's surface (in the units of `s`) the wisps reach.
+const WISP_REACH: f64 = 0.1;
+
+/// Which cloud (see the module's notes).
+#[derive(Clone, Copy, PartialEq)]
+enum Shape {
+    /// Near its peak in almost every `32^3` block: `PEAK` times an edge ramp and billows.
+    Billows,
+    /// A density that falls off from dense cores as `s^3` (`s` the depth below the
+    /// surface), denser at the base, with wisps outside.
+    Falloff,
+}
 
 fn hash(x: i64, y: i64, z: i64, seed: u32) -> f64 {
     let mut h = (x as u32).wrapping_mul(0x9E37_79B1)
@@ -162,7 +182,7 @@ fn value_noise(p: [f64; 3], cell: f64, seed: u32) -> f64 {
 /// The cloud's density at voxel `v` of an extent of `n` voxels: the union of the balls with
 /// a surface moved by two octaves of noise, and a density inside that varies by a factor of
 /// ten (billows), so that a global bound is loose.
-fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
+fn cloud(v: [i64; 3], n: f64, shape_kind: Shape, core: bool, scale: f64) -> f32 {
     let p = v.map(|c| c as f64 / n);
     let dense = if core {
         let d = [0, 1, 2].map(|a| p[a] - CORE.0[a]);
@@ -182,6 +202,22 @@ fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
         })
         .fold(f64::NEG_INFINITY, f64::max);
     let s = shape + ROUGHNESS * (noise - 0.5);
+    if shape_kind == Shape::Falloff {
+        // Height: full density up to y = 0.35 (the base), a third of it from y = 0.75 up.
+        let height = 1.0 - (2.0 / 3.0) * ((p[1] - 0.35) / 0.4).clamp(0.0, 1.0);
+        if s <= 0.0 {
+            if s <= -WISP_REACH {
+                return (scale * dense) as f32;
+            }
+            // Wisps: thin filaments where a third octave of noise is high.
+            let wisp = value_noise(p, 1.0 / 64.0, 3);
+            let w = ((wisp - 0.6) / 0.4).clamp(0.0, 1.0).powi(2) * (1.0 + s / WISP_REACH);
+            return (scale * (WISP_PEAK * w + dense)) as f32;
+        }
+        let billow = 0.3 + 0.7 * noise;
+        let body = s.min(1.0).powi(3);
+        return (scale * (FALLOFF_PEAK * body * billow * height + dense)) as f32;
+    }
     if s <= 0.0 {
         return (scale * dense) as f32;
     }
@@ -192,9 +228,14 @@ fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
 
 /// The cloud's leaves over an extent of `n` voxels (a multiple of 8): every block within
 /// reach of a ball that has a non-zero voxel.
-fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
+fn leaves(n: usize, shape: Shape, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
     let nb = (n / 8) as i64;
     let nf = n as f64;
+    let margin = if shape == Shape::Falloff {
+        WISP_REACH
+    } else {
+        0.0
+    };
     let mut out = Vec::new();
     for bx in 0..nb {
         for by in 0..nb {
@@ -203,7 +244,7 @@ fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> 
                 let reach = BALLS.iter().any(|(c, r)| {
                     let d = [0, 1, 2].map(|a| centre[a] - c[a]);
                     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-                        < r * (1.0 + ROUGHNESS * 0.5) + 7.0 / nf
+                        < r * (1.0 + ROUGHNESS * 0.5 + margin) + 7.0 / nf
                 });
                 if !reach {
                     continue;
@@ -217,6 +258,7 @@ fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> 
                             o[2] + (i & 7) as i64,
                         ],
                         nf,
+                        shape,
                         core,
                         scale,
                     )
@@ -530,6 +572,7 @@ fn main() {
     let costs_only = std::env::args().any(|a| a == "--costs");
     let wide = std::env::args().any(|a| a == "--wide");
     let walk_only = std::env::args().any(|a| a == "--walk");
+    let falloff = std::env::args().any(|a| a == "--falloff");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -551,19 +594,44 @@ fn main() {
             .expect("--rays N");
     }
     println!(
-        "vdb_cloud{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
+        "vdb_cloud{}{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
         if quick { " --quick" } else { "" },
+        if falloff { " --falloff" } else { "" },
         if core { " --core" } else { "" },
         if wide { " --wide" } else { "" }
     );
 
     let start = Instant::now();
-    let leaves = leaves(n, core, scale);
+    let shape = if falloff {
+        Shape::Falloff
+    } else {
+        Shape::Billows
+    };
+    let leaves = leaves(n, shape, core, scale);
     let generated = start.elapsed().as_secs_f64();
     let active: usize = leaves
         .iter()
         .map(|(_, v)| v.iter().filter(|&&x| x > 0.0).count())
         .sum();
+    let densest = leaves
+        .iter()
+        .flat_map(|(_, v)| v.iter())
+        .fold(0.0f32, |a, &b| a.max(b));
+    // How uneven the cloud is: the mean active voxel over the densest, and the share of the
+    // occupied 32^3 blocks whose densest voxel is above half the cloud's.
+    let mean_active = leaves
+        .iter()
+        .flat_map(|(_, v)| v.iter())
+        .filter(|&&x| x > 0.0)
+        .map(|&x| x as f64)
+        .sum::<f64>()
+        / active.max(1) as f64;
+    let mut quads = std::collections::HashMap::new();
+    for (o, v) in &leaves {
+        let m = quads.entry(o.map(|c| c >> 5)).or_insert(0.0f32);
+        *m = v.iter().fold(*m, |a, &b| a.max(b));
+    }
+    let dense_quads = quads.values().filter(|&&m| m > 0.5 * densest).count();
     let data = dense(n, &leaves);
     let leaf_count = leaves.len();
 
@@ -583,8 +651,14 @@ fn main() {
     }
 
     println!(
-        "cloud: {leaf_count} leaves, {active} active voxels ({:.1} % of the leaves' voxels), generated in {generated:.2} s",
+        "cloud: {leaf_count} leaves, {active} active voxels ({:.1} % of the leaves' voxels), densest voxel {densest:.1}, generated in {generated:.2} s",
         100.0 * active as f64 / (leaf_count * 512) as f64
+    );
+    println!(
+        "  the mean active voxel is {:.3} of the densest; {dense_quads} of {} occupied 32^3 blocks ({:.0} %) reach above half the densest",
+        mean_active / densest as f64,
+        quads.len(),
+        100.0 * dense_quads as f64 / quads.len() as f64
     );
     println!(
         "VdbGrid::from_leaves (tree + its majorants): {built:.2} s; heap {:.1} MB = {:.2} bytes per active voxel ({:.2} per leaf voxel)",
@@ -655,7 +729,7 @@ fn main() {
     for (label, spacing) in [
         (
             "ratio tracking's spacing under the global bound",
-            (1.0 / (scale * PEAK)) as f32,
+            1.0 / densest,
         ),
         ("one voxel apart", h as f32),
     ] {
@@ -799,4 +873,41 @@ fn main() {
             );
         }
     }
+
+    // Ratio tracking is unbiased at any rate and its variance falls as the rate rises
+    // (`exp(-integral (2 mu - mu^2 / rate))`): each structure at its best factor `k` on its
+    // bounds, on a quarter of the rays (batched).
+    println!(
+        "\nratio tracking at k x the bounds (Loosened), batched, {} rays x {reps}: the best k of each structure",
+        rays.len() / reps / 4
+    );
+    let quarter = rays.len() / 4 / reps * reps;
+    let (few, few_t) = (&rays[..quarter], &t_max[..quarter]);
+    let mut best = Vec::new();
+    for kind in [VdbMajorantKind::Tree, VdbMajorantKind::Global] {
+        let g = by_kind(kind);
+        let mut top = (0.0f64, 0.0f32);
+        for k in [1.0f32, 2.0, 4.0, 8.0] {
+            let m = Loosened::new(g, k).unwrap();
+            let r = run(&ratio, &m, few, few_t, reps, false);
+            println!(
+                "  ratio k {k:<2} {:<9} variance {:.5}  {:7.1} ns/estimate  {:6.2} collisions/estimate  efficiency {:.3e}",
+                format!("{kind:?}"),
+                r.variance,
+                r.seconds * 1e9 / r.estimates as f64,
+                r.collisions as f64 / r.estimates as f64,
+                r.efficiency()
+            );
+            if r.efficiency() > top.0 {
+                top = (r.efficiency(), k);
+            }
+        }
+        best.push(top);
+    }
+    println!(
+        "  ratio best k: Tree k = {}, Global k = {}: Tree / Global = {:.2} (target >= 3)",
+        best[0].1,
+        best[1].1,
+        best[0].0 / best[1].0
+    );
 }

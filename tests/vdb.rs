@@ -640,9 +640,16 @@ fn the_background_outside_has_segments_too() {
         assert_eq!(w[0].t_max, w[1].t_min, "{segs:?}");
     }
     assert!(segs.iter().all(|s| s.majorant >= 0.05));
+    // The ray (index y = z = 10.24, unit voxels of 1/1024) reads the tile's 0.75 over
+    // voxels 0 to 4095, the background elsewhere, and the two one-voxel ramps between them
+    // (mean 0.4); the leaves lie below z = 8, out of its stencil. In closed form, index
+    // units over 1024: background from x = -1024 to -1 and 4096 to 9216, the ramps, the
+    // tile. (An adaptive quadrature of the density over the segments is no check here:
+    // where the tree walks the content as one segment, the one-voxel ramps inside it
+    // escape its error estimate.)
+    let exact = (0.05 * 1023.0 + 0.4 + 0.75 * 4095.0 + 0.4 + 0.05 * 5120.0) / 1024.0;
     let tau = reference::optical_depth(&g, &ray, 10.0, 1e-9).unwrap();
-    let quad = reference::integrate_segments(&g, &ray, 10.0, 1e-9, |mu, _| mu).unwrap();
-    assert!((tau - quad).abs() < 1e-6 * quad, "{tau} vs {quad}");
+    assert!((tau - exact).abs() < 1e-6 * exact, "{tau} vs {exact}");
     assert_eq!(g.optical_depth(&ray, f32::INFINITY), Some(f64::INFINITY));
 }
 

@@ -260,13 +260,15 @@ impl Hierarchy {
 
 impl Hierarchy {
     /// Whether walking the top grid beats one bound over the whole content (the root, left
-    /// unrefined) for a random chord of the content box, by the costs of [`choose`]: a
-    /// chord of the box `B` crosses top cell `c` (clipped to the box) with probability
-    /// `S_c / S_B` (Cauchy–Crofton: surface areas), along a mean chord `4 V_c / S_c`, at a
-    /// visit and the cell's own best cost `bests[c]` (computed for the whole cell, scaled
-    /// by the chord of its clipped part).
+    /// unrefined) for a random chord of the content box `B`, by the costs of [`choose`]: a
+    /// chord of `B` crosses top cell `c` (clipped to the box) with probability `S_c / S_B`
+    /// and an internal face of area `A` with probability `2 A / S_B` (Cauchy–Crofton), and
+    /// a cell's mean chord is `4 V_c / S_c`; a crossed cell costs a visit and its own best
+    /// cost `bests[c]` (computed for the whole cell, scaled by the chord of its clipped
+    /// part), a crossed face between cells of different bounds a segment.
     fn root_pays(&self, bests: &[f64], h: f64) -> bool {
-        let Some(root) = self.levels[0].iter().copied().reduce(|a, b| Node {
+        let nodes = &self.levels[0];
+        let Some(root) = nodes.iter().copied().reduce(|a, b| Node {
             max: a.max.max(b.max),
             min: a.min.min(b.min),
             child: LEAF,
@@ -276,29 +278,40 @@ impl Hierarchy {
         let surface = |e: [f64; 3]| 2.0 * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
         let extent = [0, 1, 2].map(|a| self.hi[a] - self.lo[a]);
         let (s_box, v_box) = (surface(extent), extent[0] * extent[1] * extent[2]);
-        if !(s_box > 0.0) {
+        if !(s_box > 0.0) || !(root.max > root.min) {
             return false;
         }
         let flat = flat_cost(&root, 4.0 * v_box / s_box * h);
         let [dx, dy, dz] = self.dims;
         let full = 2.0 * self.size[0].max(self.size[1]).max(self.size[2]) / 3.0 * h;
+        // A cell's extents clipped to the box.
+        let clipped = |c: [usize; 3]| {
+            [0, 1, 2].map(|a| {
+                let lo = self.origin[a] + c[a] as f64 * self.size[a];
+                ((lo + self.size[a]).min(self.hi[a]) - lo.max(self.lo[a])).max(0.0)
+            })
+        };
+        let stride = [dy * dz, dz, 1];
         let mut refined = 0.0;
-        let mut i = 0;
         for x in 0..dx {
             for y in 0..dy {
                 for z in 0..dz {
                     let c = [x, y, z];
-                    let e = [0, 1, 2].map(|a| {
-                        let lo = self.origin[a] + c[a] as f64 * self.size[a];
-                        ((lo + self.size[a]).min(self.hi[a]) - lo.max(self.lo[a])).max(0.0)
-                    });
+                    let i = x * stride[0] + y * stride[1] + z;
+                    let e = clipped(c);
                     let s = surface(e);
-                    if s > 0.0 {
-                        let chord = 4.0 * e[0] * e[1] * e[2] / s * h;
-                        let own = flat_cost(&self.levels[0][i], chord).min(bests[i] * chord / full);
-                        refined += s / s_box * (VISIT_COST + own);
+                    if !(s > 0.0) {
+                        continue;
                     }
-                    i += 1;
+                    let chord = 4.0 * e[0] * e[1] * e[2] / s * h;
+                    let own = flat_cost(&nodes[i], chord).min(bests[i] * chord / full);
+                    refined += s / s_box * (VISIT_COST + own);
+                    for a in 0..3 {
+                        if c[a] + 1 < self.dims[a] && differ(&nodes[i], &nodes[i + stride[a]]) {
+                            let area = e[(a + 1) % 3] * e[(a + 2) % 3];
+                            refined += SEGMENT_COST * 2.0 * area / s_box;
+                        }
+                    }
                 }
             }
         }
@@ -306,31 +319,54 @@ impl Hierarchy {
     }
 }
 
-/// The expected cost, in tentative collisions, of a node walked as one segment by a random
-/// chord through it of mean length `chord` (world units): a segment and its bound's optical
-/// depth; nothing for an empty node.
-fn flat_cost(node: &Node, chord: f64) -> f64 {
-    if node.max > 0.0 {
-        SEGMENT_COST + chord * node.max as f64
-    } else {
-        0.0
-    }
+/// Whether the walk starts a new segment between two neighbouring nodes: their bounds
+/// differ, or either is refined (its children's bounds may).
+fn differ(a: &Node, b: &Node) -> bool {
+    a.max != b.max || a.min != b.min || a.child != LEAF || b.child != LEAF
 }
 
-/// The refinement rule of [`VdbMajorantKind::Tree`], bottom-up: a node of edge `edge`
-/// (index units) walked as one segment costs a random chord through it [`flat_cost`] at its
-/// mean chord `2 edge h / 3` (`h` the voxel size); walked through its children of edge
-/// `edge / ratio` it costs, per child a chord crosses (`ratio` of them on average; child
-/// `c` is hit with probability `S_c / S`, Cauchy's formulas for isotropic chords of a
-/// cube), a visit ([`VISIT_COST`]) and the child's own best cost, whose mean over the
-/// children is `mean_child`. Returns the smaller cost and whether it is the refined one;
-/// a constant node is never refined.
-fn choose(node: &Node, edge: f64, h: f64, mean_child: f64, ratio: f64) -> (f64, bool) {
+/// The internal faces of a grid of `n^3` children (`z` fastest) across which the walk
+/// starts a new segment ([`differ`]).
+fn differing_faces(children: &[Node], n: usize) -> f64 {
+    let mut count = 0usize;
+    for x in 0..n {
+        for y in 0..n {
+            for z in 0..n {
+                let i = (x * n + y) * n + z;
+                let c = [x, y, z];
+                for (a, step) in [n * n, n, 1].into_iter().enumerate() {
+                    if c[a] + 1 < n && differ(&children[i], &children[i + step]) {
+                        count += 1;
+                    }
+                }
+            }
+        }
+    }
+    count as f64
+}
+
+/// The tentative collisions of a random chord of mean length `chord` (world units) through
+/// a node walked at its bound.
+fn flat_cost(node: &Node, chord: f64) -> f64 {
+    chord * node.max as f64
+}
+
+/// The refinement rule of [`VdbMajorantKind::Tree`], bottom-up, in tentative collisions
+/// per random chord through a node of edge `edge` (index units; `h` the voxel size, world
+/// units): walked as one bound, [`flat_cost`] at its mean chord `2 edge h / 3`; walked
+/// through its `ratio^3` children, a visit ([`VISIT_COST`]) and the child's own best cost
+/// for each child the chord crosses (child `c` is hit with probability `S_c / S = 1 /
+/// ratio^2`: `ratio` children on average, Cauchy's formulas for isotropic chords), and a
+/// segment ([`SEGMENT_COST`]) for each internal face it crosses between children that
+/// [`differ`] (each face with probability `2 A / S = 1 / (3 ratio^2)`; `faces` of them).
+/// `mean_child` is the children's mean best cost. Returns the smaller cost and whether it
+/// is the refined one; a constant node is never refined.
+fn choose(node: &Node, edge: f64, h: f64, mean_child: f64, ratio: f64, faces: f64) -> (f64, bool) {
     let flat = flat_cost(node, 2.0 * edge / 3.0 * h);
     if !(node.max > node.min) {
         return (flat, false);
     }
-    let refined = ratio * (VISIT_COST + mean_child);
+    let refined = ratio * (VISIT_COST + mean_child) + SEGMENT_COST * faces / (3.0 * ratio * ratio);
     if refined < flat {
         (refined, true)
     } else {
@@ -423,17 +459,28 @@ fn attach(levels: &mut [Vec<Node>], (mut r, children): RegionNodes, h: f64) -> f
         levels[0].push(r);
         return flat_cost(&r, 2.0 * e_region / 3.0 * h);
     };
-    let mut quad_best = [(0.0, false); 64];
-    for (best, (q, kids)) in quad_best.iter_mut().zip(quads.iter().zip(blocks.chunks(64))) {
+    let mut quad_best = [0.0; 64];
+    let mut refined = [false; 64];
+    for ((best, refine), (q, kids)) in quad_best
+        .iter_mut()
+        .zip(refined.iter_mut())
+        .zip(quads.iter_mut().zip(blocks.chunks(64)))
+    {
         let chord = 2.0 * e_block / 3.0 * h;
         let mean = kids.iter().map(|b| flat_cost(b, chord)).sum::<f64>() / kids.len() as f64;
-        *best = choose(q, e_quad, h, mean, e_quad / e_block);
+        let faces = differing_faces(kids, 4);
+        (*best, *refine) = choose(q, e_quad, h, mean, e_quad / e_block, faces);
+        // Marked for the region's face count; the index is set below.
+        if *refine {
+            q.child = 0;
+        }
     }
-    let mean = quad_best.iter().map(|b| b.0).sum::<f64>() / quad_best.len() as f64;
-    let (best, refine) = choose(&r, e_region, h, mean, e_region / e_quad);
+    let mean = quad_best.iter().sum::<f64>() / quad_best.len() as f64;
+    let faces = differing_faces(&quads, 4);
+    let (best, refine) = choose(&r, e_region, h, mean, e_region / e_quad, faces);
     if refine {
-        for ((q, kids), b) in quads.iter_mut().zip(blocks.chunks(64)).zip(quad_best) {
-            if b.1 {
+        for ((q, kids), refine) in quads.iter_mut().zip(blocks.chunks(64)).zip(refined) {
+            if refine {
                 q.child = levels[2].len() as u32;
                 levels[2].extend_from_slice(kids);
             }
@@ -471,7 +518,9 @@ fn build_tree(h: &mut Hierarchy, tree: &Tree, top: [i64; 3], h_len: f64) -> Vec<
                 }
                 mean /= 32768.0;
                 let mut node = over(&below[0][first..]);
-                let (best, refine) = choose(&node, 4096.0, h_len, mean, 4096.0 / CHILDREN[0].1);
+                let faces = differing_faces(&below[0][first..], 32);
+                let ratio = 4096.0 / CHILDREN[0].1;
+                let (best, refine) = choose(&node, 4096.0, h_len, mean, ratio, faces);
                 if refine {
                     node.child = first as u32;
                 } else {
@@ -576,6 +625,7 @@ pub struct VdbMajorants<'a> {
 }
 
 impl<'a> VdbMajorants<'a> {
+    #[inline]
     pub(super) fn new(grid: &'a VdbGrid, ray: &Ray, t_max: f32) -> VdbMajorants<'a> {
         let h = &grid.majorants;
         let (ro, rd) = (ray.origin(), ray.dir());
