@@ -10,13 +10,29 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (2.)
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --scale 8 # densities x 8
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --falloff # the production-like cloud
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --walk # the walks and bounds only
 //! ```
+//!
+//! The clouds: by default the union of five balls whose surface two octaves of noise
+//! move, with a density inside of `16` times an edge ramp and billows (a factor of ten);
+//! it comes near its peak in almost every `32^3` block (67 % of the occupied ones reach
+//! above half the densest voxel; the mean active voxel is 0.29 of the densest).
+//! `--falloff` (production-like) keeps the balls but lets the density fall off from dense
+//! cores as `s^3` (`s` the depth below the surface, 1 at a ball's centre; peak 64, 56
+//! reached), thins
+//! it with height (full at the base, a third at the top) and adds wisps (at most 0.5) in
+//! a shell outside the surfaces: 3 % of the occupied `32^3` blocks reach above half the
+//! densest voxel, the mean active voxel is 0.041 of it. `--core` adds to either a small
+//! core of twenty times the default peak.
 //!
 //! It prints:
 //!
 //! 1. the cloud: leaves, active voxels (non-zero voxels of the leaves), the time to build
 //!    the [`VdbGrid`] from its leaves and each kind of majorants, and the medium's heap
-//!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels;
+//!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels; how
+//!    uneven it is (the mean active voxel over the densest, the share of the occupied
+//!    `32^3` blocks that reach above half the densest);
 //! 2. the costs, each alone: the majorant walk of every kind (CPU ns per ray, the nodes its
 //!    DDA visits, ns per node); each kind's majorant optical depth along the rays over the
 //!    exact one (how loose the bound is: the tentative collisions of ratio tracking per
@@ -30,7 +46,9 @@
 //!    scalar path and the SIMD-batched one;
 //! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
-//!    bound, and the tree's ratio to the other two.
+//!    bound, and the tree's ratio to the other two;
+//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1, 2, 4, 8; a quarter of
+//!    the rays, batched): each structure at its best rate.
 //!
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
@@ -44,40 +62,64 @@
 //! the time it waited; pin the process with `taskset -c 1`, so that the batch API runs on
 //! one rayon thread). Every timing is the best of three repetitions in the run.
 //!
-//! # What it measured (one pinned run each, a shared machine of 2 cores, load about 10)
+//! # What it measured (one pinned run each, a shared machine of 2 cores, load 5 to 10)
 //!
-//! `taskset -c 1 cargo run --release --example vdb_cloud` (17.9 million active voxels):
-//! Tree / Grid(64) efficiency 4.75 (delta, batched), 2.06 (delta, scalar), 14.1 (ratio,
-//! batched), 6.98 (ratio, scalar); Tree / Global 0.90, 0.91, 0.89, 0.89; sparse / dense time
-//! per tentative collision 0.58 to 1.17. The issue's 10x (delta) and 3x (ratio) against the
-//! global bound are not reached, and cannot be on this cloud with these rays: the costs
-//! section shows the bounds' optical depths along the rays at 4.35 (Tree), 1.56 (Grid(64))
-//! and 4.68 (Global) times the exact one, so the tree's bound is 1.08 times tighter than
-//! the global one (5.07 against 5.58 tentative collisions for delta, 12.1 against 13.1 for
-//! ratio): even a free walk would gain less than 1.1x. The voxels come near the peak in
-//! almost every `32^3` block (the billows vary on about 40 voxels), and the rays aim at the
-//! core, crossing little empty space; the tree's own bounds at leaf level are as tight as
-//! the `64^3` grid's (whose cells are leaves here), but their segments cost more than they
-//! save: the walk visits a node in about 40 ns, a segment costs the trackers 0.3 to 1.2
-//! tentative collisions (the flight that overshoots it), a collision 65 to 150 ns, so the
-//! refinement rule of [`VdbMajorantKind::Tree`] prices a segment at 2 collisions and stops
-//! at the regions on most of this cloud (6.2 nodes, 1.9 segments a ray).
+//! Efficiency ratios in the order delta batched, ratio batched, delta scalar, ratio
+//! scalar; the bounds' majorant optical depth along the rays over the exact one.
 //!
-//! `-- --scale 3` (optical depth 8.4 a ray instead of 2.8): Tree / Grid(64) 2.37, 1.46,
-//! 22.6, 14.7; Tree / Global 0.95, 1.04, 0.95, 0.99; bounds 3.75, 1.56 and 4.68 times the
-//! exact depth. Delta tracking then takes 6.7 tentative collisions with the tree against
-//! 10.6 with the global bound, and the time saved is spent on 3.7 segments a ray; ratio
-//! tracking's variance falls as its rate rises (`exp(-integral(2 mu - mu^2 / lambda))`), so
-//! a tighter rate buys no efficiency where `mu L` is large.
+//! | cloud, rays | active voxels | bounds: Tree, Grid(64), Global | Tree / Grid(64) | Tree / Global |
+//! | --- | --- | --- | --- | --- |
+//! | default | 17.9 M | 4.68, 1.56, 4.68 | 4.81, 14.1, 2.31, 7.61 | 1.05, 1.02, 1.10, 0.98 |
+//! | default `--wide` | 17.9 M | 7.71, 1.65, 7.71 | 3.57, 9.41, 1.99, 5.78 | 1.03, 1.00, 1.04, 1.03 |
+//! | default `--scale 3` | 17.9 M | 3.85, 1.56, 4.68 | 2.02, 22.9, 1.23, 13.7 | 0.95, 0.99, 0.96, 1.00 |
+//! | default `--core` | 17.9 M | 5.02, 1.63, 87.8 | 3.57, 13.5, 1.67, 6.73 | 5.44, 0.22, 4.69, 0.22 |
+//! | `--falloff` | 19.3 M | 7.24, 1.45, 21.4 | 3.28, 13.6, 1.50, 7.30 | 1.60, 0.48, 1.51, 0.49 |
+//! | `--falloff --wide` | 19.3 M | 10.3, 1.51, 55.0 | 3.52, 14.6, 1.83, 8.20 | 2.22, 0.61, 2.09, 0.65 |
+//! | `--falloff --core` | 19.3 M | 7.21, 1.53, 119 | 3.13, 12.8, 1.47, 6.57 | 5.35, 0.25, 4.87, 0.28 |
 //!
-//! `-- --wide` (rays at the whole box, optical depth 1.1 a ray): bounds 6.63 (Tree), 1.65
-//! (Grid(64)) and 7.71 (Global) times the exact depth; Tree / Grid(64) 3.63, 2.25, 9.29,
-//! 5.27; Tree / Global 0.87, 0.99, 0.88, 0.91. The `64^3` grid, 4.7 times tighter than the
-//! global bound, is itself 2.2 to 10 times less efficient than it: with 5.6 tentative
-//! collisions a delta estimate under the global bound there is little to save, and its 36
-//! segments a ray cost more. A 10x over the global bound needs rays whose global-bound
-//! collisions outnumber the tree's walk and collisions tenfold: far thicker or far more
-//! uneven media than this cloud.
+//! Sparse / dense time per tentative collision (ratio tracking, item 3): 0.52 to 1.11
+//! over these runs. Ratio tracking at its best factor `k` on each structure's bounds (of 1, 2, 4, 8:
+//! always 8, the efficiency still rising), Tree / Global: 1.00 (default `--wide`), 1.10
+//! (`--scale 3`), 0.58 (`--core`), 0.81 (`--falloff`), 1.10 (`--falloff --wide`), 0.56
+//! (`--falloff --core`).
+//!
+//! What the figures say:
+//!
+//! - On the default cloud the refinement rule of [`VdbMajorantKind::Tree`] now finds that
+//!   nothing beats the root and walks one segment a ray, as the global bound does (1.0
+//!   nodes and segments a ray, 105 ns a walk each), so Tree / Global is 1 within the
+//!   run's noise (it was 0.89 to 0.91 when the tree walked 6.2 nodes and 1.9 segments a
+//!   ray for a bound 1.08 times tighter). At `--scale 3` the tree refines (12.3 nodes,
+//!   1.5 segments a ray, a bound 1.22 times tighter) and breaks even.
+//! - The 10x (delta) and 3x (ratio) over the global bound are reached on none of these
+//!   clouds. For delta tracking the ratio is at most about `(C_E + D_G) / (C_E + D_T +
+//!   walk)`, `C_E` the fixed cost of an estimate (about 7 collisions), `D_G` and `D_T` the
+//!   collisions under each bound: with the dense core the global bound takes 108
+//!   collisions an estimate against the tree's 5.7 and the ratio is 4.7 to 5.4 (157
+//!   against 7.7 and 4.9 to 5.4 with the core in the falloff cloud); on the
+//!   falloff cloud 27 against 7.7 and 1.5 to 1.6. A tenfold gain needs a global bound some
+//!   hundred times the tree's along the rays.
+//! - Ratio tracking under the tree's bounds loses to the global bound wherever these
+//!   differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
+//!   the global rate, loose, is the better one at the trackers' `k = 1` (0.22 to 0.65).
+//!   At its best `k` each structure nears the limit `T^2 integral(mu^2 / M) integral(M)`
+//!   of `variance x collisions`, which a constant bound makes `L integral(mu^2)`; the
+//!   tree's bounds come no closer than that to the optimum `(integral mu)^2` (a rate in
+//!   proportion to the density), so the best-`k` ratio stays near 1 (0.56 to 1.10).
+//! - Against the `64^3` grid (pbrt-v4's) the tree is 3.3 to 4.8 times as efficient for
+//!   delta tracking batched, 6.7 to 23 for ratio tracking, but 1.2 to 2.3 for delta
+//!   tracking on the scalar path, where the grid's 79 segments a ray are cheap (0.4 to
+//!   0.6 collisions each) and its bound 2.5 to 5 times tighter than the tree's: the rule
+//!   does not refine to the leaves at `C_V = 0.3` a visit, since a leaf's chord holds at
+//!   most 0.6 tentative collisions on these clouds (`8 x 2 / 3` voxels of `1/512` at a
+//!   density up to 56).
+//!
+//! Which cloud stands for users' files: production clouds (Disney's cloud, Houdini and
+//! EmberGen smoke) have dense cores or regions and wispy, far less dense extents around
+//! them, which `--falloff` models (a model, not a measured file: its figures depend on the
+//! falloff chosen); the default cloud, near its peak almost everywhere, is the case where
+//! no bound can beat the global one by much, and `--core` the case of a small region far
+//! denser than the rest, where the tree's gain is largest.
 //!
 //! Lookups: a per-thread last-leaf cache measured no faster than the plain descent: 102.7
 //! against 102.0 ns at ratio tracking's spacing (10 % of the lookups in the leaf of the

@@ -628,6 +628,70 @@ fn empty_space_is_skipped() {
     }
 }
 
+/// `8^3` leaves (`64^3` unit-cube voxels of `1/64`), every voxel `thin` or 1 % more by a
+/// hash, and the leaf at block `(3, 3, 3)` all `core` if given.
+fn slab(thin: f32, core: Option<f32>) -> VdbGrid {
+    let mut leaves = Vec::new();
+    for x in 0..8 {
+        for y in 0..8 {
+            for z in 0..8 {
+                let o = [x * 8, y * 8, z * 8];
+                let v = match core {
+                    Some(c) if [x, y, z] == [3, 3, 3] => Box::new([c; 512]),
+                    _ => Box::new(std::array::from_fn(|n| {
+                        let h = hash(o[0] as i64 + n as i64, o[1] as i64, o[2] as i64);
+                        if h % 2 == 0 { thin } else { thin * 1.01 }
+                    })),
+                };
+                leaves.push((o, v));
+            }
+        }
+    }
+    VdbGrid::from_leaves(0.0, [1.0 / 64.0; 3], [0.0; 3], leaves, vec![]).unwrap()
+}
+
+/// The majorant optical depth of a ray's segments.
+fn bound_depth(g: &VdbGrid, ray: &Ray) -> f64 {
+    g.majorants(ray, f32::INFINITY)
+        .map(|s| s.majorant as f64 * (s.t_max - s.t_min) as f64)
+        .sum()
+}
+
+#[test]
+fn the_tree_walks_one_bound_where_refinement_gains_nothing() {
+    // Every node's bound within 1 % of the global one: refining, or cutting the ray into
+    // segments, costs more than it saves, so the tree walks the global bound's one segment.
+    let g = slab(2.0, None);
+    assert_eq!(g.majorant_kind(), VdbMajorantKind::Tree);
+    let global = g.clone().with_majorants(VdbMajorantKind::Global).unwrap();
+    let mut r = rng("one bound");
+    for _ in 0..200 {
+        let o = point_in(&mut r, Vec3::splat(-0.5), Vec3::splat(1.5));
+        let ray = Ray::new(o, unit_dir(&mut r)).unwrap();
+        let segs: Vec<_> = g.majorants(&ray, f32::INFINITY).collect();
+        let want: Vec<_> = global.majorants(&ray, f32::INFINITY).collect();
+        assert_eq!(segs, want, "{ray:?}");
+        assert!(segs.len() <= 1, "{segs:?}");
+    }
+    // A dense leaf in it: the tree refines around it, and a ray that misses it walks a
+    // bound close to the thin voxels' while the global bound is the core's.
+    let g = slab(2.0, Some(400.0));
+    let global = g.clone().with_majorants(VdbMajorantKind::Global).unwrap();
+    let ray = Ray::new(Vec3::new(-0.5, 0.8, 0.8), Vec3::X).unwrap();
+    let (tree, glob) = (bound_depth(&g, &ray), bound_depth(&global, &ray));
+    assert!(tree < 1.1 * 2.02 && glob > 399.0, "{tree} {glob}");
+    // Through the core: more than one segment, the core's bound only near it.
+    let ray = Ray::new(Vec3::new(-0.5, 0.43, 0.43), Vec3::X).unwrap();
+    let segs: Vec<_> = g.majorants(&ray, f32::INFINITY).collect();
+    assert!(segs.len() >= 3, "{segs:?}");
+    let dense: f32 = segs
+        .iter()
+        .filter(|s| s.majorant >= 400.0)
+        .map(|s| s.t_max - s.t_min)
+        .sum();
+    assert!(dense <= 48.0 / 64.0, "{segs:?}");
+}
+
 #[test]
 fn the_background_outside_has_segments_too() {
     let nodes = root_tile_nodes();

@@ -24,18 +24,26 @@ pub enum VdbMajorantKind {
     /// The walk starts from the regions over the grid's content when they are at most
     /// `32^3` (an upper node's worth), from the upper nodes otherwise, and descends into a
     /// node's children only where that pays, by a rule on the expected cost of a walk in
-    /// lookups: a random ray through a node of edge `E` (index units) crosses a chord of
-    /// mean length `2 E / 3` and, on average, `E / e` children of edge `e` (Cauchy's
-    /// formulas for isotropic chords of a cube), so refining saves `(mubar -
-    /// mean(mubar_child)) 2 E h / 3` tentative collisions (`h` the voxel size) for `E / e -
-    /// 1` extra segments; the node is refined when the saving exceeds their cost at
-    /// `C = 2` tentative collisions a segment, as measured on the `512^3` cloud
-    /// (`taskset -c 1 cargo run --release --example vdb_cloud -- --costs`): a segment
-    /// costs the trackers 0.3 to 1.0 tentative collisions (the flight that overshoots
-    /// it, the restart), a node of the walk 0.3 to 0.6 (about 40 ns against 65 to 150 ns a
-    /// collision), and a segment takes 1.6 to 3 nodes. Empty and constant nodes are
-    /// never refined, so empty space is crossed in one step per node. A grid spread over
-    /// more than `2^21` upper nodes (or whose top is hashed) gets one global bound instead.
+    /// tentative collisions, decided bottom-up: a random ray through a node of edge `E`
+    /// (index units) crosses a chord of mean length `2 E / 3`, so walked as one bound it
+    /// costs `mubar 2 E h / 3` collisions (`h` the voxel size); walked through its `r^3`
+    /// children it crosses `r` of them on average (each with probability `1 / r^2`,
+    /// Cauchy's formulas for isotropic chords) and each internal face with probability
+    /// `1 / (3 r^2)`, and costs a visit (`C_V = 0.3` collisions: one DDA step) and the
+    /// child's own best cost per child, and a segment (`C_S = 1` collision: the flight that
+    /// overshoots it, the restart) per face between children of different bounds. The
+    /// root, the content's box as one bound, is priced the same way against the top grid
+    /// (cells clipped to the box: `S_c / S_B`, `2 A / S_B`, chords `4 V_c / S_c`), and
+    /// where the tree gains nothing the grid walks one segment, as
+    /// [`Global`](Self::Global) does. Along the ray, neighbouring nodes of different bounds
+    /// are coalesced into one segment (the larger bound, the smaller control) while the
+    /// optical depth that adds is at most `C_S` per boundary removed. The costs were
+    /// measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1 cargo run
+    /// --release --example vdb_cloud -- --costs`): a node visit 15 to 30 ns, a tentative
+    /// collision 58 to 130 ns, a segment 0.4 to 1.2 collisions in the trackers. Empty and
+    /// constant nodes are never refined, so empty space is crossed in one step per node. A
+    /// grid spread over more than `2^21` upper nodes (or whose top is hashed) gets one
+    /// global bound instead.
     Tree,
     /// A fixed grid of `n^3` cells over the grid's content (pbrt-v4's `NanoVDBMedium` uses
     /// 64), each bounded by the voxels its index box reaches, widened by one voxel on every
