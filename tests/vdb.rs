@@ -640,7 +640,11 @@ fn slab(thin: f32, core: Option<f32>) -> VdbGrid {
                     Some(c) if [x, y, z] == [3, 3, 3] => Box::new([c; 512]),
                     _ => Box::new(std::array::from_fn(|n| {
                         let h = hash(o[0] as i64 + n as i64, o[1] as i64, o[2] as i64);
-                        if h % 2 == 0 { thin } else { thin * 1.01 }
+                        if h.is_multiple_of(2) {
+                            thin
+                        } else {
+                            thin * 1.01
+                        }
                     })),
                 };
                 leaves.push((o, v));

@@ -754,8 +754,7 @@ impl<'a> VdbMajorants<'a> {
             2
         };
         let cell = f.cell;
-        let index = (cell[0] as usize * f.dims[1] as usize + cell[1] as usize)
-            * f.dims[2] as usize
+        let index = (cell[0] as usize * f.dims[1] as usize + cell[1] as usize) * f.dims[2] as usize
             + cell[2] as usize;
         let t0 = f.t;
         f.steps -= 1;
