@@ -48,7 +48,7 @@
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
 //!    bound, and the tree's ratio to the other two;
 //! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1, 2, 4, 8; a quarter of
-//!    the rays, batched): each structure at its best rate.
+//!    the rays but with `--quick`, batched): each structure at its best rate.
 //!
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
@@ -69,50 +69,60 @@
 //!
 //! | cloud, rays | active voxels | bounds: Tree, Grid(64), Global | Tree / Grid(64) | Tree / Global |
 //! | --- | --- | --- | --- | --- |
-//! | default | 17.9 M | 4.68, 1.56, 4.68 | 4.81, 14.1, 2.31, 7.61 | 1.05, 1.02, 1.10, 0.98 |
-//! | default `--wide` | 17.9 M | 7.71, 1.65, 7.71 | 3.57, 9.41, 1.99, 5.78 | 1.03, 1.00, 1.04, 1.03 |
-//! | default `--scale 3` | 17.9 M | 3.85, 1.56, 4.68 | 2.02, 22.9, 1.23, 13.7 | 0.95, 0.99, 0.96, 1.00 |
-//! | default `--core` | 17.9 M | 5.02, 1.63, 87.8 | 3.57, 13.5, 1.67, 6.73 | 5.44, 0.22, 4.69, 0.22 |
-//! | `--falloff` | 19.3 M | 7.24, 1.45, 21.4 | 3.28, 13.6, 1.50, 7.30 | 1.60, 0.48, 1.51, 0.49 |
-//! | `--falloff --wide` | 19.3 M | 10.3, 1.51, 55.0 | 3.52, 14.6, 1.83, 8.20 | 2.22, 0.61, 2.09, 0.65 |
-//! | `--falloff --core` | 19.3 M | 7.21, 1.53, 119 | 3.13, 12.8, 1.47, 6.57 | 5.35, 0.25, 4.87, 0.28 |
+//! | default | 17.9 M | 4.68, 1.56, 4.68 | 4.90, 15.0, 2.02, 7.14 | 1.05, 0.98, 0.92, 1.02 |
+//! | default `--wide` | 17.9 M | 7.71, 1.65, 7.71 | 3.67, 9.63, 1.99, 5.17 | 1.03, 1.03, 0.99, 0.96 |
+//! | default `--scale 3` | 17.9 M | 3.86, 1.56, 4.68 | 2.05, 22.8, 1.21, 13.9 | 0.91, 0.98, 0.95, 1.03 |
+//! | default `--core` | 17.9 M | 5.24, 1.63, 87.8 | 3.67, 13.4, 1.73, 7.23 | 5.42, 0.21, 4.60, 0.23 |
+//! | `--falloff` | 19.3 M | 8.10, 1.45, 21.4 | 3.23, 17.3, 1.41, 9.55 | 1.75, 0.58, 1.37, 0.67 |
+//! | `--falloff --wide` | 19.3 M | 12.8, 1.51, 55.0 | 3.16, 17.3, 1.81, 10.2 | 1.94, 0.71, 2.00, 0.79 |
+//! | `--falloff --core` | 19.3 M | 7.76, 1.53, 119 | 3.04, 15.1, 1.57, 7.97 | 5.23, 0.29, 5.14, 0.33 |
+//! | `--quick` (128^3, CI) | 0.28 M | 4.72, 2.07, 5.07 | 4.51, 12.1, 2.72, 6.97 | 0.88, 0.85, 0.94, 0.96 |
 //!
-//! Sparse / dense time per tentative collision (ratio tracking, item 3): 0.52 to 1.11
-//! over these runs. Ratio tracking at its best factor `k` on each structure's bounds (of 1, 2, 4, 8:
-//! always 8, the efficiency still rising), Tree / Global: 1.00 (default `--wide`), 1.10
-//! (`--scale 3`), 0.58 (`--core`), 0.81 (`--falloff`), 1.10 (`--falloff --wide`), 0.56
-//! (`--falloff --core`).
+//! Sparse / dense time per tentative collision (ratio tracking, item 3): 0.51 to 1.11 over
+//! these runs. Ratio tracking at its best factor `k` on each structure's bounds (of 1, 2,
+//! 4, 8: always 8, the efficiency still rising), Tree / Global: 1.06 (default), 0.99
+//! (`--wide`), 1.08 (`--scale 3`), 0.57 (`--core`), 0.87 (`--falloff`), 1.21
+//! (`--falloff --wide`), 0.64 (`--falloff --core`), 0.98 (`--quick`).
 //!
 //! What the figures say:
 //!
 //! - On the default cloud the refinement rule of [`VdbMajorantKind::Tree`] now finds that
 //!   nothing beats the root and walks one segment a ray, as the global bound does (1.0
-//!   nodes and segments a ray, 105 ns a walk each), so Tree / Global is 1 within the
-//!   run's noise (it was 0.89 to 0.91 when the tree walked 6.2 nodes and 1.9 segments a
-//!   ray for a bound 1.08 times tighter). At `--scale 3` the tree refines (12.3 nodes,
-//!   1.5 segments a ray, a bound 1.22 times tighter) and breaks even.
+//!   nodes and segments a ray, 117 and 116 ns a walk), so Tree / Global measures this
+//!   machine's noise (0.92 to 1.05 for the same walk); it was 0.89 to 0.91 when the tree
+//!   walked 6.2 nodes and 1.9 segments a ray for a bound 1.08 times tighter. The rule
+//!   prices random (isotropic) chords, not these rays aimed at the core: on the `128^3`
+//!   cloud of `--quick` it still refines (7.6 nodes a ray for a bound 1.07 times
+//!   tighter) and the tree loses 4 to 15 % to the global bound on them; at `--scale 3`
+//!   (11.9 nodes, 1.6 segments, a bound 1.21 times tighter) it breaks even (0.91 to
+//!   1.03).
 //! - The 10x (delta) and 3x (ratio) over the global bound are reached on none of these
 //!   clouds. For delta tracking the ratio is at most about `(C_E + D_G) / (C_E + D_T +
 //!   walk)`, `C_E` the fixed cost of an estimate (about 7 collisions), `D_G` and `D_T` the
 //!   collisions under each bound: with the dense core the global bound takes 108
-//!   collisions an estimate against the tree's 5.7 and the ratio is 4.7 to 5.4 (157
-//!   against 7.7 and 4.9 to 5.4 with the core in the falloff cloud); on the
-//!   falloff cloud 27 against 7.7 and 1.5 to 1.6. A tenfold gain needs a global bound some
-//!   hundred times the tree's along the rays.
+//!   collisions an estimate against the tree's 6.0 and the ratio is 4.6 to 5.4 (157
+//!   against 8.7 and 5.1 to 5.2 with the core in the falloff cloud); on the falloff cloud
+//!   27 against 9.2 and 1.4 to 1.8. A tenfold gain needs a global bound some hundred
+//!   times the tree's along the rays.
 //! - Ratio tracking under the tree's bounds loses to the global bound wherever these
 //!   differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
-//!   the global rate, loose, is the better one at the trackers' `k = 1` (0.22 to 0.65).
+//!   the global rate, loose, is the better one at the trackers' `k = 1` (0.21 to 0.79).
 //!   At its best `k` each structure nears the limit `T^2 integral(mu^2 / M) integral(M)`
 //!   of `variance x collisions`, which a constant bound makes `L integral(mu^2)`; the
 //!   tree's bounds come no closer than that to the optimum `(integral mu)^2` (a rate in
-//!   proportion to the density), so the best-`k` ratio stays near 1 (0.56 to 1.10).
-//! - Against the `64^3` grid (pbrt-v4's) the tree is 3.3 to 4.8 times as efficient for
-//!   delta tracking batched, 6.7 to 23 for ratio tracking, but 1.2 to 2.3 for delta
+//!   proportion to the density), so the best-`k` ratio stays near 1 (0.57 to 1.21).
+//! - Against the `64^3` grid (pbrt-v4's) the tree is 2.0 to 4.9 times as efficient for
+//!   delta tracking batched, 5.2 to 23 for ratio tracking, but 1.2 to 2.7 for delta
 //!   tracking on the scalar path, where the grid's 79 segments a ray are cheap (0.4 to
-//!   0.6 collisions each) and its bound 2.5 to 5 times tighter than the tree's: the rule
-//!   does not refine to the leaves at `C_V = 0.3` a visit, since a leaf's chord holds at
+//!   0.6 collisions each) and its bound 2.3 to 8.5 times tighter than the tree's: the rule
+//!   does not refine to the leaves at `C_V = 0.5` a visit, since a leaf's chord holds at
 //!   most 0.6 tentative collisions on these clouds (`8 x 2 / 3` voxels of `1/512` at a
 //!   density up to 56).
+//! - The walks (item 2): the tree's 27 to 32 ns a node on the clouds where it refines
+//!   (7 to 16 nodes a ray; 44.6 ns a node before this change's Amanatides–Woo steps,
+//!   inverted index map and per-frame node slices, on 6.2 nodes a ray), a one-segment walk
+//!   112 to 125 ns (116 before, under a lighter load; 12 % less in a micro-benchmark of
+//!   the walk alone once its constructor was inlined).
 //!
 //! Which cloud stands for users' files: production clouds (Disney's cloud, Houdini and
 //! EmberGen smoke) have dense cores or regions and wispy, far less dense extents around
@@ -918,12 +928,14 @@ fn main() {
 
     // Ratio tracking is unbiased at any rate and its variance falls as the rate rises
     // (`exp(-integral (2 mu - mu^2 / rate))`): each structure at its best factor `k` on its
-    // bounds, on a quarter of the rays (batched).
+    // bounds, on a quarter of the rays (batched; all of them with --quick, whose batches
+    // are otherwise too short for the scheduler's clock).
+    let share = if quick { 1 } else { 4 };
     println!(
         "\nratio tracking at k x the bounds (Loosened), batched, {} rays x {reps}: the best k of each structure",
-        rays.len() / reps / 4
+        rays.len() / reps / share
     );
-    let quarter = rays.len() / 4 / reps * reps;
+    let quarter = rays.len() / share / reps * reps;
     let (few, few_t) = (&rays[..quarter], &t_max[..quarter]);
     let mut best = Vec::new();
     for kind in [VdbMajorantKind::Tree, VdbMajorantKind::Global] {

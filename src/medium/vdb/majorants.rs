@@ -29,7 +29,7 @@ pub enum VdbMajorantKind {
     /// costs `mubar 2 E h / 3` collisions (`h` the voxel size); walked through its `r^3`
     /// children it crosses `r` of them on average (each with probability `1 / r^2`,
     /// Cauchy's formulas for isotropic chords) and each internal face with probability
-    /// `1 / (3 r^2)`, and costs a visit (`C_V = 0.3` collisions: one DDA step) and the
+    /// `1 / (3 r^2)`, and costs a visit (`C_V = 0.5` collisions: one DDA step) and the
     /// child's own best cost per child, and a segment (`C_S = 1` collision: the flight that
     /// overshoots it, the restart) per face between children of different bounds. The
     /// root, the content's box as one bound, is priced the same way against the top grid
@@ -39,8 +39,9 @@ pub enum VdbMajorantKind {
     /// are coalesced into one segment (the larger bound, the smaller control) while the
     /// optical depth that adds is at most `C_S` per boundary removed. The costs were
     /// measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1 cargo run
-    /// --release --example vdb_cloud -- --costs`): a node visit 15 to 30 ns, a tentative
-    /// collision 58 to 130 ns, a segment 0.4 to 1.2 collisions in the trackers. Empty and
+    /// --release --example vdb_cloud -- --costs`): a node visit 27 to 32 ns in the tree's
+    /// walk, a tentative collision 36 to 130 ns, a segment 0.4 to 2.5 collisions in the
+    /// trackers. Empty and
     /// constant nodes are never refined, so empty space is crossed in one step per node. A
     /// grid spread over more than `2^21` upper nodes (or whose top is hashed) gets one
     /// global bound instead.
@@ -61,8 +62,12 @@ pub enum VdbMajorantKind {
 const SEGMENT_COST: f64 = 1.0;
 
 /// The cost of a node the walk steps through, in tentative collisions (`C_V`): one DDA
-/// step (an empty node or one merged into its neighbour's segment costs it too).
-const VISIT_COST: f64 = 0.3;
+/// step (an empty node or one merged into its neighbour's segment costs it too). Measured
+/// at 27 to 32 ns a node against 58 to 100 ns a collision on the study's clouds
+/// (`vdb_cloud -- --costs`); at 0.3 the `128^3` cloud of `vdb_cloud -- --quick` was
+/// refined to 10.5 nodes a ray for a bound 1.15 times tighter than the global one, and
+/// lost a quarter of its delta-tracking efficiency to it.
+const VISIT_COST: f64 = 0.5;
 
 /// The factor by which a non-constant node's maximum is rounded up (see
 /// [`VoxelGrid`](crate::VoxelGrid)'s notes: the seven lerps can round past their operands).
