@@ -10,13 +10,29 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --costs # the costs only (2.)
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --scale 8 # densities x 8
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --falloff # the production-like cloud
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --walk # the walks and bounds only
 //! ```
+//!
+//! The clouds: by default the union of five balls whose surface two octaves of noise
+//! move, with a density inside of `16` times an edge ramp and billows (a factor of ten);
+//! it comes near its peak in almost every `32^3` block (67 % of the occupied ones reach
+//! above half the densest voxel; the mean active voxel is 0.29 of the densest).
+//! `--falloff` (production-like) keeps the balls but lets the density fall off from dense
+//! cores as `s^3` (`s` the depth below the surface, 1 at a ball's centre; peak 64, 56
+//! reached), thins
+//! it with height (full at the base, a third at the top) and adds wisps (at most 0.5) in
+//! a shell outside the surfaces: 3 % of the occupied `32^3` blocks reach above half the
+//! densest voxel, the mean active voxel is 0.041 of it. `--core` adds to either a small
+//! core of twenty times the default peak.
 //!
 //! It prints:
 //!
 //! 1. the cloud: leaves, active voxels (non-zero voxels of the leaves), the time to build
 //!    the [`VdbGrid`] from its leaves and each kind of majorants, and the medium's heap
-//!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels;
+//!    bytes per active voxel, next to the dense [`VoxelGrid`] of the same voxels; how
+//!    uneven it is (the mean active voxel over the densest, the share of the occupied
+//!    `32^3` blocks that reach above half the densest);
 //! 2. the costs, each alone: the majorant walk of every kind (CPU ns per ray, the nodes its
 //!    DDA visits, ns per node); each kind's majorant optical depth along the rays over the
 //!    exact one (how loose the bound is: the tentative collisions of ratio tracking per
@@ -30,7 +46,9 @@
 //!    scalar path and the SIMD-batched one;
 //! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
-//!    bound, and the tree's ratio to the other two.
+//!    bound, and the tree's ratio to the other two;
+//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1, 2, 4, 8; a quarter of
+//!    the rays but with `--quick`, batched): each structure at its best rate.
 //!
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
@@ -44,40 +62,74 @@
 //! the time it waited; pin the process with `taskset -c 1`, so that the batch API runs on
 //! one rayon thread). Every timing is the best of three repetitions in the run.
 //!
-//! # What it measured (one pinned run each, a shared machine of 2 cores, load about 10)
+//! # What it measured (one pinned run each, a shared machine of 2 cores, load 5 to 10)
 //!
-//! `taskset -c 1 cargo run --release --example vdb_cloud` (17.9 million active voxels):
-//! Tree / Grid(64) efficiency 4.75 (delta, batched), 2.06 (delta, scalar), 14.1 (ratio,
-//! batched), 6.98 (ratio, scalar); Tree / Global 0.90, 0.91, 0.89, 0.89; sparse / dense time
-//! per tentative collision 0.58 to 1.17. The issue's 10x (delta) and 3x (ratio) against the
-//! global bound are not reached, and cannot be on this cloud with these rays: the costs
-//! section shows the bounds' optical depths along the rays at 4.35 (Tree), 1.56 (Grid(64))
-//! and 4.68 (Global) times the exact one, so the tree's bound is 1.08 times tighter than
-//! the global one (5.07 against 5.58 tentative collisions for delta, 12.1 against 13.1 for
-//! ratio): even a free walk would gain less than 1.1x. The voxels come near the peak in
-//! almost every `32^3` block (the billows vary on about 40 voxels), and the rays aim at the
-//! core, crossing little empty space; the tree's own bounds at leaf level are as tight as
-//! the `64^3` grid's (whose cells are leaves here), but their segments cost more than they
-//! save: the walk visits a node in about 40 ns, a segment costs the trackers 0.3 to 1.2
-//! tentative collisions (the flight that overshoots it), a collision 65 to 150 ns, so the
-//! refinement rule of [`VdbMajorantKind::Tree`] prices a segment at 2 collisions and stops
-//! at the regions on most of this cloud (6.2 nodes, 1.9 segments a ray).
+//! Efficiency ratios in the order delta batched, ratio batched, delta scalar, ratio
+//! scalar; the bounds' majorant optical depth along the rays over the exact one.
 //!
-//! `-- --scale 3` (optical depth 8.4 a ray instead of 2.8): Tree / Grid(64) 2.37, 1.46,
-//! 22.6, 14.7; Tree / Global 0.95, 1.04, 0.95, 0.99; bounds 3.75, 1.56 and 4.68 times the
-//! exact depth. Delta tracking then takes 6.7 tentative collisions with the tree against
-//! 10.6 with the global bound, and the time saved is spent on 3.7 segments a ray; ratio
-//! tracking's variance falls as its rate rises (`exp(-integral(2 mu - mu^2 / lambda))`), so
-//! a tighter rate buys no efficiency where `mu L` is large.
+//! | cloud, rays | active voxels | bounds: Tree, Grid(64), Global | Tree / Grid(64) | Tree / Global |
+//! | --- | --- | --- | --- | --- |
+//! | default | 17.9 M | 4.68, 1.56, 4.68 | 4.90, 15.0, 2.02, 7.14 | 1.05, 0.98, 0.92, 1.02 |
+//! | default `--wide` | 17.9 M | 7.71, 1.65, 7.71 | 3.67, 9.63, 1.99, 5.17 | 1.03, 1.03, 0.99, 0.96 |
+//! | default `--scale 3` | 17.9 M | 3.86, 1.56, 4.68 | 2.05, 22.8, 1.21, 13.9 | 0.91, 0.98, 0.95, 1.03 |
+//! | default `--core` | 17.9 M | 5.24, 1.63, 87.8 | 3.67, 13.4, 1.73, 7.23 | 5.42, 0.21, 4.60, 0.23 |
+//! | `--falloff` | 19.3 M | 8.10, 1.45, 21.4 | 3.23, 17.3, 1.41, 9.55 | 1.75, 0.58, 1.37, 0.67 |
+//! | `--falloff --wide` | 19.3 M | 12.8, 1.51, 55.0 | 3.16, 17.3, 1.81, 10.2 | 1.94, 0.71, 2.00, 0.79 |
+//! | `--falloff --core` | 19.3 M | 7.76, 1.53, 119 | 3.04, 15.1, 1.57, 7.97 | 5.23, 0.29, 5.14, 0.33 |
+//! | `--quick` (128^3, CI) | 0.28 M | 4.72, 2.07, 5.07 | 4.51, 12.1, 2.72, 6.97 | 0.88, 0.85, 0.94, 0.96 |
 //!
-//! `-- --wide` (rays at the whole box, optical depth 1.1 a ray): bounds 6.63 (Tree), 1.65
-//! (Grid(64)) and 7.71 (Global) times the exact depth; Tree / Grid(64) 3.63, 2.25, 9.29,
-//! 5.27; Tree / Global 0.87, 0.99, 0.88, 0.91. The `64^3` grid, 4.7 times tighter than the
-//! global bound, is itself 2.2 to 10 times less efficient than it: with 5.6 tentative
-//! collisions a delta estimate under the global bound there is little to save, and its 36
-//! segments a ray cost more. A 10x over the global bound needs rays whose global-bound
-//! collisions outnumber the tree's walk and collisions tenfold: far thicker or far more
-//! uneven media than this cloud.
+//! Sparse / dense time per tentative collision (ratio tracking, item 3): 0.51 to 1.11 over
+//! these runs. Ratio tracking at its best factor `k` on each structure's bounds (of 1, 2,
+//! 4, 8: always 8, the efficiency still rising), Tree / Global: 1.06 (default), 0.99
+//! (`--wide`), 1.08 (`--scale 3`), 0.57 (`--core`), 0.87 (`--falloff`), 1.21
+//! (`--falloff --wide`), 0.64 (`--falloff --core`), 0.98 (`--quick`).
+//!
+//! What the figures say:
+//!
+//! - On the default cloud the refinement rule of [`VdbMajorantKind::Tree`] now finds that
+//!   nothing beats the root and walks one segment a ray, as the global bound does (1.0
+//!   nodes and segments a ray, 117 and 116 ns a walk), so Tree / Global measures this
+//!   machine's noise (0.92 to 1.05 for the same walk); it was 0.89 to 0.91 when the tree
+//!   walked 6.2 nodes and 1.9 segments a ray for a bound 1.08 times tighter. The rule
+//!   prices random (isotropic) chords, not these rays aimed at the core: on the `128^3`
+//!   cloud of `--quick` it still refines (7.6 nodes a ray for a bound 1.07 times
+//!   tighter) and the tree loses 4 to 15 % to the global bound on them; at `--scale 3`
+//!   (11.9 nodes, 1.6 segments, a bound 1.21 times tighter) it breaks even (0.91 to
+//!   1.03).
+//! - The 10x (delta) and 3x (ratio) over the global bound are reached on none of these
+//!   clouds. For delta tracking the ratio is at most about `(C_E + D_G) / (C_E + D_T +
+//!   walk)`, `C_E` the fixed cost of an estimate (about 7 collisions), `D_G` and `D_T` the
+//!   collisions under each bound: with the dense core the global bound takes 108
+//!   collisions an estimate against the tree's 6.0 and the ratio is 4.6 to 5.4 (157
+//!   against 8.7 and 5.1 to 5.2 with the core in the falloff cloud); on the falloff cloud
+//!   27 against 9.2 and 1.4 to 1.8. A tenfold gain needs a global bound some hundred
+//!   times the tree's along the rays.
+//! - Ratio tracking under the tree's bounds loses to the global bound wherever these
+//!   differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
+//!   the global rate, loose, is the better one at the trackers' `k = 1` (0.21 to 0.79).
+//!   At its best `k` each structure nears the limit `T^2 integral(mu^2 / M) integral(M)`
+//!   of `variance x collisions`, which a constant bound makes `L integral(mu^2)`; the
+//!   tree's bounds come no closer than that to the optimum `(integral mu)^2` (a rate in
+//!   proportion to the density), so the best-`k` ratio stays near 1 (0.57 to 1.21).
+//! - Against the `64^3` grid (pbrt-v4's) the tree is 2.0 to 4.9 times as efficient for
+//!   delta tracking batched, 5.2 to 23 for ratio tracking, but 1.2 to 2.7 for delta
+//!   tracking on the scalar path, where the grid's 79 segments a ray are cheap (0.4 to
+//!   0.6 collisions each) and its bound 2.3 to 8.5 times tighter than the tree's: the rule
+//!   does not refine to the leaves at `C_V = 0.5` a visit, since a leaf's chord holds at
+//!   most 0.6 tentative collisions on these clouds (`8 x 2 / 3` voxels of `1/512` at a
+//!   density up to 56).
+//! - The walks (item 2): the tree's 27 to 32 ns a node on the clouds where it refines
+//!   (7 to 16 nodes a ray; 44.6 ns a node before this change's Amanatides–Woo steps,
+//!   inverted index map and per-frame node slices, on 6.2 nodes a ray), a one-segment walk
+//!   112 to 125 ns (116 before, under a lighter load; 12 % less in a micro-benchmark of
+//!   the walk alone once its constructor was inlined).
+//!
+//! Which cloud stands for users' files: production clouds (Disney's cloud, Houdini and
+//! EmberGen smoke) have dense cores or regions and wispy, far less dense extents around
+//! them, which `--falloff` models (a model, not a measured file: its figures depend on the
+//! falloff chosen); the default cloud, near its peak almost everywhere, is the case where
+//! no bound can beat the global one by much, and `--core` the case of a small region far
+//! denser than the rest, where the tree's gain is largest.
 //!
 //! Lookups: a per-thread last-leaf cache measured no faster than the plain descent: 102.7
 //! against 102.0 ns at ratio tracking's spacing (10 % of the lookups in the leaf of the
@@ -94,7 +146,7 @@ use nulltrack::medium::VdbMajorantKind;
 use nulltrack::simd::Vec3x16;
 use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
-    Aabb, DeltaTracking, Estimate, MajorantSegment, Medium, RatioTracking, Ray,
+    Aabb, DeltaTracking, Estimate, Loosened, MajorantSegment, Medium, RatioTracking, Ray,
     TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
@@ -121,6 +173,26 @@ const PEAK: f64 = 16.0;
 /// cloud's peak, as clouds and smoke plumes often have; the global bound is then twenty
 /// times looser over the rest of the cloud.
 const CORE: ([f64; 3], f64, f64) = ([0.56, 0.47, 0.52], 0.04, 20.0 * PEAK);
+
+/// With `--falloff`: the densest voxel of the production-like cloud, at the base of its
+/// largest ball's centre.
+const FALLOFF_PEAK: f64 = 64.0;
+
+/// With `--falloff`: the wisps' densest voxel, outside the balls' surfaces.
+const WISP_PEAK: f64 = 0.5;
+
+/// With `--falloff`: how far outside a ball's surface (in the units of `s`) the wisps reach.
+const WISP_REACH: f64 = 0.1;
+
+/// Which cloud (see the module's notes).
+#[derive(Clone, Copy, PartialEq)]
+enum Shape {
+    /// Near its peak in almost every `32^3` block: `PEAK` times an edge ramp and billows.
+    Billows,
+    /// A density that falls off from dense cores as `s^3` (`s` the depth below the
+    /// surface), denser at the base, with wisps outside.
+    Falloff,
+}
 
 fn hash(x: i64, y: i64, z: i64, seed: u32) -> f64 {
     let mut h = (x as u32).wrapping_mul(0x9E37_79B1)
@@ -162,7 +234,7 @@ fn value_noise(p: [f64; 3], cell: f64, seed: u32) -> f64 {
 /// The cloud's density at voxel `v` of an extent of `n` voxels: the union of the balls with
 /// a surface moved by two octaves of noise, and a density inside that varies by a factor of
 /// ten (billows), so that a global bound is loose.
-fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
+fn cloud(v: [i64; 3], n: f64, shape_kind: Shape, core: bool, scale: f64) -> f32 {
     let p = v.map(|c| c as f64 / n);
     let dense = if core {
         let d = [0, 1, 2].map(|a| p[a] - CORE.0[a]);
@@ -182,6 +254,22 @@ fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
         })
         .fold(f64::NEG_INFINITY, f64::max);
     let s = shape + ROUGHNESS * (noise - 0.5);
+    if shape_kind == Shape::Falloff {
+        // Height: full density up to y = 0.35 (the base), a third of it from y = 0.75 up.
+        let height = 1.0 - (2.0 / 3.0) * ((p[1] - 0.35) / 0.4).clamp(0.0, 1.0);
+        if s <= 0.0 {
+            if s <= -WISP_REACH {
+                return (scale * dense) as f32;
+            }
+            // Wisps: thin filaments where a third octave of noise is high.
+            let wisp = value_noise(p, 1.0 / 64.0, 3);
+            let w = ((wisp - 0.6) / 0.4).clamp(0.0, 1.0).powi(2) * (1.0 + s / WISP_REACH);
+            return (scale * (WISP_PEAK * w + dense)) as f32;
+        }
+        let billow = 0.3 + 0.7 * noise;
+        let body = s.min(1.0).powi(3);
+        return (scale * (FALLOFF_PEAK * body * billow * height + dense)) as f32;
+    }
     if s <= 0.0 {
         return (scale * dense) as f32;
     }
@@ -192,9 +280,14 @@ fn cloud(v: [i64; 3], n: f64, core: bool, scale: f64) -> f32 {
 
 /// The cloud's leaves over an extent of `n` voxels (a multiple of 8): every block within
 /// reach of a ball that has a non-zero voxel.
-fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
+fn leaves(n: usize, shape: Shape, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> {
     let nb = (n / 8) as i64;
     let nf = n as f64;
+    let margin = if shape == Shape::Falloff {
+        WISP_REACH
+    } else {
+        0.0
+    };
     let mut out = Vec::new();
     for bx in 0..nb {
         for by in 0..nb {
@@ -203,7 +296,7 @@ fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> 
                 let reach = BALLS.iter().any(|(c, r)| {
                     let d = [0, 1, 2].map(|a| centre[a] - c[a]);
                     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-                        < r * (1.0 + ROUGHNESS * 0.5) + 7.0 / nf
+                        < r * (1.0 + ROUGHNESS * 0.5 + margin) + 7.0 / nf
                 });
                 if !reach {
                     continue;
@@ -217,6 +310,7 @@ fn leaves(n: usize, core: bool, scale: f64) -> Vec<([i32; 3], Box<[f32; 512]>)> 
                             o[2] + (i & 7) as i64,
                         ],
                         nf,
+                        shape,
                         core,
                         scale,
                     )
@@ -529,6 +623,8 @@ fn main() {
     let core = std::env::args().any(|a| a == "--core");
     let costs_only = std::env::args().any(|a| a == "--costs");
     let wide = std::env::args().any(|a| a == "--wide");
+    let walk_only = std::env::args().any(|a| a == "--walk");
+    let falloff = std::env::args().any(|a| a == "--falloff");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -550,19 +646,44 @@ fn main() {
             .expect("--rays N");
     }
     println!(
-        "vdb_cloud{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
+        "vdb_cloud{}{}{}{}: a {n}^3 procedural cloud, densities x {scale}, {rays} rays x {reps} estimates, CPU time, best of 3",
         if quick { " --quick" } else { "" },
+        if falloff { " --falloff" } else { "" },
         if core { " --core" } else { "" },
         if wide { " --wide" } else { "" }
     );
 
     let start = Instant::now();
-    let leaves = leaves(n, core, scale);
+    let shape = if falloff {
+        Shape::Falloff
+    } else {
+        Shape::Billows
+    };
+    let leaves = leaves(n, shape, core, scale);
     let generated = start.elapsed().as_secs_f64();
     let active: usize = leaves
         .iter()
         .map(|(_, v)| v.iter().filter(|&&x| x > 0.0).count())
         .sum();
+    let densest = leaves
+        .iter()
+        .flat_map(|(_, v)| v.iter())
+        .fold(0.0f32, |a, &b| a.max(b));
+    // How uneven the cloud is: the mean active voxel over the densest, and the share of the
+    // occupied 32^3 blocks whose densest voxel is above half the cloud's.
+    let mean_active = leaves
+        .iter()
+        .flat_map(|(_, v)| v.iter())
+        .filter(|&&x| x > 0.0)
+        .map(|&x| x as f64)
+        .sum::<f64>()
+        / active.max(1) as f64;
+    let mut quads = std::collections::HashMap::new();
+    for (o, v) in &leaves {
+        let m = quads.entry(o.map(|c| c >> 5)).or_insert(0.0f32);
+        *m = v.iter().fold(*m, |a, &b| a.max(b));
+    }
+    let dense_quads = quads.values().filter(|&&m| m > 0.5 * densest).count();
     let data = dense(n, &leaves);
     let leaf_count = leaves.len();
 
@@ -580,17 +701,16 @@ fn main() {
         let g = tree.clone().with_majorants(kind).unwrap();
         kinds.push((kind, g, start.elapsed().as_secs_f64()));
     }
-    let half = (0.5 * h) as f32;
-    let bounds = Aabb::new(Vec3::splat(-half), Vec3::splat(1.0 - half)).unwrap();
-    let start = Instant::now();
-    let voxel = VoxelGrid::new([n; 3], bounds, data).unwrap();
-    let voxel_built = start.elapsed().as_secs_f64();
-    let voxel_global = voxel.clone().with_majorant_resolution([1; 3]).unwrap();
-    let voxel_64 = voxel.with_majorant_resolution([64.min(n); 3]).unwrap();
 
     println!(
-        "cloud: {leaf_count} leaves, {active} active voxels ({:.1} % of the leaves' voxels), generated in {generated:.2} s",
+        "cloud: {leaf_count} leaves, {active} active voxels ({:.1} % of the leaves' voxels), densest voxel {densest:.1}, generated in {generated:.2} s",
         100.0 * active as f64 / (leaf_count * 512) as f64
+    );
+    println!(
+        "  the mean active voxel is {:.3} of the densest; {dense_quads} of {} occupied 32^3 blocks ({:.0} %) reach above half the densest",
+        mean_active / densest as f64,
+        quads.len(),
+        100.0 * dense_quads as f64 / quads.len() as f64
     );
     println!(
         "VdbGrid::from_leaves (tree + its majorants): {built:.2} s; heap {:.1} MB = {:.2} bytes per active voxel ({:.2} per leaf voxel)",
@@ -604,12 +724,6 @@ fn main() {
             g.heap_bytes() as f64 / 1e6
         );
     }
-    println!(
-        "dense VoxelGrid::new of the same voxels: {voxel_built:.2} s, {:.1} MB of samples ({:.2} bytes per active voxel)",
-        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / 1e6,
-        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
-    );
-
     let (rays, t_max) = wavefront(rays, reps, if wide { 0.5 } else { 0.2 });
     let ratio = RatioTracking::default();
     let delta = DeltaTracking::default();
@@ -649,10 +763,25 @@ fn main() {
             bound / exact
         );
     }
+    if walk_only {
+        return;
+    }
+    let half = (0.5 * h) as f32;
+    let bounds = Aabb::new(Vec3::splat(-half), Vec3::splat(1.0 - half)).unwrap();
+    let start = Instant::now();
+    let voxel = VoxelGrid::new([n; 3], bounds, data).unwrap();
+    let voxel_built = start.elapsed().as_secs_f64();
+    let voxel_global = voxel.clone().with_majorant_resolution([1; 3]).unwrap();
+    let voxel_64 = voxel.with_majorant_resolution([64.min(n); 3]).unwrap();
+    println!(
+        "  dense VoxelGrid::new of the same voxels: {voxel_built:.2} s, {:.1} MB of samples ({:.2} bytes per active voxel)",
+        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / 1e6,
+        ((n + 1) * (n + 1) * (n + 1) * 4) as f64 / active as f64
+    );
     for (label, spacing) in [
         (
             "ratio tracking's spacing under the global bound",
-            (1.0 / (scale * PEAK)) as f32,
+            1.0 / densest,
         ),
         ("one voxel apart", h as f32),
     ] {
@@ -796,4 +925,43 @@ fn main() {
             );
         }
     }
+
+    // Ratio tracking is unbiased at any rate and its variance falls as the rate rises
+    // (`exp(-integral (2 mu - mu^2 / rate))`): each structure at its best factor `k` on its
+    // bounds, on a quarter of the rays (batched; all of them with --quick, whose batches
+    // are otherwise too short for the scheduler's clock).
+    let share = if quick { 1 } else { 4 };
+    println!(
+        "\nratio tracking at k x the bounds (Loosened), batched, {} rays x {reps}: the best k of each structure",
+        rays.len() / reps / share
+    );
+    let quarter = rays.len() / share / reps * reps;
+    let (few, few_t) = (&rays[..quarter], &t_max[..quarter]);
+    let mut best = Vec::new();
+    for kind in [VdbMajorantKind::Tree, VdbMajorantKind::Global] {
+        let g = by_kind(kind);
+        let mut top = (0.0f64, 0.0f32);
+        for k in [1.0f32, 2.0, 4.0, 8.0] {
+            let m = Loosened::new(g, k).unwrap();
+            let r = run(&ratio, &m, few, few_t, reps, false);
+            println!(
+                "  ratio k {k:<2} {:<9} variance {:.5}  {:7.1} ns/estimate  {:6.2} collisions/estimate  efficiency {:.3e}",
+                format!("{kind:?}"),
+                r.variance,
+                r.seconds * 1e9 / r.estimates as f64,
+                r.collisions as f64 / r.estimates as f64,
+                r.efficiency()
+            );
+            if r.efficiency() > top.0 {
+                top = (r.efficiency(), k);
+            }
+        }
+        best.push(top);
+    }
+    println!(
+        "  ratio best k: Tree k = {}, Global k = {}: Tree / Global = {:.2} (target >= 3)",
+        best[0].1,
+        best[1].1,
+        best[0].0 / best[1].0
+    );
 }
