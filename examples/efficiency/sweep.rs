@@ -15,6 +15,8 @@
 //!
 //! where on the wavefront the variance is the mean over the pixels of each pixel's sample
 //! variance (the noise of one pixel's estimate) and the cost the mean over every estimate.
+//! Each variance is first raised to the floor that `f32` estimates can resolve
+//! ([`variance_floor`]), so that no configuration wins by a variance below its own rounding.
 //! The summary gives, for each grid and estimator, the `Default`'s efficiency as a fraction
 //! of the best hand-picked configuration's, and which configuration that was.
 
@@ -45,6 +47,20 @@ pub const VIEW_DIR: [f32; 3] = [0.23, 0.14, 1.0];
 
 /// The direction of a user grid's single ray through the centre of its bounds.
 pub const RAY_DIR: [f32; 3] = [1.0, 0.31, 0.17];
+
+/// The smallest variance the sweep credits to `f32` estimates of mean `mean`: `(mean 2^-23)^2`.
+///
+/// Why: every estimate is an `f32`, so it carries a rounding error of up to half an ulp of
+/// its value, and an ulp of a value near `T` is at most `T 2^-23` (`f32::EPSILON T`). The
+/// rounding alone has a variance of about `ulp^2 / 12`; the estimators' own `f32` steps (the
+/// points along the ray, the densities) add a few more ulps. Below `(T 2^-23)^2` a measured
+/// variance says how the roundings happened to fall, not how noisy the estimator is, and
+/// `1 / variance` would rank configurations by that: the sweep takes
+/// `max(variance, (T 2^-23)^2)` (per pixel on the wavefront, with the pixel's mean as `T`).
+pub fn variance_floor(mean: f64) -> f64 {
+    let ulp = mean.abs() * f32::EPSILON as f64;
+    ulp * ulp
+}
 
 /// A grid of the sweep.
 #[derive(Clone)]
@@ -411,6 +427,9 @@ pub struct Measured {
     pub std_error: f64,
     /// The sample variance (single ray) or the mean over pixels of each pixel's.
     pub variance: f64,
+    /// The same with each variance raised to its [`variance_floor`]: what the efficiencies
+    /// use.
+    pub resolved: f64,
     /// Kish's effective sample size of a single ray's estimates.
     pub effective: f64,
     pub lookups: f64,
@@ -425,6 +444,7 @@ impl Measured {
                 m.mean,
                 m.std_error,
                 m.variance,
+                m.resolved,
                 m.effective,
                 m.lookups,
                 m.collisions,
@@ -445,6 +465,7 @@ impl Measured {
             mean: m,
             std_error: s.std_error,
             variance: v,
+            resolved: v.max(variance_floor(m)),
             effective: if ess.is_finite() { ess } else { 0.0 },
             lookups: s.mean_lookups,
             collisions: s.mean_collisions,
@@ -454,7 +475,7 @@ impl Measured {
     /// The wavefront's figures from its estimates, `per_pixel` a pixel in a row.
     fn of_wavefront(estimates: &[nulltrack::Estimate], per_pixel: usize) -> Measured {
         let (mut failed, mut violations, mut lookups, mut collisions) = (0u64, 0u64, 0.0, 0.0);
-        let (mut var_sum, mut mean_sum, mut pixels) = (0.0f64, 0.0f64, 0u64);
+        let (mut var_sum, mut resolved_sum, mut mean_sum, mut pixels) = (0.0f64, 0.0, 0.0, 0u64);
         for px in estimates.chunks(per_pixel) {
             let (mut n, mut mean, mut m2) = (0.0f64, 0.0f64, 0.0f64);
             for e in px {
@@ -473,6 +494,7 @@ impl Measured {
             }
             if n >= 2.0 {
                 var_sum += m2 / (n - 1.0);
+                resolved_sum += (m2 / (n - 1.0)).max(variance_floor(mean));
                 mean_sum += mean;
                 pixels += 1;
             }
@@ -485,6 +507,7 @@ impl Measured {
             mean: mean_sum / pixels.max(1) as f64,
             std_error: f64::NAN,
             variance: var_sum / pixels.max(1) as f64,
+            resolved: resolved_sum / pixels.max(1) as f64,
             effective: f64::NAN,
             lookups: lookups / count,
             collisions: collisions / count,
@@ -511,19 +534,21 @@ pub struct SweepRow {
 }
 
 impl SweepRow {
-    /// `1 / (variance x seconds per estimate)`.
+    /// `1 / (variance x seconds per estimate)`, the variance raised to its floor
+    /// ([`variance_floor`]).
     pub fn efficiency_time(&self) -> f64 {
-        1.0 / (self.m.variance * self.seconds)
+        1.0 / (self.m.resolved * self.seconds)
     }
 
-    /// `1 / (variance x lookups per estimate)`.
+    /// `1 / (variance x lookups per estimate)`, the variance raised to its floor.
     pub fn efficiency_lookups(&self) -> f64 {
-        1.0 / (self.m.variance * self.m.lookups)
+        1.0 / (self.m.resolved * self.m.lookups)
     }
 
-    /// Whether the row is usable: no failed walk, no violated bound, a positive variance.
+    /// Whether the row is usable: no failed walk, no violated bound, a positive variance
+    /// after the floor (a mean of 0 has none).
     pub fn ok(&self) -> bool {
-        self.m.failed == 0 && self.m.violations == 0 && self.m.variance > 0.0
+        self.m.failed == 0 && self.m.violations == 0 && self.m.resolved > 0.0
     }
 }
 
@@ -916,7 +941,7 @@ pub fn defaults_table(rows: &[SweepRow]) -> String {
 /// Every row as CSV.
 pub fn csv(rows: &[SweepRow]) -> String {
     let mut t = String::from(
-        "grid,rays,estimator,configuration,default,structure,k,estimates,failed,violations,mean,std_error,variance,lookups,collisions,cpu_seconds_per_estimate,wall_seconds_per_estimate,runs,efficiency_time,efficiency_lookups\n",
+        "grid,rays,estimator,configuration,default,structure,k,estimates,failed,violations,mean,std_error,variance,lookups,collisions,cpu_seconds_per_estimate,wall_seconds_per_estimate,runs,efficiency_time,efficiency_lookups,resolved_variance\n",
     );
     for r in rows {
         let structure = match r.config.structure {
@@ -926,7 +951,7 @@ pub fn csv(rows: &[SweepRow]) -> String {
         };
         let _ = writeln!(
             t,
-            "{},{},{},\"{}\",{},{},{},{},{},{},{:.9e},{:.3e},{:.6e},{:.4},{:.4},{:.4e},{:.4e},{},{:.6e},{:.6e}",
+            "{},{},{},\"{}\",{},{},{},{},{},{},{:.9e},{:.3e},{:.6e},{:.4},{:.4},{:.4e},{:.4e},{},{:.6e},{:.6e},{:.6e}",
             r.subject,
             r.mode.name(),
             r.estimator,
@@ -946,7 +971,8 @@ pub fn csv(rows: &[SweepRow]) -> String {
             r.wall,
             r.runs,
             r.efficiency_time(),
-            r.efficiency_lookups()
+            r.efficiency_lookups(),
+            r.m.resolved
         );
     }
     t

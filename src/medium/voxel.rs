@@ -83,9 +83,11 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// variance `T (1 - T)` does not depend on the bound), ratio-type trackers a grid and a
 /// factor `k >= 1` on its bounds (they are unbiased at any rate, and a looser one lowers
 /// their variance), and each walks its grid with cells coalesced along the ray wherever a
-/// segment boundary costs more than the null collisions a merge adds. Every structure
-/// bounds the density as the segments above do, so no estimator sees a violation.
-/// [`majorants`](Medium::majorants), the power-series and ray-marching estimators, and any
+/// segment boundary costs more than the null collisions a merge adds. The power-series
+/// and ray-marching estimators ([`SegmentUse::Control`]) get a grid and a factor `k` on its
+/// bounds chosen by a pilot of debiased ray marching's comb along fixed rays (a looser
+/// control buys more comb points). Every structure bounds the density as the segments
+/// above do, so no estimator sees a violation. [`majorants`](Medium::majorants) and any
 /// grid whose resolution was set with
 /// [`with_majorant_resolution`](Self::with_majorant_resolution) (or wrapped in
 /// [`Loosened`](crate::Loosened) or [`Split`](crate::Split)) walk the majorant grid above,
@@ -143,14 +145,15 @@ pub struct VoxelGrid {
 #[derive(Clone)]
 struct Tuned {
     grids: Vec<MajorantGrid>,
-    /// `(grid, choice)` for bound, rate and residual.
-    uses: [(usize, MajorantChoice); 3],
+    /// `(grid, choice)` for bound, rate, residual and control.
+    uses: [(usize, MajorantChoice); 4],
 }
 
 impl Tuned {
-    /// The model's choices for the samples `data` (resolution `res`) over a box of
-    /// extent `extent`.
-    fn choose(res: [usize; 3], data: &[f32], extent: Vec3) -> Tuned {
+    /// The model's choices for `grid` (as built, not yet tuned) of samples `data`.
+    fn choose(grid: &VoxelGrid, data: &[f32]) -> Tuned {
+        let res = grid.res;
+        let extent = grid.bounds.max() - grid.bounds.min();
         let mut sizes: Vec<[usize; 3]> = cost_model::RESOLUTIONS
             .iter()
             .map(|&m| res.map(|n| n.min(m)))
@@ -171,8 +174,10 @@ impl Tuned {
             extent: e.to_array(),
         };
         let mean = data.iter().map(|&v| v as f64).sum::<f64>() / data.len() as f64;
-        let uses = [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual]
+        let [bound, rate, residual] = [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual]
             .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
+        let control = cost_model::choose_control(grid, &grids);
+        let uses = [bound, rate, residual, control];
         // Keep only the grids a use walks, renumbered.
         let mut kept: Vec<usize> = uses.iter().map(|(i, _)| *i).collect();
         kept.sort_unstable();
@@ -183,13 +188,13 @@ impl Tuned {
         Tuned { grids, uses }
     }
 
-    /// The grid and choice for `use_` (`None` for the control, which walks the default grid).
+    /// The grid and choice for `use_`.
     fn get(&self, use_: SegmentUse) -> Option<(&MajorantGrid, MajorantChoice)> {
         let slot = match use_ {
             SegmentUse::Bound => 0,
             SegmentUse::Rate => 1,
             SegmentUse::Residual => 2,
-            _ => return None,
+            SegmentUse::Control => 3,
         };
         let (g, c) = self.uses[slot];
         Some((&self.grids[g], c))
@@ -319,10 +324,7 @@ impl VoxelGrid {
         let majorant_res = resolution.map(|n| n.min(DEFAULT_MAJORANT_RESOLUTION));
         let majorants = MajorantGrid::build(resolution, &data, majorant_res, extent);
         let padded = Padded::new(resolution, &data)?;
-        let tuned = Some(std::sync::Arc::new(Tuned::choose(
-            resolution, &data, extent,
-        )));
-        Ok(VoxelGrid {
+        let mut grid = VoxelGrid {
             res: resolution,
             bounds,
             max_density,
@@ -330,8 +332,11 @@ impl VoxelGrid {
             index_max: Vec3::from(resolution.map(last_index)),
             padded,
             majorants,
-            tuned,
-        })
+            tuned: None,
+        };
+        // The control's pilot looks the grid up, so the choice comes once the grid exists.
+        grid.tuned = Some(std::sync::Arc::new(Tuned::choose(&grid, &data)));
+        Ok(grid)
     }
 
     /// The grid of resolution `resolution` over `bounds` whose sample `(i, j, k)` is `f` at
@@ -398,19 +403,20 @@ impl VoxelGrid {
     /// The structure the estimators of `use_` walk: for a grid as read, the cost model's
     /// choice (the majorant grid's resolution, the factor `k` on its bounds, the coalescing
     /// tolerance; see [`MajorantChoice`]); after
-    /// [`with_majorant_resolution`](Self::with_majorant_resolution), and for
-    /// [`SegmentUse::Control`], the majorant grid of [`majorants`](Medium::majorants) as it
-    /// is (`k = 1`, no coalescing).
+    /// [`with_majorant_resolution`](Self::with_majorant_resolution), the majorant grid of
+    /// [`majorants`](Medium::majorants) as it is (`k = 1`, no coalescing).
     ///
     /// The model (in `src/medium/voxel/cost_model.rs`): time per estimate
     /// `C_E + lookups + C_S segments` in lookups, with `C_E` and `C_S` measured once
     /// (`taskset -c 1 cargo run --release --example throughput -- --walk`); variance
     /// `T (1 - T)` for delta tracking, `T^2 (exp(integral mu^2 / rate) - 1)` for ratio
     /// tracking (and its residual form), evaluated on the box's mean chord with the
-    /// samples' averages per candidate grid. Delta tracking gets the cheapest resolution;
-    /// ratio-type estimators the cheapest `(resolution, k)` within 10 % of the best
-    /// modelled efficiency. Each coalesces cells along the ray where a boundary costs more
-    /// than the null collisions a merge adds.
+    /// samples' averages per candidate grid; for the control of the power series and ray
+    /// marching, the variance of debiased ray marching's comb measured along 8 fixed rays.
+    /// Delta tracking gets the cheapest resolution; the others the cheapest
+    /// `(resolution, k)` within 10 % of the best modelled efficiency. Each coalesces cells
+    /// along the ray where a boundary costs more than the null collisions (or comb points)
+    /// a merge adds.
     ///
     /// ```
     /// use nulltrack::{Aabb, SegmentUse, VoxelGrid};

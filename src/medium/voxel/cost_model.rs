@@ -32,7 +32,13 @@
 //!   `x = mean(v^2 / M) L / k` (the closed form `E[X^2] = exp(-integral (2 mu - mu^2 / rate))`),
 //!   lookups `k mean(M) L`, all `n` segments;
 //! - residual ratio tracking ([`SegmentUse::Residual`]) at rate `k (M_c - m_c)` around the
-//!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`.
+//!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`;
+//! - the power series and ray marching ([`SegmentUse::Control`]), whose control depth
+//!   `tau_c` sizes the comb (about `tau_c` points): no closed form in these moments gives
+//!   a comb's variance, which depends on how the density varies at the comb's spacing, so
+//!   the model measures it with a deterministic pilot ([`choose_control`]): debiased ray
+//!   marching's base estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb
+//!   offsets along 8 fixed rays, cost `C_E + 1.1246 M + C_S segments`.
 //!
 //! For delta tracking the cheapest resolution wins. For the ratio types efficiency
 //! `1 / (Var cost)` rises with `k` towards a limit, `1 / (T^2 x k mean(M) L)` (`Var` falls as
@@ -62,8 +68,10 @@
 //! The choice is per grid, not per ray: on the blob's one ray a 4^3 bound beats the global
 //! bound the model picks for the grid's mean chord.
 
-use super::MajorantGrid;
-use crate::SegmentUse;
+use super::dda::VoxelMajorants;
+use super::{MajorantGrid, VoxelGrid};
+use crate::{Aabb, Medium, Ray, SegmentUse};
+use glam::Vec3;
 
 /// The fixed cost of one estimate, in lookups (lanes: set-up, refill, finish).
 ///
@@ -298,4 +306,174 @@ pub(super) fn choose(
     }
     let (i, k) = chosen.map_or((best.1, best.2), |(_, i, k)| (i, k));
     pick(i, k)
+}
+
+/// The pilot rays of the control's model ([`choose_control`]).
+const PILOT_RAYS: usize = 8;
+
+/// The comb offsets the control's model evaluates per pilot ray and candidate.
+const PILOT_PHASES: usize = 8;
+
+/// The largest comb the control's model considers: debiased ray marching's cap on its base
+/// samples.
+const MAX_COMB: f64 = 1024.0;
+
+/// Lookups per base comb point of debiased ray marching, `sum_j P(J = j) 2^j` for Cycles'
+/// levels (`0.9 * 0.1^j`, cut at 4): unbiased ray marching's `N_CMF(tau_c)` is within a few
+/// points of the same for the control depths that matter.
+const LOOKUPS_PER_POINT: f64 = 1.1246;
+
+/// The pilot rays: [`PILOT_RAYS`] fixed directions off the axes, each through a fixed point
+/// of the box's central 60 % (a golden-ratio sequence per axis), over a box diagonal on
+/// either side. The same for every grid of the same box.
+fn pilot_rays(bounds: Aabb) -> Vec<(Ray, f32)> {
+    const DIRS: [[f32; 3]; PILOT_RAYS] = [
+        [1.0, 0.31, 0.17],
+        [0.23, 0.14, 1.0],
+        [-0.4, 1.0, 0.29],
+        [0.7, -0.6, 0.38],
+        [0.35, 0.8, -0.49],
+        [-0.9, -0.2, 0.4],
+        [0.15, -0.45, -0.88],
+        [0.6, 0.55, 0.58],
+    ];
+    let (lo, hi) = (bounds.min(), bounds.max());
+    let (centre, extent) = (0.5 * (lo + hi), hi - lo);
+    let diag = extent.length();
+    let frac = |x: f32| x - x.floor();
+    DIRS.iter()
+        .enumerate()
+        .filter_map(|(r, d)| {
+            let r = r as f32;
+            let offset = Vec3::new(
+                frac(0.618_034 * r + 0.1) - 0.5,
+                frac(0.381_966 * r + 0.3) - 0.5,
+                frac(0.754_878 * r + 0.5) - 0.5,
+            );
+            let dir = Vec3::from(*d).normalize();
+            let through = centre + 0.6 * offset * extent;
+            Ray::new(through - diag * dir, dir)
+                .ok()
+                .map(|ray| (ray, 2.0 * diag))
+        })
+        .collect()
+}
+
+/// The modelled cost (in lookups) and variance of a ray-marching estimate along `ray` over
+/// the control structure `majorants` of `grid` at factor `k`, coalesced at `merge`: the
+/// comb of `M = clamp(round(tau_c), 1, 1024)` points uniform in the covered length
+/// (debiased ray marching's base comb), its variance that of `exp(-tau_hat)` over
+/// [`PILOT_PHASES`] evenly spread offsets (midpoints of `[0, 1)`), at least the `f32` floor
+/// `(T 2^-23)^2`; the cost `C_E + 1.1246 M + C_S segments`.
+fn pilot(
+    grid: &VoxelGrid,
+    majorants: &MajorantGrid,
+    ray: &Ray,
+    t_max: f32,
+    k: f32,
+    merge: f32,
+) -> (f64, f64) {
+    // `(t_min, t_max, covered length before it)` of the positive-majorant segments.
+    let mut pieces: Vec<(f32, f32, f64)> = Vec::new();
+    let (mut segments, mut covered, mut tau_c) = (0usize, 0.0f64, 0.0f64);
+    for s in VoxelMajorants::with(grid, majorants, ray, t_max, k, merge, false) {
+        segments += 1;
+        let len = s.t_max as f64 - s.t_min as f64;
+        if s.majorant > 0.0 && len > 0.0 {
+            pieces.push((s.t_min, s.t_max, covered));
+            covered += len;
+            tau_c += s.majorant as f64 * len;
+        }
+    }
+    let fixed = COST_ESTIMATE + COST_SEGMENT * segments as f64;
+    if pieces.is_empty() {
+        return (fixed, 0.0);
+    }
+    let m = tau_c.round().clamp(1.0, MAX_COMB);
+    let h = covered / m;
+    let mut values = [0.0f64; PILOT_PHASES];
+    for (p, value) in values.iter_mut().enumerate() {
+        let u = (p as f64 + 0.5) / PILOT_PHASES as f64;
+        let (mut piece, mut sum) = (0usize, 0.0f64);
+        for j in 0..m as usize {
+            let l = (u + j as f64) * h;
+            while piece + 1 < pieces.len() && pieces[piece + 1].2 <= l {
+                piece += 1;
+            }
+            let (t0, t1, start) = pieces[piece];
+            let t = ((t0 as f64 + (l - start)) as f32).clamp(t0, t1);
+            sum += grid.density(ray.at(t)) as f64;
+        }
+        *value = (-h * sum).exp();
+    }
+    let n = PILOT_PHASES as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    let floor = (mean * f32::EPSILON as f64).powi(2);
+    (fixed + LOOKUPS_PER_POINT * m, var.max(floor))
+}
+
+/// The control structure ([`SegmentUse::Control`]) among `grids` (in increasing
+/// resolution): the index of the grid and the choice.
+///
+/// The power series and ray marching use the segments' optical depth `tau_c` as a control:
+/// it sizes ray marching's comb (`M` about `tau_c` points) and the power series' number of
+/// terms, and a looser or coarser one buys more points for the same density. Their
+/// variance depends on how the density varies along the ray at the comb's spacing, which
+/// no closed form in the grid's moments gives, so the model measures it: along
+/// [`PILOT_RAYS`] fixed rays it evaluates debiased ray marching's base estimate
+/// `exp(-tau_hat_M)` at [`PILOT_PHASES`] fixed comb offsets for every resolution and `k` in
+/// the space of the other uses ([`pilot`]), and takes the cheapest pair whose efficiency
+/// `1 / (mean variance x mean cost)` is within [`EFFICIENCY_SHARE`] of the best pair's (ties
+/// to the coarser grid and the smaller `k`). Deterministic: fixed rays, fixed offsets, the
+/// grid's own lookups. It costs at most `8 x 8 x 1024` lookups per candidate, nothing per
+/// ray afterwards.
+pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize, MajorantChoice) {
+    let merge = COST_SEGMENT as f32;
+    let rays = pilot_rays(grid.bounds);
+    let n = rays.len().max(1) as f64;
+    let mut evals: Vec<(f64, f64, usize, f32)> = Vec::new();
+    for (i, g) in grids.iter().enumerate() {
+        for &k in &FACTORS {
+            let (mut cost, mut var) = (0.0, 0.0);
+            for (ray, t_max) in &rays {
+                let (c, v) = pilot(grid, g, ray, *t_max, k, merge);
+                cost += c;
+                var += v;
+            }
+            evals.push((cost / n, var / n, i, k));
+        }
+    }
+    let efficiency = |cost: f64, var: f64| {
+        if var > 0.0 {
+            1.0 / (var * cost)
+        } else {
+            f64::INFINITY
+        }
+    };
+    let best = evals
+        .iter()
+        .map(|&(c, v, _, _)| efficiency(c, v))
+        .fold(0.0f64, f64::max);
+    let mut chosen: Option<(f64, usize, f32)> = None;
+    for &(cost, var, i, k) in &evals {
+        let e = efficiency(cost, var);
+        let good = if best.is_infinite() {
+            e.is_infinite()
+        } else {
+            e >= EFFICIENCY_SHARE * best
+        };
+        if good && chosen.is_none_or(|(c, _, _)| cost < c) {
+            chosen = Some((cost, i, k));
+        }
+    }
+    let (i, k) = chosen.map_or((0, 1.0), |(_, i, k)| (i, k));
+    (
+        i,
+        MajorantChoice {
+            resolution: grids[i].res,
+            k,
+            merge,
+        },
+    )
 }
