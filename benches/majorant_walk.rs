@@ -1,5 +1,6 @@
 //! The majorant walk's cost: estimates per second of delta and ratio tracking on the
-//! spiky 32^3 voxel grid (the study's smooth field, 40 spikes at hashed voxels), scalar and on the lanes, one thread, along one ray
+//! efficiency study's spiky 32^3 voxel grid (`study::spiky_grid`: a smooth field, six voxels
+//! at 40), scalar and on the lanes, one thread, along one ray
 //! (`estimate_stats`) and on a wavefront of 1024 rays (`estimate_batch`, each ray its own
 //! walk), under the structure the cost model chose (`as-read`), the grid's own 16^3
 //! majorant grid (`cells16`, one segment per cell: the walk before the model) and one
@@ -13,30 +14,20 @@
 //! configurations with their lookups, segments and variance, and fits the cost of an
 //! estimate, a lookup and a segment.
 
+#[allow(dead_code)]
+#[path = "../examples/efficiency/study.rs"]
+mod study;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use nulltrack::{
-    Aabb, DeltaTracking, Medium, RatioTracking, Ray, TransmittanceEstimator, Vec3, VoxelGrid, batch,
+    DeltaTracking, Medium, RatioTracking, Ray, TransmittanceEstimator, Vec3, VoxelGrid, batch,
 };
 use std::time::Duration;
 
+/// The efficiency study's spiky grid (`examples/efficiency/study.rs`, included above): the
+/// grid the cost model's choices and the sweep are measured on.
 fn spiky() -> VoxelGrid {
-    let n = 32;
-    let c = |i: usize| (i as f32 + 0.5) / n as f32;
-    let tau = std::f32::consts::TAU;
-    let mut data = Vec::with_capacity(n * n * n);
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                data.push(1.0 + 0.6 * (tau * c(i) + 1.0).sin() + 0.3 * (tau * (c(j) + c(k))).cos());
-            }
-        }
-    }
-    let mut h = 0x9e37_79b9u32;
-    for _ in 0..40 {
-        h = h.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
-        data[(h >> 8) as usize % (n * n * n)] = 40.0;
-    }
-    VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
+    study::spiky_grid().expect("the study's grid is valid")
 }
 
 /// One call's work: one ray's `n` estimates or the wavefront's, scalar or on the lanes.

@@ -23,6 +23,10 @@
 //! `/proc/thread-self/schedstat`, Linux), which is what one core delivers. "batch/scalar"
 //! and "2t/1t" are ratios of wall-clock rates measured in this run.
 
+#[allow(dead_code)]
+#[path = "efficiency/study.rs"]
+mod study;
+
 use nulltrack::simd::fearless_simd::Level;
 use nulltrack::{
     Aabb, Homogeneous, Loosened, Medium, Procedural, RatioTracking, Ray, Vec3, VoxelGrid, batch,
@@ -277,27 +281,11 @@ mod walk_cost {
         TransmittanceEstimator, Vec3, VoxelGrid, batch,
     };
 
-    /// A spiky grid like the study's (the same smooth field; its spikes at hashed voxels): smooth density in [0.1, 1.9] on 32^3 with 40 voxels at 40.
+    /// The efficiency study's spiky grid (`examples/efficiency/study.rs`): smooth density in
+    /// [0.1, 1.9] on 32^3 with six voxels at 40, one next to the ray below; the grid the
+    /// sweep and the cost model's pinned choices use.
     fn spiky() -> VoxelGrid {
-        let n = 32;
-        let c = |i: usize| (i as f32 + 0.5) / n as f32;
-        let tau = std::f32::consts::TAU;
-        let mut data = Vec::with_capacity(n * n * n);
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    data.push(
-                        1.0 + 0.6 * (tau * c(i) + 1.0).sin() + 0.3 * (tau * (c(j) + c(k))).cos(),
-                    );
-                }
-            }
-        }
-        let mut h = 0x9e37_79b9u32;
-        for _ in 0..40 {
-            h = h.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
-            data[(h >> 8) as usize % (n * n * n)] = 40.0;
-        }
-        VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
+        crate::study::spiky_grid().expect("the study's grid is valid")
     }
 
     /// A cloud-like grid: a soft-edged blob of density up to 8 in a 40 x 24 x 16 box,

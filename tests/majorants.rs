@@ -5,35 +5,24 @@
 
 mod common;
 
+#[allow(dead_code)]
+#[path = "../examples/efficiency/study.rs"]
+mod study;
+
 use common::Family;
 use nulltrack::{
-    Aabb, DeltaTracking, MajorantSegment, Medium, NextFlightRatioTracking, RatioDeltaTracking,
-    RatioTracking, Ray, ResidualRatioTracking, SegmentUse, TransmittanceEstimator, Vec3, VoxelGrid,
-    batch, reference,
+    Aabb, DebiasedRayMarching, DeltaTracking, MajorantSegment, Medium, NextFlightDeltaTracking,
+    NextFlightRatioTracking, PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking,
+    RatioTracking, Ray, ResidualRatioTracking, SegmentUse, TransmittanceEstimator,
+    UnbiasedRayMarching, Vec3, VoxelGrid, batch, reference,
 };
 use proptest::prelude::*;
 
-/// A spiky grid like the efficiency study's (`examples/efficiency/study.rs`: the same smooth
-/// field, but its 40 spikes at hashed voxels, not the study's fixed ones): smooth density in
-/// [0.1, 1.9] on 32^3 with isolated voxels at 40.
+/// The efficiency study's spiky grid (`examples/efficiency/study.rs`, included here as the
+/// criterion benches include it): smooth density in [0.1, 1.9] on 32^3 with six voxels at
+/// 40, one next to the study ray; the grid whose sweep the choices are measured against.
 fn study_spiky() -> VoxelGrid {
-    let n = 32;
-    let c = |i: usize| (i as f32 + 0.5) / n as f32;
-    let tau = std::f32::consts::TAU;
-    let mut data = Vec::with_capacity(n * n * n);
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                data.push(1.0 + 0.6 * (tau * c(i) + 1.0).sin() + 0.3 * (tau * (c(j) + c(k))).cos());
-            }
-        }
-    }
-    let mut h = 0x9e37_79b9u32;
-    for _ in 0..40 {
-        h = h.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
-        data[(h >> 8) as usize % (n * n * n)] = 40.0;
-    }
-    VoxelGrid::new([n; 3], Aabb::unit(), data).unwrap()
+    study::spiky_grid().unwrap()
 }
 
 /// A cloud: a soft-edged blob of density up to 8 in a 40 x 24 x 16 box (the shape).
@@ -56,9 +45,18 @@ fn bumpy() -> VoxelGrid {
     .unwrap()
 }
 
+/// Every use a grid as read answers.
+const USES: [SegmentUse; 6] = [
+    SegmentUse::Bound,
+    SegmentUse::Rate,
+    SegmentUse::Residual,
+    SegmentUse::Control,
+    SegmentUse::NextFlightBound,
+    SegmentUse::NextFlightRate,
+];
+
 fn choices(g: &VoxelGrid) -> Vec<String> {
-    [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual]
-        .iter()
+    USES.iter()
         .map(|&u| {
             let c = g.majorant_choice(u);
             format!("{u:?} {:?} k {} merge {}", c.resolution, c.k, c.merge)
@@ -106,9 +104,12 @@ fn the_cost_models_choice_is_pinned() {
         (
             "spiky",
             [
-                "Bound [8, 8, 8] k 1 merge 1.9",
+                "Bound [4, 4, 4] k 1 merge 1.9",
                 "Rate [1, 1, 1] k 4 merge 1.9",
                 "Residual [16, 16, 16] k 16 merge 1.9",
+                "Control [1, 1, 1] k 16 merge 1.9",
+                "NextFlightBound [8, 8, 8] k 1 merge 1.9",
+                "NextFlightRate [16, 16, 16] k 1 merge 1.9",
             ],
         ),
         (
@@ -117,6 +118,9 @@ fn the_cost_models_choice_is_pinned() {
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
                 "Residual [32, 24, 16] k 16 merge 1.9",
+                "Control [1, 1, 1] k 16 merge 1.9",
+                "NextFlightBound [8, 8, 8] k 1 merge 1.9",
+                "NextFlightRate [32, 24, 16] k 1 merge 1.9",
             ],
         ),
         (
@@ -125,6 +129,9 @@ fn the_cost_models_choice_is_pinned() {
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
                 "Residual [16, 16, 16] k 16 merge 1.9",
+                "Control [1, 1, 1] k 16 merge 1.9",
+                "NextFlightBound [2, 2, 2] k 1 merge 1.9",
+                "NextFlightRate [8, 8, 8] k 1 merge 1.9",
             ],
         ),
     ];
@@ -145,12 +152,7 @@ fn an_explicit_resolution_is_used_as_given() {
     for (name, grid, ray, t_max) in cases() {
         let explicit = grid.with_majorant_resolution([2, 3, 4]).unwrap();
         let base: Vec<MajorantSegment> = explicit.majorants(&ray, t_max).collect();
-        for u in [
-            SegmentUse::Bound,
-            SegmentUse::Rate,
-            SegmentUse::Residual,
-            SegmentUse::Control,
-        ] {
+        for u in USES {
             let c = explicit.majorant_choice(u);
             assert_eq!(
                 (c.resolution, c.k, c.merge),
@@ -216,12 +218,7 @@ fn check_segments(grid: &VoxelGrid, ray: &Ray, t_max: f32, u: SegmentUse, probes
 fn the_chosen_segments_bound_the_density_on_the_study_grids() {
     let probes: Vec<f32> = (0..=16).map(|i| i as f32 / 16.0).collect();
     for (_, grid, ray, t_max) in cases() {
-        for u in [
-            SegmentUse::Bound,
-            SegmentUse::Rate,
-            SegmentUse::Residual,
-            SegmentUse::Control,
-        ] {
+        for u in USES {
             check_segments(&grid, &ray, t_max, u, &probes);
         }
     }
@@ -265,7 +262,7 @@ proptest! {
         prop_assume!(d.length() > 0.1);
         let ray = Ray::new(Vec3::from(origin) - d.normalize(), d.normalize()).unwrap();
         let probes: Vec<f32> = (0..=8).map(|i| i as f32 / 8.0).chain([0.37, 0.91]).collect();
-        for u in [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual, SegmentUse::Control] {
+        for u in USES {
             check_segments(&grid, &ray, t_max + 1.0, u, &probes);
         }
     }
@@ -273,15 +270,16 @@ proptest! {
 
 const ALPHA: f64 = 1e-3;
 
-/// Every tracker's default on every grid as read, scalar and lanes: the mean agrees with
-/// the exact transmittance, no lookup finds the density above the bound the tracker relies
-/// on, and every estimate completes. Ratio tracking's second moment agrees with its closed
+/// Every tracker's default on every grid as read, scalar and lanes, and the power series'
+/// and ray marching's on the control structure: the mean agrees with the exact
+/// transmittance, no lookup finds the density above the bound the tracker relies on, and
+/// every estimate completes. Ratio tracking's second moment agrees with its closed
 /// form on the segments it walks (`reference::voxel_ratio_second_moment`, which asks the
 /// medium for the same structure).
 #[test]
 fn the_trackers_are_unbiased_on_the_chosen_structures() {
     let cases = cases();
-    let family = Family::new("chosen structures", ALPHA, cases.len() * (5 * 2 + 2));
+    let family = Family::new("chosen structures", ALPHA, cases.len() * (10 * 2 + 2));
     let n = 40_000u64;
     for (ci, (name, grid, ray, t_max)) in cases.iter().enumerate() {
         let exact = (-reference::voxel_optical_depth(grid, ray, *t_max).unwrap()).exp();
@@ -393,6 +391,77 @@ fn the_trackers_are_unbiased_on_the_chosen_structures() {
                     *t_max,
                     n,
                     seed + 40,
+                    scalar,
+                ),
+                None,
+            );
+            run(
+                "next-flight delta",
+                scalar,
+                stats(
+                    &NextFlightDeltaTracking::default(),
+                    grid,
+                    ray,
+                    *t_max,
+                    n,
+                    seed + 50,
+                    scalar,
+                ),
+                None,
+            );
+            // The power series and ray marching walk the control structure.
+            run(
+                "power series (cumulative)",
+                scalar,
+                stats(
+                    &PowerSeriesCumulative::default(),
+                    grid,
+                    ray,
+                    *t_max,
+                    n,
+                    seed + 60,
+                    scalar,
+                ),
+                None,
+            );
+            run(
+                "power series (CMF)",
+                scalar,
+                stats(
+                    &PowerSeriesCmf::default(),
+                    grid,
+                    ray,
+                    *t_max,
+                    n,
+                    seed + 70,
+                    scalar,
+                ),
+                None,
+            );
+            run(
+                "unbiased ray marching",
+                scalar,
+                stats(
+                    &UnbiasedRayMarching::default(),
+                    grid,
+                    ray,
+                    *t_max,
+                    n,
+                    seed + 80,
+                    scalar,
+                ),
+                None,
+            );
+            run(
+                "debiased ray marching",
+                scalar,
+                stats(
+                    &DebiasedRayMarching::default(),
+                    grid,
+                    ray,
+                    *t_max,
+                    n,
+                    seed + 90,
                     scalar,
                 ),
                 None,

@@ -117,16 +117,23 @@ impl MajorantSegment {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum SegmentUse {
-    /// Collisions at the majorant, a density above it a violation: delta tracking,
-    /// next-flight delta tracking, ratio-then-delta tracking; and next-flight ratio
-    /// tracking, which is unbiased at any rate but whose variance does not fall with a
-    /// looser one as ratio tracking's does (the efficiency sweep: under ratio tracking's
-    /// loose rate its default fell to 0.04 to 0.17 of the best per second on wavefronts),
-    /// so it walks the tight structure.
+    /// Collisions at the majorant, a density above it a violation, a variance that does not
+    /// depend on the bound: delta tracking.
     Bound,
     /// Collisions at the majorant, any positive rate unbiased, a looser one lower in
-    /// variance: ratio tracking.
+    /// variance: ratio tracking; and ratio-then-delta tracking, whose ratio phase wants the
+    /// same loose rate (its delta phase needs a bound, which every structure is).
     Rate,
+    /// Collisions at the majorant, a density above it a violation, each collision scoring
+    /// the majorant's transmittance to the end: next-flight delta tracking, whose variance
+    /// falls as the bound tightens (0 under a homogeneous medium's own density), unlike
+    /// delta tracking's.
+    NextFlightBound,
+    /// Next-flight ratio tracking: unbiased at any rate, but its variance rises with a
+    /// looser one, as next-flight delta tracking's does (the efficiency sweep: under ratio
+    /// tracking's loose rate its default fell to 0.04 to 0.17 of the best per second on
+    /// wavefronts).
+    NextFlightRate,
     /// Collisions at the residual majorant around the control: residual ratio tracking.
     Residual,
     /// The segments' optical depths as a control: the power-series and ray-marching

@@ -82,7 +82,8 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// [`SegmentUse`]): delta tracking gets the majorant grid whose estimate is cheapest (its
 /// variance `T (1 - T)` does not depend on the bound), ratio-type trackers a grid and a
 /// factor `k >= 1` on its bounds (they are unbiased at any rate, and a looser one lowers
-/// their variance), and each walks its grid with cells coalesced along the ray wherever a
+/// their variance), the next-flight trackers the pair their variance under the bound
+/// (closed forms) favours, and each walks its grid with cells coalesced along the ray wherever a
 /// segment boundary costs more than the null collisions a merge adds. The power-series
 /// and ray-marching estimators ([`SegmentUse::Control`]) get a grid and a factor `k` on its
 /// bounds chosen by a pilot of debiased ray marching's comb along fixed rays (a looser
@@ -145,8 +146,8 @@ pub struct VoxelGrid {
 #[derive(Clone)]
 struct Tuned {
     grids: Vec<MajorantGrid>,
-    /// `(grid, choice)` for bound, rate, residual and control.
-    uses: [(usize, MajorantChoice); 4],
+    /// `(grid, choice)` for bound, rate, residual, control and the two next-flight uses.
+    uses: [(usize, MajorantChoice); 6],
 }
 
 impl Tuned {
@@ -174,10 +175,16 @@ impl Tuned {
             extent: e.to_array(),
         };
         let mean = data.iter().map(|&v| v as f64).sum::<f64>() / data.len() as f64;
-        let [bound, rate, residual] = [SegmentUse::Bound, SegmentUse::Rate, SegmentUse::Residual]
-            .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
+        let [bound, rate, residual, flight_bound, flight_rate] = [
+            SegmentUse::Bound,
+            SegmentUse::Rate,
+            SegmentUse::Residual,
+            SegmentUse::NextFlightBound,
+            SegmentUse::NextFlightRate,
+        ]
+        .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
         let control = cost_model::choose_control(grid, &grids);
-        let uses = [bound, rate, residual, control];
+        let uses = [bound, rate, residual, control, flight_bound, flight_rate];
         // Keep only the grids a use walks, renumbered.
         let mut kept: Vec<usize> = uses.iter().map(|(i, _)| *i).collect();
         kept.sort_unstable();
@@ -195,6 +202,8 @@ impl Tuned {
             SegmentUse::Rate => 1,
             SegmentUse::Residual => 2,
             SegmentUse::Control => 3,
+            SegmentUse::NextFlightBound => 4,
+            SegmentUse::NextFlightRate => 5,
         };
         let (g, c) = self.uses[slot];
         Some((&self.grids[g], c))

@@ -33,6 +33,13 @@
 //!   lookups `k mean(M) L`, all `n` segments;
 //! - residual ratio tracking ([`SegmentUse::Residual`]) at rate `k (M_c - m_c)` around the
 //!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`;
+//! - next-flight delta and ratio tracking ([`SegmentUse::NextFlightBound`],
+//!   [`SegmentUse::NextFlightRate`]), whose variance grows as the bound loosens (0 under a
+//!   homogeneous medium's own density): the homogeneous closed forms of `E[X^2]`
+//!   (estimators.md) at the mean density `mu = mean(v)` under the rate `mu / q`, with
+//!   `q = mean(v / M_c) / k` the bound's mean tightness, over `L`; cost delta tracking's
+//!   walk plus every segment (the tail to the end) for the delta form, ratio tracking's
+//!   for the ratio form;
 //! - the power series and ray marching ([`SegmentUse::Control`]), whose control depth
 //!   `tau_c` sizes the comb (about `tau_c` points): no closed form in these moments gives
 //!   a comb's variance, which depends on how the density varies at the comb's spacing, so
@@ -40,7 +47,7 @@
 //!   marching's base estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb
 //!   offsets along 8 fixed rays, cost `C_E + 1.1246 M + C_S segments`.
 //!
-//! For delta tracking the cheapest resolution wins. For the ratio types efficiency
+//! For delta tracking the cheapest resolution wins. For the others efficiency
 //! `1 / (Var cost)` rises with `k` towards a limit, `1 / (T^2 x k mean(M) L)` (`Var` falls as
 //! `1 / k`, lookups rise as `k`), that no factor passes: the model takes, over resolutions
 //! `{1, 2, 4, 8, 16, 32}` and `k` in `{1, 2, 4, 8, 16}` (the space of the efficiency
@@ -107,7 +114,8 @@ const FACTORS: [f32; 5] = [1.0, 2.0, 4.0, 8.0, 16.0];
 pub struct MajorantChoice {
     /// The majorant grid's resolution.
     pub resolution: [usize; 3],
-    /// The factor on the bounds (the rate of ratio-type estimators; 1 for the others).
+    /// The factor on the bounds (the rate of ratio-type estimators, the control of the
+    /// power series and ray marching; 1 for delta tracking).
     pub k: f32,
     /// The rate's optical depth a merge of two cells may add per boundary it removes.
     pub merge: f32,
@@ -124,6 +132,8 @@ pub(super) struct Moments {
     pub residual: f64,
     /// `mean((v - m_c)^2 / (M_c - m_c))` (0 where `M_c = m_c`).
     pub residual_ratio: f64,
+    /// `mean(v / M_c)` (1 where `M_c = 0`: no collision is sampled there).
+    pub tightness: f64,
 }
 
 impl Moments {
@@ -145,6 +155,7 @@ impl Moments {
             cells(nz, grid.res[2]),
         );
         let (mut max, mut ratio, mut residual, mut residual_ratio) = (0.0, 0.0, 0.0, 0.0);
+        let mut tightness = 0.0;
         let mut n = 0usize;
         for k in (0..nz).step_by(step[2]) {
             for j in (0..ny).step_by(step[1]) {
@@ -158,6 +169,9 @@ impl Moments {
                     residual += hi - lo;
                     if hi > 0.0 {
                         ratio += v * v / hi;
+                        tightness += v / hi;
+                    } else {
+                        tightness += 1.0;
                     }
                     if hi > lo {
                         residual_ratio += (v - lo) * (v - lo) / (hi - lo);
@@ -171,6 +185,7 @@ impl Moments {
             ratio: ratio / n,
             residual: residual / n,
             residual_ratio: residual_ratio / n,
+            tightness: tightness / n,
         }
     }
 }
@@ -193,7 +208,8 @@ impl Geometry {
 }
 
 /// The modelled cost of an estimate (in lookups) and its variance relative to `T^2` for
-/// the ratio types (or `1` for delta tracking, whose variance does not depend on the bound).
+/// the ratio types and the next-flight trackers (or `1` for delta tracking, whose variance
+/// does not depend on the bound).
 fn modelled(
     use_: SegmentUse,
     g: &Geometry,
@@ -219,6 +235,38 @@ fn modelled(
                 1.0,
             )
         }
+        SegmentUse::NextFlightBound | SegmentUse::NextFlightRate => {
+            // The homogeneous closed forms at the grid's mean density `mu` under the rate
+            // `mu / q`, `q = mean(v / M_c) / k` the mean tightness of the bound: the loss of
+            // a loose bound (variance 0 at `q = 1`, up to `(1 - e^-2 mubar L) / 2` in vacuum)
+            // is what these trackers pay, and the averaged ratio is what the grid's cells
+            // buy back.
+            let q = (m.tightness / k).clamp(1e-9, 1.0);
+            let mu = mean;
+            let mubar = if mu > 0.0 { mu / q } else { m.max * k };
+            let second = if !(mubar > 0.0) {
+                (-2.0 * mu * l).exp()
+            } else if use_ == SegmentUse::NextFlightBound {
+                next_flight_delta_m2(mu, mubar, l)
+            } else {
+                next_flight_ratio_m2(mu, mubar, l)
+            };
+            let t2 = (-2.0 * mu * l).exp();
+            let var = (second / t2 - 1.0).max(0.0);
+            let cost = if use_ == SegmentUse::NextFlightBound {
+                // Delta tracking's walk, then the tail's segments to the end.
+                let tau = mu * l;
+                let walked = if tau > 1e-9 {
+                    -(-tau).exp_m1() / tau
+                } else {
+                    1.0
+                };
+                COST_ESTIMATE + m.max * k * l * walked + COST_SEGMENT * segments
+            } else {
+                COST_ESTIMATE + k * m.max * l + COST_SEGMENT * segments
+            };
+            (cost, var)
+        }
         SegmentUse::Residual => {
             let x = m.residual_ratio * l / k;
             (
@@ -234,6 +282,28 @@ fn modelled(
             )
         }
     }
+}
+
+/// `E[X^2]` of next-flight delta tracking in a homogeneous medium of density `mu` under the
+/// majorant `mubar >= mu` over a length `l` (estimators.md):
+/// `2 [(1 - mu/mubar) e^-mu l + (mu/mubar) e^-(mubar + mu) l]
+/// - [(mubar - mu) e^-mu l + mubar e^-2 mubar l] / (2 mubar - mu)`.
+fn next_flight_delta_m2(mu: f64, mubar: f64, l: f64) -> f64 {
+    let q = mu / mubar;
+    2.0 * ((1.0 - q) * (-mu * l).exp() + q * (-(mubar + mu) * l).exp())
+        - ((mubar - mu) * (-mu * l).exp() + mubar * (-2.0 * mubar * l).exp()) / (2.0 * mubar - mu)
+}
+
+/// `E[X^2]` of next-flight ratio tracking in a homogeneous medium (estimators.md): with
+/// `kappa = 2 mu - mu^2 / mubar`, `A = mubar + mu`, `B = 2 mubar`, `r = 1 - mu / mubar`,
+/// `mubar r^2 e^-kappa l [2 / (A - kappa) - 1 / (B - kappa)] + 2 mu e^-A l / (A - kappa)
+/// - mubar e^-B l / (B - kappa)`.
+fn next_flight_ratio_m2(mu: f64, mubar: f64, l: f64) -> f64 {
+    let kappa = 2.0 * mu - mu * mu / mubar;
+    let (a, b, r) = (mubar + mu, 2.0 * mubar, 1.0 - mu / mubar);
+    mubar * r * r * (-kappa * l).exp() * (2.0 / (a - kappa) - 1.0 / (b - kappa))
+        + 2.0 * mu * (-a * l).exp() / (a - kappa)
+        - mubar * (-b * l).exp() / (b - kappa)
 }
 
 /// The choice for `use_` among the candidates `(resolution, moments)`, in increasing
@@ -476,4 +546,24 @@ pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize
             merge,
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference's values (estimators.md): `mu = 1, L = 1, mubar = 2`.
+    #[test]
+    fn the_next_flight_moments_match_the_reference() {
+        assert!((next_flight_delta_m2(1.0, 2.0, 1.0) - 0.282830).abs() < 1e-6);
+        assert!((next_flight_ratio_m2(1.0, 2.0, 1.0) - 0.155857).abs() < 1e-6);
+        // Under its own density both are exact: `E[X^2] = T^2`.
+        let t2 = (-2.0f64).exp();
+        assert!((next_flight_delta_m2(1.0, 1.0, 1.0) - t2).abs() < 1e-12);
+        assert!((next_flight_ratio_m2(1.0, 1.0, 1.0) - t2).abs() < 1e-12);
+        // In vacuum: `1.5 - 0.5 e^(-2 mubar L)`.
+        let v = 1.5 - 0.5 * (-4.0f64).exp();
+        assert!((next_flight_delta_m2(0.0, 2.0, 1.0) - v).abs() < 1e-12);
+        assert!((next_flight_ratio_m2(0.0, 2.0, 1.0) - v).abs() < 1e-12);
+    }
 }

@@ -65,7 +65,7 @@ lanewise!(Scored {
 impl Tracker for NextFlightDeltaTracking {
     type State<V: Real> = Scored<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
+    const USE: crate::SegmentUse = crate::SegmentUse::NextFlightBound;
     const DECIDES: bool = true;
     const TAIL: bool = true;
 

@@ -75,8 +75,7 @@ pub(crate) fn carried<V: Real>(a: V, last: V, depth: V) -> V {
 impl Tracker for NextFlightRatioTracking {
     type State<V: Real> = NextFlight<V>;
     const RATE: RateKind = RateKind::Majorant;
-    // The tight structure: see `SegmentUse::Bound`.
-    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
+    const USE: crate::SegmentUse = crate::SegmentUse::NextFlightRate;
     const DECIDES: bool = false;
     const TAIL: bool = true;
 

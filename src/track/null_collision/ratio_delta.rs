@@ -95,7 +95,7 @@ lanewise!(WeightPhase {
 impl Tracker for RatioDeltaTracking {
     type State<V: Real> = WeightPhase<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
+    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 
