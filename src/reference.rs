@@ -65,7 +65,28 @@ pub fn optical_depth<M: Medium + ?Sized>(
     if let Some(tau) = medium.optical_depth(ray, t_max) {
         return Ok(tau);
     }
-    integrate_segments(medium, ray, t_max, tol, |mu, _| mu)
+    // Split at the medium's own segments (its cells), not at a structure tuned for an
+    // estimator: a grid as read gives the control one coalesced segment per ray, and
+    // Gauss-Kronrod over many voxel kinks at once can misjudge its own error.
+    integrate_segments(&OwnSegments(medium), ray, t_max, tol, |mu, _| mu)
+}
+
+/// `medium` with its own segments ([`Medium::majorants`]) for every use.
+struct OwnSegments<'a, M: ?Sized>(&'a M);
+
+impl<M: Medium + ?Sized> Medium for OwnSegments<'_, M> {
+    type Majorants<'b>
+        = M::Majorants<'b>
+    where
+        Self: 'b;
+
+    fn density(&self, p: glam::Vec3) -> f32 {
+        self.0.density(p)
+    }
+
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        self.0.majorants(ray, t_max)
+    }
 }
 
 /// The transmittance `exp(-optical_depth)`.

@@ -106,10 +106,10 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [4, 4, 4] k 1 merge 1.9",
                 "Rate [1, 1, 1] k 4 merge 1.9",
-                "Residual [16, 16, 16] k 16 merge 1.9",
+                "Residual [16, 16, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
-                "NextFlightBound [8, 8, 8] k 1 merge 1.9",
-                "NextFlightRate [16, 16, 16] k 1 merge 1.9",
+                "NextFlightBound [8, 8, 8] k 1 merge 0",
+                "NextFlightRate [16, 16, 16] k 1 merge 0",
             ],
         ),
         (
@@ -117,10 +117,10 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
-                "Residual [32, 24, 16] k 16 merge 1.9",
+                "Residual [32, 24, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
-                "NextFlightBound [8, 8, 8] k 1 merge 1.9",
-                "NextFlightRate [32, 24, 16] k 1 merge 1.9",
+                "NextFlightBound [8, 8, 8] k 1 merge 0",
+                "NextFlightRate [32, 24, 16] k 1 merge 0",
             ],
         ),
         (
@@ -128,10 +128,10 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
-                "Residual [16, 16, 16] k 16 merge 1.9",
+                "Residual [16, 16, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
-                "NextFlightBound [2, 2, 2] k 1 merge 1.9",
-                "NextFlightRate [8, 8, 8] k 1 merge 1.9",
+                "NextFlightBound [2, 2, 2] k 1 merge 0",
+                "NextFlightRate [8, 8, 8] k 1 merge 0",
             ],
         ),
     ];

@@ -83,8 +83,10 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// variance `T (1 - T)` does not depend on the bound), ratio-type trackers a grid and a
 /// factor `k >= 1` on its bounds (they are unbiased at any rate, and a looser one lowers
 /// their variance), the next-flight trackers the pair their variance under the bound
-/// (closed forms) favours, and each walks its grid with cells coalesced along the ray wherever a
-/// segment boundary costs more than the null collisions a merge adds. The power-series
+/// (closed forms) favours. Delta and ratio tracking walk their grid with cells coalesced
+/// along the ray wherever a segment boundary costs more than the null collisions a merge
+/// adds; residual ratio tracking and the next-flight trackers walk their cells as they are
+/// (a merge would loosen what their variance depends on). The power-series
 /// and ray-marching estimators ([`SegmentUse::Control`]) get a grid and a factor `k` on its
 /// bounds chosen by a pilot of debiased ray marching's comb along fixed rays (a looser
 /// control buys more comb points). Every structure bounds the density as the segments
@@ -423,9 +425,9 @@ impl VoxelGrid {
     /// samples' averages per candidate grid; for the control of the power series and ray
     /// marching, the variance of debiased ray marching's comb measured along 8 fixed rays.
     /// Delta tracking gets the cheapest resolution; the others the cheapest
-    /// `(resolution, k)` within 10 % of the best modelled efficiency. Each coalesces cells
-    /// along the ray where a boundary costs more than the null collisions (or comb points)
-    /// a merge adds.
+    /// `(resolution, k)` within 10 % of the best modelled efficiency. Delta tracking, ratio
+    /// tracking and the control coalesce cells along the ray where a boundary costs more
+    /// than the null collisions (or comb points) a merge adds (`merge`, 0 for the others).
     ///
     /// ```
     /// use nulltrack::{Aabb, SegmentUse, VoxelGrid};

@@ -53,8 +53,12 @@
 //! `{1, 2, 4, 8, 16, 32}` and `k` in `{1, 2, 4, 8, 16}` (the space of the efficiency
 //! study's sweep by hand), the cheapest estimate whose efficiency is within
 //! [`EFFICIENCY_SHARE`] of the best pair's. Ties go to the coarser grid and the smaller `k`.
-//! Every choice coalesces cells at `merge = C_S`: along the ray a cell joins the segment
-//! before it when the rate's optical depth it adds is at most `C_S` per boundary removed.
+//! Delta tracking, ratio tracking and the control coalesce cells at `merge = C_S`: along
+//! the ray a cell joins the segment before it when the rate's optical depth it adds is at
+//! most `C_S` per boundary removed (for the control, the comb points it adds). Residual
+//! ratio tracking and the next-flight trackers do not coalesce (`merge = 0`): a merge
+//! loosens their residual or bound, which raises their variance, and the model's segment
+//! count assumes the cells as they are.
 
 //!
 //! # Measured
@@ -314,7 +318,18 @@ pub(super) fn choose(
     mean: f64,
     candidates: &[([usize; 3], Moments)],
 ) -> (usize, MajorantChoice) {
-    let merge = COST_SEGMENT as f32;
+    // A merge loosens the bound (the merged maximum) and, for the residual, the control
+    // (the merged minimum): it saves segments at a cost in lookups that the merge rule
+    // counts, and for delta and ratio tracking that is all it costs. Residual ratio
+    // tracking's variance grows with the residual, the next-flight trackers' with the
+    // bound's looseness, which the rule does not see: they walk their cells as they are
+    // (the efficiency sweep: residual ratio tracking on the spiky grid's 16^3 cells at
+    // k = 16 lost 0.33 to 0.44 of its efficiency to the merge, next-flight ratio tracking
+    // on the cloud's 32^3 cells 0.40).
+    let merge = match use_ {
+        SegmentUse::Residual | SegmentUse::NextFlightBound | SegmentUse::NextFlightRate => 0.0,
+        _ => COST_SEGMENT as f32,
+    };
     let pick = |i: usize, k: f32| {
         (
             i,
