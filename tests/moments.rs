@@ -1040,7 +1040,11 @@ fn power_series_cmf_second_moment_is_exact() {
         (
             "bumpy grid, diagonal",
             Box::new(|path, seed| {
-                let m = bumpy_grid();
+                // The grid's own 16^3 cells, explicitly: as read it gives the power series a
+                // control 16 times a global bound (`SegmentUse::Control`), a control depth of
+                // about 400 whose exact moments (`m1^k` to order 500) overflow `f64` in
+                // `CmfRoulette::moments`; this case is about many segments along the ray.
+                let m = bumpy_grid().with_majorant_resolution([16, 16, 16]).unwrap();
                 let diag = diagonal_ray();
                 (
                     sample_marching(

@@ -47,9 +47,10 @@
 //!   marching's base estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb
 //!   offsets along 8 fixed rays, cost `C_E + 1.1246 M + C_S segments`.
 //!
-//! For delta tracking the cheapest resolution wins. For the others efficiency
-//! `1 / (Var cost)` rises with `k` towards a limit, `1 / (T^2 x k mean(M) L)` (`Var` falls as
-//! `1 / k`, lookups rise as `k`), that no factor passes: the model takes, over resolutions
+//! For delta tracking the cheapest resolution wins. For the others the model weighs
+//! efficiency `1 / (Var cost)` (for the ratio types it rises with `k` towards a limit,
+//! `1 / (T^2 x k mean(M) L)`, that no factor passes, as `Var` falls as `1 / k` and lookups
+//! rise as `k`; for the next-flight trackers it falls with `k`): it takes, over resolutions
 //! `{1, 2, 4, 8, 16, 32}` and `k` in `{1, 2, 4, 8, 16}` (the space of the efficiency
 //! study's sweep by hand), the cheapest estimate whose efficiency is within
 //! [`EFFICIENCY_SHARE`] of the best pair's. Ties go to the coarser grid and the smaller `k`.
