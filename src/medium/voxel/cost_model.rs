@@ -72,10 +72,10 @@
 //!
 //! | grid, rays | ratio tracking | delta tracking |
 //! | --- | --- | --- |
-//! | spiky 32^3 (the study's smooth field, 40 spikes at hashed voxels), one ray | 34x (1.01x the best) | 2.0x (2.0x) |
-//! | spiky, wavefront of 4096 rays | 64x (1.00x) | 1.8x (1.25x) |
-//! | blob 40 x 24 x 16, one ray | 5.0x (1.21x) | 1.06x (0.79x) |
-//! | blob, wavefront | 41x (1.47x) | 2.4x (0.97x) |
+//! | the study's spiky 32^3 (`study::spiky_grid`), the study ray | 5.2x (0.94x the best) | 2.0x (1.15x) |
+//! | spiky, wavefront of 4096 rays | 85x (1.00x) | 3.0x (1.22x) |
+//! | blob 40 x 24 x 16, one ray | 4.9x (1.25x) | 1.04x (0.80x) |
+//! | blob, wavefront | 39x (1.44x) | 2.5x (1.00x) |
 //!
 //! The choice is per grid, not per ray: on the blob's one ray a 4^3 bound beats the global
 //! bound the model picks for the grid's mean chord.
