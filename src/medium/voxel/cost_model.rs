@@ -32,16 +32,34 @@
 //!   `x = mean(v^2 / M) L / k` (the closed form `E[X^2] = exp(-integral (2 mu - mu^2 / rate))`),
 //!   lookups `k mean(M) L`, all `n` segments;
 //! - residual ratio tracking ([`SegmentUse::Residual`]) at rate `k (M_c - m_c)` around the
-//!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`.
+//!   control `m_c`: `x = mean((v - m)^2 / (M - m)) L / k`, lookups `k mean(M - m) L`;
+//! - next-flight delta and ratio tracking ([`SegmentUse::NextFlightBound`],
+//!   [`SegmentUse::NextFlightRate`]), whose variance grows as the bound loosens (0 under a
+//!   homogeneous medium's own density): the homogeneous closed forms of `E[X^2]`
+//!   (estimators.md) at the mean density `mu = mean(v)` under the rate `mu / q`, with
+//!   `q = mean(v / M_c) / k` the bound's mean tightness, over `L`; cost delta tracking's
+//!   walk plus every segment (the tail to the end) for the delta form, ratio tracking's
+//!   for the ratio form;
+//! - the power series and ray marching ([`SegmentUse::Control`]), whose control depth
+//!   `tau_c` sizes the comb (about `tau_c` points): no closed form in these moments gives
+//!   a comb's variance, which depends on how the density varies at the comb's spacing, so
+//!   the model measures it with a deterministic pilot ([`choose_control`]): debiased ray
+//!   marching's base estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb
+//!   offsets along 8 fixed rays, cost `C_E + 1.1246 M + C_S segments`.
 //!
-//! For delta tracking the cheapest resolution wins. For the ratio types efficiency
-//! `1 / (Var cost)` rises with `k` towards a limit, `1 / (T^2 x k mean(M) L)` (`Var` falls as
-//! `1 / k`, lookups rise as `k`), that no factor passes: the model takes, over resolutions
+//! For delta tracking the cheapest resolution wins. For the others the model weighs
+//! efficiency `1 / (Var cost)` (for the ratio types it rises with `k` towards a limit,
+//! `1 / (T^2 x k mean(M) L)`, that no factor passes, as `Var` falls as `1 / k` and lookups
+//! rise as `k`; for the next-flight trackers it falls with `k`): it takes, over resolutions
 //! `{1, 2, 4, 8, 16, 32}` and `k` in `{1, 2, 4, 8, 16}` (the space of the efficiency
 //! study's sweep by hand), the cheapest estimate whose efficiency is within
 //! [`EFFICIENCY_SHARE`] of the best pair's. Ties go to the coarser grid and the smaller `k`.
-//! Every choice coalesces cells at `merge = C_S`: along the ray a cell joins the segment
-//! before it when the rate's optical depth it adds is at most `C_S` per boundary removed.
+//! Delta tracking, ratio tracking and the control coalesce cells at `merge = C_S`: along
+//! the ray a cell joins the segment before it when the rate's optical depth it adds is at
+//! most `C_S` per boundary removed (for the control, the comb points it adds). Residual
+//! ratio tracking and the next-flight trackers do not coalesce (`merge = 0`): a merge
+//! loosens their residual or bound, which raises their variance, and the model's segment
+//! count assumes the cells as they are.
 
 //!
 //! # Measured
@@ -54,16 +72,18 @@
 //!
 //! | grid, rays | ratio tracking | delta tracking |
 //! | --- | --- | --- |
-//! | spiky 32^3 (the study's smooth field, 40 spikes at hashed voxels), one ray | 34x (1.01x the best) | 2.0x (2.0x) |
-//! | spiky, wavefront of 4096 rays | 64x (1.00x) | 1.8x (1.25x) |
-//! | blob 40 x 24 x 16, one ray | 5.0x (1.21x) | 1.06x (0.79x) |
-//! | blob, wavefront | 41x (1.47x) | 2.4x (0.97x) |
+//! | the study's spiky 32^3 (`study::spiky_grid`), the study ray | 5.2x (0.94x the best) | 2.0x (1.15x) |
+//! | spiky, wavefront of 4096 rays | 85x (1.00x) | 3.0x (1.22x) |
+//! | blob 40 x 24 x 16, one ray | 4.9x (1.25x) | 1.04x (0.80x) |
+//! | blob, wavefront | 39x (1.44x) | 2.5x (1.00x) |
 //!
 //! The choice is per grid, not per ray: on the blob's one ray a 4^3 bound beats the global
 //! bound the model picks for the grid's mean chord.
 
-use super::MajorantGrid;
-use crate::SegmentUse;
+use super::dda::VoxelMajorants;
+use super::{MajorantGrid, VoxelGrid};
+use crate::{Aabb, Medium, Ray, SegmentUse};
+use glam::Vec3;
 
 /// The fixed cost of one estimate, in lookups (lanes: set-up, refill, finish).
 ///
@@ -99,7 +119,8 @@ const FACTORS: [f32; 5] = [1.0, 2.0, 4.0, 8.0, 16.0];
 pub struct MajorantChoice {
     /// The majorant grid's resolution.
     pub resolution: [usize; 3],
-    /// The factor on the bounds (the rate of ratio-type estimators; 1 for the others).
+    /// The factor on the bounds (the rate of ratio-type estimators, the control of the
+    /// power series and ray marching; 1 for delta tracking).
     pub k: f32,
     /// The rate's optical depth a merge of two cells may add per boundary it removes.
     pub merge: f32,
@@ -116,6 +137,8 @@ pub(super) struct Moments {
     pub residual: f64,
     /// `mean((v - m_c)^2 / (M_c - m_c))` (0 where `M_c = m_c`).
     pub residual_ratio: f64,
+    /// `mean(v / M_c)` (1 where `M_c = 0`: no collision is sampled there).
+    pub tightness: f64,
 }
 
 impl Moments {
@@ -137,6 +160,7 @@ impl Moments {
             cells(nz, grid.res[2]),
         );
         let (mut max, mut ratio, mut residual, mut residual_ratio) = (0.0, 0.0, 0.0, 0.0);
+        let mut tightness = 0.0;
         let mut n = 0usize;
         for k in (0..nz).step_by(step[2]) {
             for j in (0..ny).step_by(step[1]) {
@@ -150,6 +174,9 @@ impl Moments {
                     residual += hi - lo;
                     if hi > 0.0 {
                         ratio += v * v / hi;
+                        tightness += v / hi;
+                    } else {
+                        tightness += 1.0;
                     }
                     if hi > lo {
                         residual_ratio += (v - lo) * (v - lo) / (hi - lo);
@@ -163,6 +190,7 @@ impl Moments {
             ratio: ratio / n,
             residual: residual / n,
             residual_ratio: residual_ratio / n,
+            tightness: tightness / n,
         }
     }
 }
@@ -185,7 +213,8 @@ impl Geometry {
 }
 
 /// The modelled cost of an estimate (in lookups) and its variance relative to `T^2` for
-/// the ratio types (or `1` for delta tracking, whose variance does not depend on the bound).
+/// the ratio types and the next-flight trackers (or `1` for delta tracking, whose variance
+/// does not depend on the bound).
 fn modelled(
     use_: SegmentUse,
     g: &Geometry,
@@ -211,6 +240,38 @@ fn modelled(
                 1.0,
             )
         }
+        SegmentUse::NextFlightBound | SegmentUse::NextFlightRate => {
+            // The homogeneous closed forms at the grid's mean density `mu` under the rate
+            // `mu / q`, `q = mean(v / M_c) / k` the mean tightness of the bound: the loss of
+            // a loose bound (variance 0 at `q = 1`, up to `(1 - e^-2 mubar L) / 2` in vacuum)
+            // is what these trackers pay, and the averaged ratio is what the grid's cells
+            // buy back.
+            let q = (m.tightness / k).clamp(1e-9, 1.0);
+            let mu = mean;
+            let mubar = if mu > 0.0 { mu / q } else { m.max * k };
+            let second = if !(mubar > 0.0) {
+                (-2.0 * mu * l).exp()
+            } else if use_ == SegmentUse::NextFlightBound {
+                next_flight_delta_m2(mu, mubar, l)
+            } else {
+                next_flight_ratio_m2(mu, mubar, l)
+            };
+            let t2 = (-2.0 * mu * l).exp();
+            let var = (second / t2 - 1.0).max(0.0);
+            let cost = if use_ == SegmentUse::NextFlightBound {
+                // Delta tracking's walk, then the tail's segments to the end.
+                let tau = mu * l;
+                let walked = if tau > 1e-9 {
+                    -(-tau).exp_m1() / tau
+                } else {
+                    1.0
+                };
+                COST_ESTIMATE + m.max * k * l * walked + COST_SEGMENT * segments
+            } else {
+                COST_ESTIMATE + k * m.max * l + COST_SEGMENT * segments
+            };
+            (cost, var)
+        }
         SegmentUse::Residual => {
             let x = m.residual_ratio * l / k;
             (
@@ -228,6 +289,28 @@ fn modelled(
     }
 }
 
+/// `E[X^2]` of next-flight delta tracking in a homogeneous medium of density `mu` under the
+/// majorant `mubar >= mu` over a length `l` (estimators.md):
+/// `2 [(1 - mu/mubar) e^-mu l + (mu/mubar) e^-(mubar + mu) l]
+/// - [(mubar - mu) e^-mu l + mubar e^-2 mubar l] / (2 mubar - mu)`.
+fn next_flight_delta_m2(mu: f64, mubar: f64, l: f64) -> f64 {
+    let q = mu / mubar;
+    2.0 * ((1.0 - q) * (-mu * l).exp() + q * (-(mubar + mu) * l).exp())
+        - ((mubar - mu) * (-mu * l).exp() + mubar * (-2.0 * mubar * l).exp()) / (2.0 * mubar - mu)
+}
+
+/// `E[X^2]` of next-flight ratio tracking in a homogeneous medium (estimators.md): with
+/// `kappa = 2 mu - mu^2 / mubar`, `A = mubar + mu`, `B = 2 mubar`, `r = 1 - mu / mubar`,
+/// `mubar r^2 e^-kappa l [2 / (A - kappa) - 1 / (B - kappa)] + 2 mu e^-A l / (A - kappa)
+/// - mubar e^-B l / (B - kappa)`.
+fn next_flight_ratio_m2(mu: f64, mubar: f64, l: f64) -> f64 {
+    let kappa = 2.0 * mu - mu * mu / mubar;
+    let (a, b, r) = (mubar + mu, 2.0 * mubar, 1.0 - mu / mubar);
+    mubar * r * r * (-kappa * l).exp() * (2.0 / (a - kappa) - 1.0 / (b - kappa))
+        + 2.0 * mu * (-a * l).exp() / (a - kappa)
+        - mubar * (-b * l).exp() / (b - kappa)
+}
+
 /// The choice for `use_` among the candidates `(resolution, moments)`, in increasing
 /// resolution; returns the index of the candidate and the choice.
 pub(super) fn choose(
@@ -236,7 +319,18 @@ pub(super) fn choose(
     mean: f64,
     candidates: &[([usize; 3], Moments)],
 ) -> (usize, MajorantChoice) {
-    let merge = COST_SEGMENT as f32;
+    // A merge loosens the bound (the merged maximum) and, for the residual, the control
+    // (the merged minimum): it saves segments at a cost in lookups that the merge rule
+    // counts, and for delta and ratio tracking that is all it costs. Residual ratio
+    // tracking's variance grows with the residual, the next-flight trackers' with the
+    // bound's looseness, which the rule does not see: they walk their cells as they are
+    // (the efficiency sweep: residual ratio tracking on the spiky grid's 16^3 cells at
+    // k = 16 lost 0.33 to 0.44 of its efficiency to the merge, next-flight ratio tracking
+    // on the cloud's 32^3 cells 0.40).
+    let merge = match use_ {
+        SegmentUse::Residual | SegmentUse::NextFlightBound | SegmentUse::NextFlightRate => 0.0,
+        _ => COST_SEGMENT as f32,
+    };
     let pick = |i: usize, k: f32| {
         (
             i,
@@ -298,4 +392,194 @@ pub(super) fn choose(
     }
     let (i, k) = chosen.map_or((best.1, best.2), |(_, i, k)| (i, k));
     pick(i, k)
+}
+
+/// The pilot rays of the control's model ([`choose_control`]).
+const PILOT_RAYS: usize = 8;
+
+/// The comb offsets the control's model evaluates per pilot ray and candidate.
+const PILOT_PHASES: usize = 8;
+
+/// The largest comb the control's model considers: debiased ray marching's cap on its base
+/// samples.
+const MAX_COMB: f64 = 1024.0;
+
+/// Lookups per base comb point of debiased ray marching, `sum_j P(J = j) 2^j` for Cycles'
+/// levels (`0.9 * 0.1^j`, cut at 4): unbiased ray marching's `N_CMF(tau_c)` is within a few
+/// points of the same for the control depths that matter.
+const LOOKUPS_PER_POINT: f64 = 1.1246;
+
+/// The pilot rays: [`PILOT_RAYS`] fixed directions off the axes, each through a fixed point
+/// of the box's central 60 % (a golden-ratio sequence per axis), over a box diagonal on
+/// either side. The same for every grid of the same box.
+fn pilot_rays(bounds: Aabb) -> Vec<(Ray, f32)> {
+    const DIRS: [[f32; 3]; PILOT_RAYS] = [
+        [1.0, 0.31, 0.17],
+        [0.23, 0.14, 1.0],
+        [-0.4, 1.0, 0.29],
+        [0.7, -0.6, 0.38],
+        [0.35, 0.8, -0.49],
+        [-0.9, -0.2, 0.4],
+        [0.15, -0.45, -0.88],
+        [0.6, 0.55, 0.58],
+    ];
+    let (lo, hi) = (bounds.min(), bounds.max());
+    let (centre, extent) = (0.5 * (lo + hi), hi - lo);
+    let diag = extent.length();
+    let frac = |x: f32| x - x.floor();
+    DIRS.iter()
+        .enumerate()
+        .filter_map(|(r, d)| {
+            let r = r as f32;
+            let offset = Vec3::new(
+                frac(0.618_034 * r + 0.1) - 0.5,
+                frac(0.381_966 * r + 0.3) - 0.5,
+                frac(0.754_878 * r + 0.5) - 0.5,
+            );
+            let dir = Vec3::from(*d).normalize();
+            let through = centre + 0.6 * offset * extent;
+            Ray::new(through - diag * dir, dir)
+                .ok()
+                .map(|ray| (ray, 2.0 * diag))
+        })
+        .collect()
+}
+
+/// The modelled cost (in lookups) and variance of a ray-marching estimate along `ray` over
+/// the control structure `majorants` of `grid` at factor `k`, coalesced at `merge`: the
+/// comb of `M = clamp(round(tau_c), 1, 1024)` points uniform in the covered length
+/// (debiased ray marching's base comb), its variance that of `exp(-tau_hat)` over
+/// [`PILOT_PHASES`] evenly spread offsets (midpoints of `[0, 1)`), at least the `f32` floor
+/// `(T 2^-23)^2`; the cost `C_E + 1.1246 M + C_S segments`.
+fn pilot(
+    grid: &VoxelGrid,
+    majorants: &MajorantGrid,
+    ray: &Ray,
+    t_max: f32,
+    k: f32,
+    merge: f32,
+) -> (f64, f64) {
+    // `(t_min, t_max, covered length before it)` of the positive-majorant segments.
+    let mut pieces: Vec<(f32, f32, f64)> = Vec::new();
+    let (mut segments, mut covered, mut tau_c) = (0usize, 0.0f64, 0.0f64);
+    for s in VoxelMajorants::with(grid, majorants, ray, t_max, k, merge, false) {
+        segments += 1;
+        let len = s.t_max as f64 - s.t_min as f64;
+        if s.majorant > 0.0 && len > 0.0 {
+            pieces.push((s.t_min, s.t_max, covered));
+            covered += len;
+            tau_c += s.majorant as f64 * len;
+        }
+    }
+    let fixed = COST_ESTIMATE + COST_SEGMENT * segments as f64;
+    if pieces.is_empty() {
+        return (fixed, 0.0);
+    }
+    let m = tau_c.round().clamp(1.0, MAX_COMB);
+    let h = covered / m;
+    let mut values = [0.0f64; PILOT_PHASES];
+    for (p, value) in values.iter_mut().enumerate() {
+        let u = (p as f64 + 0.5) / PILOT_PHASES as f64;
+        let (mut piece, mut sum) = (0usize, 0.0f64);
+        for j in 0..m as usize {
+            let l = (u + j as f64) * h;
+            while piece + 1 < pieces.len() && pieces[piece + 1].2 <= l {
+                piece += 1;
+            }
+            let (t0, t1, start) = pieces[piece];
+            let t = ((t0 as f64 + (l - start)) as f32).clamp(t0, t1);
+            sum += grid.density(ray.at(t)) as f64;
+        }
+        *value = (-h * sum).exp();
+    }
+    let n = PILOT_PHASES as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    let floor = (mean * f32::EPSILON as f64).powi(2);
+    (fixed + LOOKUPS_PER_POINT * m, var.max(floor))
+}
+
+/// The control structure ([`SegmentUse::Control`]) among `grids` (in increasing
+/// resolution): the index of the grid and the choice.
+///
+/// The power series and ray marching use the segments' optical depth `tau_c` as a control:
+/// it sizes ray marching's comb (`M` about `tau_c` points) and the power series' number of
+/// terms, and a looser or coarser one buys more points for the same density. Their
+/// variance depends on how the density varies along the ray at the comb's spacing, which
+/// no closed form in the grid's moments gives, so the model measures it: along
+/// [`PILOT_RAYS`] fixed rays it evaluates debiased ray marching's base estimate
+/// `exp(-tau_hat_M)` at [`PILOT_PHASES`] fixed comb offsets for every resolution and `k` in
+/// the space of the other uses ([`pilot`]), and takes the cheapest pair whose efficiency
+/// `1 / (mean variance x mean cost)` is within [`EFFICIENCY_SHARE`] of the best pair's (ties
+/// to the coarser grid and the smaller `k`). Deterministic: fixed rays, fixed offsets, the
+/// grid's own lookups. It costs at most `8 x 8 x 1024` lookups per candidate, nothing per
+/// ray afterwards.
+pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize, MajorantChoice) {
+    let merge = COST_SEGMENT as f32;
+    let rays = pilot_rays(grid.bounds);
+    let n = rays.len().max(1) as f64;
+    let mut evals: Vec<(f64, f64, usize, f32)> = Vec::new();
+    for (i, g) in grids.iter().enumerate() {
+        for &k in &FACTORS {
+            let (mut cost, mut var) = (0.0, 0.0);
+            for (ray, t_max) in &rays {
+                let (c, v) = pilot(grid, g, ray, *t_max, k, merge);
+                cost += c;
+                var += v;
+            }
+            evals.push((cost / n, var / n, i, k));
+        }
+    }
+    let efficiency = |cost: f64, var: f64| {
+        if var > 0.0 {
+            1.0 / (var * cost)
+        } else {
+            f64::INFINITY
+        }
+    };
+    let best = evals
+        .iter()
+        .map(|&(c, v, _, _)| efficiency(c, v))
+        .fold(0.0f64, f64::max);
+    let mut chosen: Option<(f64, usize, f32)> = None;
+    for &(cost, var, i, k) in &evals {
+        let e = efficiency(cost, var);
+        let good = if best.is_infinite() {
+            e.is_infinite()
+        } else {
+            e >= EFFICIENCY_SHARE * best
+        };
+        if good && chosen.is_none_or(|(c, _, _)| cost < c) {
+            chosen = Some((cost, i, k));
+        }
+    }
+    let (i, k) = chosen.map_or((0, 1.0), |(_, i, k)| (i, k));
+    (
+        i,
+        MajorantChoice {
+            resolution: grids[i].res,
+            k,
+            merge,
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference's values (estimators.md): `mu = 1, L = 1, mubar = 2`.
+    #[test]
+    fn the_next_flight_moments_match_the_reference() {
+        assert!((next_flight_delta_m2(1.0, 2.0, 1.0) - 0.282830).abs() < 1e-6);
+        assert!((next_flight_ratio_m2(1.0, 2.0, 1.0) - 0.155857).abs() < 1e-6);
+        // Under its own density both are exact: `E[X^2] = T^2`.
+        let t2 = (-2.0f64).exp();
+        assert!((next_flight_delta_m2(1.0, 1.0, 1.0) - t2).abs() < 1e-12);
+        assert!((next_flight_ratio_m2(1.0, 1.0, 1.0) - t2).abs() < 1e-12);
+        // In vacuum: `1.5 - 0.5 e^(-2 mubar L)`.
+        let v = 1.5 - 0.5 * (-4.0f64).exp();
+        assert!((next_flight_delta_m2(0.0, 2.0, 1.0) - v).abs() < 1e-12);
+        assert!((next_flight_ratio_m2(0.0, 2.0, 1.0) - v).abs() < 1e-12);
+    }
 }
