@@ -19,7 +19,7 @@ pub use aabb::Aabb;
 pub use chromatic::{
     Channel, ChannelMajorants, ChannelStack, ChromaticField, ChromaticHomogeneous, ChromaticMedium,
     ChromaticProcedural, ChromaticSegment, ChromaticVoxelGrid, Gray, GrayMajorants, StackMajorants,
-    Tinted, TintedMajorants, TintedMedium,
+    Tinted, TintedMajorants, TintedMedium, densities_per_lane,
 };
 pub use homogeneous::Homogeneous;
 pub use loosened::{Loosened, LoosenedMajorants};

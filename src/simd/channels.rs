@@ -1,26 +1,32 @@
 //! [`Channels`]: `N` colour channels as the lanes of a [`Real`], so that the trackers'
 //! collision rules, written once over `Real`, run on every channel of a chromatic walk.
 //!
-//! Each operation is the `f32` operation channel by channel (`exp` is `f32::exp`), so a
-//! channel computes bitwise what the scalar walk computes on the same inputs.
+//! `Channels<N>` holds one `f32` per channel (the scalar chromatic walk); `Channels<N, V>`
+//! one `V` per channel for any `V: Real`, `f32x16` in the chromatic lane walk: 16 walks
+//! of `N` channels each, channel `c` of lane `l` in `self.0[c][l]`.
+//!
+//! Each operation is `V`'s operation channel by channel (for `f32`, `exp` is `f32::exp`), so
+//! a channel computes bitwise what the walk of `V` computes on the same inputs: the scalar
+//! chromatic walk's channel what the scalar walk computes, the chromatic lane walk's
+//! channel what the monochrome lane walk computes.
 
 use super::{Mask, Real};
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
-/// `N` numbers, one per channel.
+/// `N` numbers, one per channel, each a `V` (by default one `f32`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Channels<const N: usize>(pub [f32; N]);
+pub(crate) struct Channels<const N: usize, V = f32>(pub [V; N]);
 
-/// `N` booleans, one per channel.
+/// `N` masks, one per channel, each a `K` (by default one `bool`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct ChannelMask<const N: usize>(pub [bool; N]);
+pub(crate) struct ChannelMask<const N: usize, K = bool>(pub [K; N]);
 
 macro_rules! channelwise {
     ($ty:ident, $trait:ident, $f:ident, $op:tt) => {
-        impl<const N: usize> $trait for $ty<N> {
-            type Output = $ty<N>;
+        impl<const N: usize, V: Copy + $trait<Output = V>> $trait for $ty<N, V> {
+            type Output = $ty<N, V>;
             #[inline(always)]
-            fn $f(self, o: $ty<N>) -> $ty<N> {
+            fn $f(self, o: $ty<N, V>) -> $ty<N, V> {
                 $ty(core::array::from_fn(|c| self.0[c] $op o.0[c]))
             }
         }
@@ -33,65 +39,86 @@ channelwise!(Channels, Div, div, /);
 channelwise!(ChannelMask, BitAnd, bitand, &);
 channelwise!(ChannelMask, BitOr, bitor, |);
 
-impl<const N: usize> Neg for Channels<N> {
-    type Output = Channels<N>;
+impl<const N: usize, V: Copy + Neg<Output = V>> Neg for Channels<N, V> {
+    type Output = Channels<N, V>;
     #[inline(always)]
-    fn neg(self) -> Channels<N> {
+    fn neg(self) -> Channels<N, V> {
         Channels(self.0.map(|x| -x))
     }
 }
 
-impl<const N: usize> Not for ChannelMask<N> {
-    type Output = ChannelMask<N>;
+impl<const N: usize, K: Copy + Not<Output = K>> Not for ChannelMask<N, K> {
+    type Output = ChannelMask<N, K>;
     #[inline(always)]
-    fn not(self) -> ChannelMask<N> {
+    fn not(self) -> ChannelMask<N, K> {
         ChannelMask(self.0.map(|b| !b))
     }
 }
 
-impl<const N: usize> Mask for ChannelMask<N> {
+impl<const N: usize, K: Mask> Mask for ChannelMask<N, K> {
     #[inline(always)]
     fn any(self) -> bool {
-        self.0.iter().any(|&b| b)
+        self.0.iter().any(|&b| b.any())
     }
     #[inline(always)]
     fn select(mask: Self, a: Self, b: Self) -> Self {
-        ChannelMask(core::array::from_fn(|c| {
-            if mask.0[c] { a.0[c] } else { b.0[c] }
-        }))
+        ChannelMask(core::array::from_fn(|c| K::select(mask.0[c], a.0[c], b.0[c])))
     }
 }
 
-impl<const N: usize> Real for Channels<N> {
-    type Mask = ChannelMask<N>;
+impl<const N: usize, K: Copy> ChannelMask<N, K> {
+    /// `k` in every channel.
+    #[inline(always)]
+    pub(crate) fn splat(k: K) -> ChannelMask<N, K> {
+        ChannelMask([k; N])
+    }
+}
+
+impl<const N: usize, K: Mask> ChannelMask<N, K> {
+    /// Per lane, whether some channel is set (`false` for no channel, for which `zero` is
+    /// the mask with no lane set).
+    #[inline(always)]
+    pub(crate) fn any_channel(self, zero: K) -> K {
+        self.0.into_iter().fold(zero, |a, b| a | b)
+    }
+}
+
+impl<const N: usize, V: Copy> Channels<N, V> {
+    /// `v` in every channel.
+    #[inline(always)]
+    pub(crate) fn splat(v: V) -> Channels<N, V> {
+        Channels([v; N])
+    }
+}
+
+impl<const N: usize, V: Real> Real for Channels<N, V> {
+    type Mask = ChannelMask<N, V::Mask>;
     #[inline(always)]
     fn splat_like(self, x: f32) -> Self {
-        Channels([x; N])
+        Channels(self.0.map(|v| v.splat_like(x)))
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        Channels(self.0.map(f32::exp))
+        Channels(self.0.map(V::exp))
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        Channels(self.0.map(f32::abs))
+        Channels(self.0.map(V::abs))
     }
     #[inline(always)]
-    fn lt(self, other: Self) -> ChannelMask<N> {
-        ChannelMask(core::array::from_fn(|c| self.0[c] < other.0[c]))
+    fn lt(self, other: Self) -> Self::Mask {
+        ChannelMask(core::array::from_fn(|c| self.0[c].lt(other.0[c])))
     }
     #[inline(always)]
-    fn eq(self, other: Self) -> ChannelMask<N> {
-        ChannelMask(core::array::from_fn(|c| self.0[c] == other.0[c]))
+    fn eq(self, other: Self) -> Self::Mask {
+        ChannelMask(core::array::from_fn(|c| self.0[c].eq(other.0[c])))
     }
     #[inline(always)]
-    fn select(mask: ChannelMask<N>, a: Self, b: Self) -> Self {
-        Channels(core::array::from_fn(|c| {
-            if mask.0[c] { a.0[c] } else { b.0[c] }
-        }))
+    fn select(mask: Self::Mask, a: Self, b: Self) -> Self {
+        Channels(core::array::from_fn(|c| V::select(mask.0[c], a.0[c], b.0[c])))
     }
     #[inline(always)]
-    fn mask_like(self, x: bool) -> ChannelMask<N> {
-        ChannelMask([x; N])
+    fn mask_like(self, x: bool) -> Self::Mask {
+        ChannelMask(self.0.map(|v| v.mask_like(x)))
     }
 }

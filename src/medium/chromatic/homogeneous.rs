@@ -1,6 +1,8 @@
 use super::{ChromaticMedium, ChromaticSegment, non_negative_channels};
 use crate::Ray;
 use crate::error::ParamError;
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A medium of constant densities filling all space, one per channel (an RGB `sigma_t`).
@@ -43,6 +45,11 @@ impl<const N: usize> ChromaticMedium<N> for ChromaticHomogeneous<N> {
     #[inline(always)]
     fn densities(&self, _p: Vec3) -> [f32; N] {
         self.densities
+    }
+
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, _: mask32x16<S>) -> [f32x16<S>; N] {
+        self.densities.map(|d| f32x16::splat(p.x.simd, d))
     }
 
     #[inline(always)]

@@ -16,6 +16,8 @@ pub use voxel::ChromaticVoxelGrid;
 use super::{MajorantSegment, Medium, SegmentUse};
 use crate::Ray;
 use crate::error::ParamError;
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, SimdFrom, f32x16, mask32x16};
 use glam::Vec3;
 
 /// One piece of the piecewise-constant majorants of a chromatic medium along a ray: over
@@ -242,6 +244,53 @@ pub trait ChromaticMedium<const N: usize>: Sync {
     /// Every channel's extinction density at `p`.
     fn densities(&self, p: Vec3) -> [f32; N];
 
+    /// Every channel's density at 16 points at once, one per lane (channel `c` of lane `l`
+    /// in `[c][l]`), for the chromatic lane walk of the [`batch`](crate::batch) API; only
+    /// the lanes of `active` are used (the others may hold any point, and any value may be
+    /// returned there).
+    ///
+    /// The default calls [`densities`](Self::densities) once per active lane
+    /// ([`densities_per_lane`]), so a medium that does not override it works unchanged. An
+    /// override must return, in every active lane, what `densities` returns for that lane's
+    /// point (bitwise where it can, as [`Medium::density_lanes`]) and must be
+    /// `#[inline(always)]`: it is compiled into the walk for each instruction set. The
+    /// built-in media override it: [`ChromaticHomogeneous`] (constants), [`Gray`] and
+    /// [`TintedMedium`] (one lane lookup of the monochrome medium, times `sigma`),
+    /// [`ChromaticProcedural`] of a [`Tinted`] field, [`ChannelStack`] and
+    /// [`ChromaticVoxelGrid`] (each channel's lane lookup).
+    ///
+    /// ```
+    /// use nulltrack::medium::{ChromaticMedium, ChromaticSegment};
+    /// use nulltrack::simd::{Vec3x16, fearless_simd::{Simd, f32x16, mask32x16}};
+    /// use nulltrack::{Ray, Vec3};
+    ///
+    /// /// Densities (x, 2x) in the slab 0 <= x <= 1, vectorised.
+    /// struct Wedge;
+    ///
+    /// impl ChromaticMedium<2> for Wedge {
+    ///     type Majorants<'a> = std::option::IntoIter<ChromaticSegment<2>>;
+    ///     fn densities(&self, p: Vec3) -> [f32; 2] {
+    ///         [p.x, 2.0 * p.x]
+    ///     }
+    ///     #[inline(always)]
+    ///     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, _: mask32x16<S>) -> [f32x16<S>; 2] {
+    ///         [p.x, p.x * 2.0]
+    ///     }
+    ///     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+    ///         let t1 = t_max.min(1.0 / ray.dir().x.max(1e-6));
+    ///         Some(ChromaticSegment::new(0.0, t1, [1.0, 2.0])).into_iter()
+    ///     }
+    /// }
+    /// let p = Vec3x16::splat(nulltrack::simd::fearless_simd::Fallback::new(), Vec3::splat(0.25));
+    /// let m = mask32x16::splat(p.x.simd, true);
+    /// let d = Wedge.densities_lanes(&p, m);
+    /// assert_eq!((d[0][3], d[1][3]), (0.25, 0.5));
+    /// ```
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        densities_per_lane(p, active, |q| self.densities(q))
+    }
+
     /// The majorant segments along `ray` over `[0, t_max]`, in increasing `t`.
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_>;
 
@@ -272,6 +321,11 @@ impl<const N: usize, M: ChromaticMedium<N> + ?Sized> ChromaticMedium<N> for &M {
     #[inline(always)]
     fn densities(&self, p: Vec3) -> [f32; N] {
         (**self).densities(p)
+    }
+
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        (**self).densities_lanes(p, active)
     }
 
     #[inline(always)]
@@ -352,6 +406,12 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for Gray<M, N> {
     #[inline(always)]
     fn densities(&self, p: Vec3) -> [f32; N] {
         [self.inner.density(p); N]
+    }
+
+    /// One lane lookup of the monochrome medium in every channel.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        [self.inner.density_lanes(p, active); N]
     }
 
     #[inline(always)]
@@ -443,6 +503,11 @@ impl<M: ChromaticMedium<N>, const N: usize> Medium for Channel<M, N> {
     }
 
     #[inline(always)]
+    fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
+        self.inner.densities_lanes(p, active)[self.c]
+    }
+
+    #[inline(always)]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         ChannelMajorants {
             inner: self.inner.majorants(ray, t_max),
@@ -461,6 +526,28 @@ impl<M: ChromaticMedium<N>, const N: usize> Medium for Channel<M, N> {
     fn optical_depth(&self, ray: &Ray, t_max: f32) -> Option<f64> {
         self.inner.optical_depths(ray, t_max).map(|d| d[self.c])
     }
+}
+
+/// `densities(p)` of every lane of `active`, and 0 in the others, one scalar call per lane:
+/// the default of [`ChromaticMedium::densities_lanes`] (the chromatic
+/// [`density_per_lane`](crate::simd::density_per_lane)).
+#[inline(always)]
+pub fn densities_per_lane<S: Simd, const N: usize>(
+    p: &Vec3x16<S>,
+    active: mask32x16<S>,
+    mut densities: impl FnMut(Vec3) -> [f32; N],
+) -> [f32x16<S>; N] {
+    let bits = fearless_simd::SimdMask::to_bitmask(active);
+    let mut out = [[0.0f32; 16]; N];
+    for l in 0..16 {
+        if bits >> l & 1 != 0 {
+            let d = densities(p.lane(l));
+            for c in 0..N {
+                out[c][l] = d[c];
+            }
+        }
+    }
+    out.map(|lanes| f32x16::simd_from(p.x.simd, lanes))
 }
 
 /// Check that every channel's value is finite and `>= 0` (the first that is not names the

@@ -2,6 +2,8 @@ use super::{ChromaticMedium, ChromaticSegment, non_negative_channels};
 use crate::Ray;
 use crate::error::ParamError;
 use crate::medium::{Aabb, DensityField, Procedural};
+use crate::simd::{Vec3x16, contains_lanes};
+use fearless_simd::{Select, Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// `N` density functions of position evaluated together, with optional closed-form
@@ -12,6 +14,15 @@ use glam::Vec3;
 pub trait ChromaticField<const N: usize>: Sync {
     /// Every channel's density at `p`.
     fn densities(&self, p: Vec3) -> [f32; N];
+
+    /// Every channel's density at 16 points at once (see
+    /// [`ChromaticMedium::densities_lanes`]); only the lanes of `active` are used. The
+    /// default calls [`densities`](Self::densities) once per active lane, which is what
+    /// closures get.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        super::densities_per_lane(p, active, |q| self.densities(q))
+    }
 
     /// Every channel's exact optical depth over `[t0, t1]` of `ray` (`t1` may be
     /// infinite), where known.
@@ -57,6 +68,13 @@ impl<F: DensityField, const N: usize> ChromaticField<N> for Tinted<F, N> {
     fn densities(&self, p: Vec3) -> [f32; N] {
         let d = self.field.density(p);
         self.sigma.map(|s| s * d)
+    }
+
+    /// The field's lane lookup times `sigma` per channel.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        let d = self.field.density_lanes(p, active);
+        self.sigma.map(|s| f32x16::splat(p.x.simd, s) * d)
     }
 
     fn optical_depths(&self, ray: &Ray, t0: f64, t1: f64) -> Option<[f64; N]> {
@@ -190,6 +208,21 @@ impl<F: ChromaticField<N>, const N: usize> ChromaticMedium<N> for ChromaticProce
         match &self.aabb {
             Some(b) if !b.contains(p) => [0.0; N],
             _ => self.field.densities(p),
+        }
+    }
+
+    /// The field's lane lookup, 0 outside the box.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        match &self.aabb {
+            Some(b) => {
+                let inside = contains_lanes(b.min(), b.max(), p);
+                let zero = f32x16::splat(p.x.simd, 0.0);
+                self.field
+                    .densities_lanes(p, active & inside)
+                    .map(|d| inside.select(d, zero))
+            }
+            None => self.field.densities_lanes(p, active),
         }
     }
 

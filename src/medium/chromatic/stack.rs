@@ -1,6 +1,8 @@
 use super::{ChromaticMedium, ChromaticSegment};
 use crate::Ray;
 use crate::medium::{MajorantSegment, Medium, SegmentUse};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// `N` monochrome media as the `N` channels of one chromatic medium: channel `c`'s density
@@ -143,6 +145,12 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for ChannelStack<M, N> {
     #[inline(always)]
     fn densities(&self, p: Vec3) -> [f32; N] {
         core::array::from_fn(|c| self.channels[c].density(p))
+    }
+
+    /// Each channel's lane lookup.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        core::array::from_fn(|c| self.channels[c].density_lanes(p, active))
     }
 
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {

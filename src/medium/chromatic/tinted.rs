@@ -2,6 +2,8 @@ use super::{ChromaticMedium, ChromaticSegment, non_negative_channels};
 use crate::Ray;
 use crate::error::ParamError;
 use crate::medium::{MajorantSegment, Medium, SegmentUse};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// Any monochrome medium times a per-channel extinction `sigma`: channel `c`'s density is
@@ -85,6 +87,14 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for TintedMedium<M, N> {
     fn densities(&self, p: Vec3) -> [f32; N] {
         let d = self.inner.density(p);
         self.sigma.map(|k| k * d)
+    }
+
+    /// One lane lookup of the monochrome medium, times `sigma` per channel (the same
+    /// products as [`densities`](Self::densities)).
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        let d = self.inner.density_lanes(p, active);
+        self.sigma.map(|k| f32x16::splat(p.x.simd, k) * d)
     }
 
     #[inline(always)]

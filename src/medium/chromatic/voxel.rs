@@ -2,6 +2,8 @@ use super::{ChannelStack, ChromaticMedium, StackMajorants};
 use crate::Ray;
 use crate::error::ParamError;
 use crate::medium::{Aabb, Medium, SegmentUse, VoxelGrid, VoxelMajorants};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// A dense grid of `N` densities per voxel over an axis-aligned box, each channel
@@ -152,6 +154,12 @@ impl<const N: usize> ChromaticMedium<N> for ChromaticVoxelGrid<N> {
     #[inline]
     fn densities(&self, p: Vec3) -> [f32; N] {
         core::array::from_fn(|c| self.stack.channels()[c].density(p))
+    }
+
+    /// Each channel grid's lane lookup ([`VoxelGrid`]'s, with its gathers).
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
+        self.stack.densities_lanes(p, active)
     }
 
     #[inline]
