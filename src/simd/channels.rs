@@ -10,7 +10,7 @@
 //! chromatic walk's channel what the scalar walk computes, the chromatic lane walk's
 //! channel what the monochrome lane walk computes.
 
-use super::{Mask, Real};
+use super::{Lanewise, Mask, Real};
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
 /// `N` numbers, one per channel, each a `V` (by default one `f32`).
@@ -120,5 +120,13 @@ impl<const N: usize, V: Real> Real for Channels<N, V> {
     #[inline(always)]
     fn mask_like(self, x: bool) -> Self::Mask {
         ChannelMask(self.0.map(|v| v.mask_like(x)))
+    }
+}
+
+/// Channels as a walk's whole state (spectral tracking's weights), merged lane by lane.
+impl<const N: usize, V: Real> Lanewise<Channels<N, V>> for Channels<N, V> {
+    #[inline(always)]
+    fn select(mask: ChannelMask<N, V::Mask>, a: &Self, b: &Self) -> Self {
+        Real::select(mask, *a, *b)
     }
 }

@@ -1,6 +1,7 @@
 //! Chromatic estimators: every channel's transmittance from one walk; see
 //! [`ChromaticEstimator`].
 
+mod lanes;
 mod marching;
 mod spectral;
 mod walk;
@@ -17,7 +18,7 @@ use super::{
 use crate::Ray;
 use crate::error::InputError;
 use crate::medium::ChromaticMedium;
-use crate::simd::{ChannelMask, Channels};
+use crate::simd::{ChannelMask, Channels, Lanewise, Real};
 use rand::Rng;
 
 /// One chromatic estimate: every channel's transmittance from one walk, and what the walk
@@ -218,11 +219,14 @@ pub trait ChromaticEstimator: Sync {
     ) -> ChromaticEstimate<N>;
 }
 
-/// A collision rule of the chromatic walk: the monochrome trackers' rules run on
+/// A collision rule of the chromatic walks: the monochrome trackers' rules run on
 /// [`Channels`], and spectral tracking's, which looks at every channel at once.
+///
+/// Written once over the channels' number type `V`: `f32` for the scalar chromatic walk
+/// ([`walk`]), `f32x16` for the lane walk ([`lanes`]: 16 walks of `N` channels).
 pub(crate) trait ChannelRule<const N: usize>: Sync {
-    /// The walk's state.
-    type State: Copy;
+    /// The walk's state, per lane.
+    type State<V: Real>: Lanewise<Channels<N, V>>;
     /// Which shared rate the walk samples at.
     const RATE: RateKind;
     /// What the walk uses the segments for ([`Medium::majorants_for`](crate::Medium)).
@@ -233,21 +237,22 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
     const TAIL: bool;
     /// The collision budget of one walk.
     fn max_collisions(&self) -> u32;
-    /// The state of a fresh walk.
-    fn start(&self) -> Self::State;
-    /// Process a collision in the `active` channels; returns the channels whose walk ends.
-    fn collide(
+    /// The state of a fresh walk; `one` is 1 in every channel and lane.
+    fn start<V: Real>(&self, one: Channels<N, V>) -> Self::State<V>;
+    /// Process a collision in the `active` channels (of the lanes that collide); returns
+    /// the channels whose walk ends there.
+    fn collide<V: Real>(
         &self,
-        s: &mut Self::State,
-        c: &Collision<Channels<N>>,
-        active: ChannelMask<N>,
-    ) -> ChannelMask<N>;
+        s: &mut Self::State<V>,
+        c: &Collision<Channels<N, V>>,
+        active: ChannelMask<N, V::Mask>,
+    ) -> ChannelMask<N, V::Mask>;
     /// The estimate of every channel's `T(t)` past every collision, given the depths at `t`.
-    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N>;
+    fn value<V: Real>(&self, s: &Self::State<V>, at: Depths<Channels<N, V>>) -> Channels<N, V>;
 }
 
 impl<E: Tracker, const N: usize> ChannelRule<N> for E {
-    type State = E::State<Channels<N>>;
+    type State<V: Real> = E::State<Channels<N, V>>;
     const RATE: RateKind = E::RATE;
     const USE: crate::SegmentUse = E::USE;
     const DECIDES: bool = E::DECIDES;
@@ -259,22 +264,22 @@ impl<E: Tracker, const N: usize> ChannelRule<N> for E {
     }
 
     #[inline(always)]
-    fn start(&self) -> Self::State {
-        Tracker::start(self, Channels([1.0; N]))
+    fn start<V: Real>(&self, one: Channels<N, V>) -> Self::State<V> {
+        Tracker::start(self, one)
     }
 
     #[inline(always)]
-    fn collide(
+    fn collide<V: Real>(
         &self,
-        s: &mut Self::State,
-        c: &Collision<Channels<N>>,
-        active: ChannelMask<N>,
-    ) -> ChannelMask<N> {
+        s: &mut Self::State<V>,
+        c: &Collision<Channels<N, V>>,
+        active: ChannelMask<N, V::Mask>,
+    ) -> ChannelMask<N, V::Mask> {
         Tracker::collide(self, s, c, active)
     }
 
     #[inline(always)]
-    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N> {
+    fn value<V: Real>(&self, s: &Self::State<V>, at: Depths<Channels<N, V>>) -> Channels<N, V> {
         Tracker::value(self, s, at)
     }
 }

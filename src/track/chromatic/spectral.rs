@@ -1,7 +1,7 @@
 use super::ChannelRule;
 use crate::ParamError;
 use crate::error::at_least_one;
-use crate::simd::{ChannelMask, Channels, settle};
+use crate::simd::{ChannelMask, Channels, Real, settle};
 use crate::track::DEFAULT_MAX_COLLISIONS;
 use crate::track::null_collision::{Collision, Depths, RateKind};
 
@@ -97,23 +97,32 @@ impl SpectralTracking {
         self.norm
     }
 
-    /// `||xs||` under the norm; the average of equal values is that value exactly.
+    /// `||xs||` per lane under the norm (`zero` is 0 in every lane); the average of equal
+    /// values is that value exactly.
     #[inline(always)]
-    fn norm_of<const N: usize>(&self, xs: [f32; N]) -> f32 {
+    fn norm_of<const N: usize, V: Real>(&self, xs: [V; N], zero: V) -> V {
         match self.norm {
-            SpectralNorm::Maximum => xs.iter().copied().fold(0.0, f32::max),
-            SpectralNorm::Average => average(xs),
+            // `f32::max` of each: a NaN never wins.
+            SpectralNorm::Maximum => xs
+                .into_iter()
+                .fold(zero, |m, x| V::select(m.lt(x), x, m)),
+            SpectralNorm::Average => average(xs, zero),
         }
     }
 }
 
-/// The average of `xs`, exactly `xs[0]` when they are all equal.
+/// The average of `xs` per lane, exactly `xs[0]` where they are all equal.
 #[inline(always)]
-fn average<const N: usize>(xs: [f32; N]) -> f32 {
-    match xs.first() {
-        Some(&x) if xs.iter().all(|&y| y == x) => x,
-        _ => xs.iter().sum::<f32>() / N as f32,
-    }
+fn average<const N: usize, V: Real>(xs: [V; N], zero: V) -> V {
+    let Some(&first) = xs.first() else {
+        return zero;
+    };
+    let equal = xs
+        .iter()
+        .fold(zero.mask_like(true), |k, &y| k & y.eq(first));
+    // From -0, as `f32`'s `Sum`: `-0 + x` is `x` for every `x`.
+    let sum = xs.iter().fold(zero.splat_like(-0.0), |a, &y| a + y);
+    V::select(equal, first, sum / zero.splat_like(N as f32))
 }
 
 impl Default for SpectralTracking {
@@ -125,7 +134,7 @@ impl Default for SpectralTracking {
 
 impl<const N: usize> ChannelRule<N> for SpectralTracking {
     /// The channels' weights.
-    type State = Channels<N>;
+    type State<V: Real> = Channels<N, V>;
     const RATE: RateKind = RateKind::Majorant;
     // Its probabilities come from the densities under the shared bound, as delta tracking's.
     const USE: crate::SegmentUse = crate::SegmentUse::Bound;
@@ -138,61 +147,66 @@ impl<const N: usize> ChannelRule<N> for SpectralTracking {
     }
 
     #[inline(always)]
-    fn start(&self) -> Channels<N> {
-        Channels([1.0; N])
+    fn start<V: Real>(&self, one: Channels<N, V>) -> Channels<N, V> {
+        one
     }
 
+    /// Per lane, with masks where the scalar form branched: every branch is computed and
+    /// the lane's own is selected, so each lane computes what the scalar rule computes.
     #[inline(always)]
-    fn collide(
+    fn collide<V: Real>(
         &self,
-        s: &mut Channels<N>,
-        c: &Collision<Channels<N>>,
-        active: ChannelMask<N>,
-    ) -> ChannelMask<N> {
-        // The shared majorant is in every channel.
-        let Some(&mubar) = c.majorant.0.first() else {
+        s: &mut Channels<N, V>,
+        c: &Collision<Channels<N, V>>,
+        active: ChannelMask<N, V::Mask>,
+    ) -> ChannelMask<N, V::Mask> {
+        // The shared majorant and the decision draw are in every channel.
+        let (Some(&mubar), Some(&u)) = (c.majorant.0.first(), c.u.0.first()) else {
             return active;
         };
+        let zero = mubar.splat_like(0.0);
         let (w, mu) = (s.0, c.density.0);
-        let null: [f32; N] = mu.map(|m| mubar - m);
-        let a = self.norm_of::<N>(core::array::from_fn(|i| (w[i] * mu[i]).abs()));
-        let b = self.norm_of::<N>(core::array::from_fn(|i| (w[i] * null[i]).abs()));
+        let null: [V; N] = mu.map(|m| mubar - m);
+        let a = self.norm_of::<N, V>(core::array::from_fn(|i| (w[i] * mu[i]).abs()), zero);
+        let b = self.norm_of::<N, V>(core::array::from_fn(|i| (w[i] * null[i]).abs()), zero);
         // The total `a + b`, and `P_n` times it. With the average norm and every density
         // within the bound the total is `mubar * avg |w|` in exact arithmetic, which is what
         // makes equal channels delta tracking bitwise; rounding that leaves no null
         // probability where a null collision matters falls back to `a + b`.
-        let tight = self.norm == SpectralNorm::Average && mu.iter().all(|&m| m <= mubar);
-        let (total, p_null) = if tight {
-            let total = mubar * average(w.map(f32::abs));
-            let p = total - a;
-            if p > 0.0 || !(b > 0.0) {
-                (total, p)
-            } else {
-                (a + b, b)
-            }
+        let (total, p_null) = if self.norm == SpectralNorm::Average {
+            let bounded = mu
+                .iter()
+                .fold(zero.mask_like(true), |k, &m| k & (m.lt(mubar) | m.eq(mubar)));
+            let tight_total = mubar * average(w.map(V::abs), zero);
+            let p = tight_total - a;
+            let tight = bounded & (zero.lt(p) | !zero.lt(b));
+            (
+                V::select(tight, tight_total, a + b),
+                V::select(tight, p, b),
+            )
         } else {
             (a + b, b)
         };
-        if c.u.0.first().is_some_and(|&u| u * total < a) {
-            *s = Channels([0.0; N]);
-            return active;
-        }
+        // The lanes that collide, and those whose collision is real: every weight 0, every
+        // active channel done.
+        let lanes = active.any_channel(zero.mask_like(false));
+        let real = lanes & (u * total).lt(a);
         // A null collision with no null probability happened only by rounding: the weights
         // stay, as delta tracking's state does.
         let scale = total / mubar;
-        let mut done = ChannelMask([false; N]);
+        let has_null = zero.lt(p_null) & !real;
+        let mut done = active;
         for i in 0..N {
-            if active.0[i] && p_null > 0.0 {
-                let (wi, end) = settle(w[i] * ((null[i] / p_null) * scale));
-                s.0[i] = wi;
-                done.0[i] = end;
-            }
+            let (wi, end) = settle(w[i] * ((null[i] / p_null) * scale));
+            let update = active.0[i] & has_null;
+            s.0[i] = V::select(real, zero, V::select(update, wi, w[i]));
+            done.0[i] = (real & active.0[i]) | (update & end);
         }
         done
     }
 
     #[inline(always)]
-    fn value(&self, s: &Channels<N>, _at: Depths<Channels<N>>) -> Channels<N> {
+    fn value<V: Real>(&self, s: &Channels<N, V>, _at: Depths<Channels<N, V>>) -> Channels<N, V> {
         *s
     }
 }

@@ -14,14 +14,48 @@ use crate::Ray;
 use crate::medium::ChromaticMedium;
 use crate::simd::{ChannelMask, Channels, Mask, uniform};
 use crate::track::Status;
-use crate::track::null_collision::{Collision, Depths, RateKind, Sampled, flight};
+use crate::track::null_collision::{Collision, Depths, Hit, RateKind, Sampled, flight};
 use crate::track::walk::{Clip, Density, check_t_max, sanitise};
 use rand::Rng;
 
-impl<const N: usize> Density for Channels<N> {
+impl<const N: usize, V: Density> Density for Channels<N, V> {
     #[inline(always)]
-    fn invalid(self) -> ChannelMask<N> {
+    fn invalid(self) -> ChannelMask<N, V::Mask> {
         ChannelMask(self.0.map(|d| d.invalid()))
+    }
+}
+
+/// The step both chromatic walks share, written once over the channels' number type `V`
+/// (`f32` here, `f32x16` in the [lane walk](super::lanes)): the tentative collision at
+/// distance `s` into segment `seg`, whose looked-up densities are `raw`: sanitised, tested
+/// against the rule's bound, and handed with the decision draw `u` and the rate's optical
+/// depth (`depth_rate` at the segment's start) to `e`'s rule in the channels `active`.
+/// The caller counts what `active`'s channels found.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn collide<const N: usize, E: ChannelRule<N>, V: Density>(
+    e: &E,
+    state: &mut E::State<V>,
+    raw: Channels<N, V>,
+    seg: &Sampled<Channels<N, V>>,
+    depth_rate: Channels<N, V>,
+    s: V,
+    u: V,
+    active: ChannelMask<N, V::Mask>,
+) -> Hit<ChannelMask<N, V::Mask>> {
+    let (density, invalid) = sanitise(raw);
+    let c = Collision {
+        density,
+        majorant: seg.majorant,
+        control: seg.control,
+        residual: seg.residual,
+        u: Channels::splat(u),
+        depth: depth_rate + seg.rate * Channels::splat(s),
+    };
+    Hit {
+        invalid,
+        violated: E::RATE.violated(density, seg),
+        done: e.collide(state, &c, active),
     }
 }
 
@@ -45,7 +79,7 @@ where
     let splat = |x: f32| Channels([x; N]);
     let budget = e.max_collisions();
     let mut est = ChromaticEstimate::empty();
-    let mut state = e.start();
+    let mut state = e.start(splat(1.0));
     let mut depths = Depths {
         rate: splat(0.0),
         control: splat(0.0),
@@ -100,25 +134,16 @@ where
                 } else {
                     0.0
                 };
-                let (density, invalid) = sanitise(Channels(medium.densities(ray.at(t0 + s))));
-                let c = Collision {
-                    density,
-                    majorant: sampled.majorant,
-                    control: controls,
-                    residual: sampled.residual,
-                    u: splat(u),
-                    depth: depths.rate + sampled.rate * splat(s),
-                };
-                let violated = E::RATE.violated(density, &sampled);
-                let done = e.collide(&mut state, &c, active);
+                let raw = Channels(medium.densities(ray.at(t0 + s)));
+                let hit = collide(e, &mut state, raw, &sampled, depths.rate, s, u, active);
                 est.lookups += 1;
                 for ch in 0..N {
                     if active.0[ch] {
-                        est.invalid_densities[ch] += invalid.0[ch] as u32;
-                        est.majorant_violations[ch] += violated.0[ch] as u32;
+                        est.invalid_densities[ch] += hit.invalid.0[ch] as u32;
+                        est.majorant_violations[ch] += hit.violated.0[ch] as u32;
                     }
                 }
-                active = active & !done;
+                active = active & !hit.done;
                 if !active.any() {
                     stopped = true;
                     break;

@@ -28,7 +28,7 @@ pub use next_flight_ratio::NextFlightRatioTracking;
 pub use ratio::RatioTracking;
 pub use ratio_delta::RatioDeltaTracking;
 pub use residual::ResidualRatioTracking;
-pub(crate) use step::{Sampled, collide, depth_of, flight, sample};
+pub(crate) use step::{Hit, Sampled, collide, depth_of, flight, sample};
 
 use crate::simd::{Lanewise, Real};
 
