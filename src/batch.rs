@@ -63,7 +63,10 @@ use crate::simd::fearless_simd::Level;
 use crate::{Estimate, Medium, Ray, Status, TransmittanceEstimator};
 use rayon::prelude::*;
 
+pub use crate::track::chromatic::scalar_channel_jobs;
 pub use crate::track::walk::{Job, Jobs, scalar_jobs};
+use crate::medium::ChromaticMedium;
+use crate::track::{ChromaticEstimate, ChromaticEstimator};
 use std::fmt;
 
 /// Estimates per rayon task. Fixed, so that the work's cut, and with it the reduction's
@@ -296,6 +299,230 @@ pub fn estimate_stats_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
         start = end;
     }
     Ok(total.stats())
+}
+
+#[inline]
+fn run_channel_jobs<const N: usize, E: ChromaticEstimator, M: ChromaticMedium<N> + ?Sized>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [ChromaticEstimate<N>],
+) {
+    match engine {
+        Engine::Lanes(_) => estimator.estimate_channel_jobs(medium, jobs, out),
+        Engine::Scalar => scalar_channel_jobs(estimator, medium, jobs, out),
+    }
+}
+
+/// Every channel's estimate per ray, from one chromatic walk each: `rays[i]` over
+/// `[0, t_max[i]]`, with the stream `EstimateRng::new(seed, i, 0)`, in rayon tasks of
+/// [`BATCH`] estimates, as [`estimate_batch`] does for one channel.
+///
+/// For the null-collision trackers and spectral tracking each SIMD lane runs one walk of
+/// all `N` channels (16 walks at once, the densities from
+/// [`ChromaticMedium::densities_lanes`]); the power series and ray marching run one scalar
+/// chromatic estimate per ray (their lanes across a comb's lookups are monochrome only).
+/// Same seed, same numbers, whatever the thread count; the lanes are not bitwise the scalar
+/// path (the vectorised `ln` and `exp`), but draw the same random numbers
+/// ([`estimate_channels_batch_scalar`]).
+///
+/// Cost: per ray, one walk at the shared rate and one lookup of every channel per
+/// tentative collision (see [`ChromaticEstimator`]).
+///
+/// Errors with [`BatchError::LengthMismatch`] when `t_max` is not as long as `rays`.
+///
+/// ```
+/// use nulltrack::medium::ChromaticHomogeneous;
+/// use nulltrack::{batch, RatioTracking, Ray, Vec3};
+/// let fog = ChromaticHomogeneous::new([0.5, 1.0, 2.0]).unwrap();
+/// let rays = vec![Ray::new(Vec3::ZERO, Vec3::X).unwrap(); 20_000];
+/// let t_max = vec![1.0; rays.len()];
+/// let rgb = batch::estimate_channels_batch(&RatioTracking::new(), &fog, &rays, &t_max, 3)
+///     .unwrap();
+/// for (c, mu) in [0.5f64, 1.0, 2.0].into_iter().enumerate() {
+///     let mean = rgb.iter().map(|e| e.values[c] as f64).sum::<f64>() / rays.len() as f64;
+///     assert!((mean - (-mu).exp()).abs() < 0.01);
+/// }
+/// assert!(batch::estimate_channels_batch(&RatioTracking::new(), &fog, &rays, &[1.0], 3).is_err());
+/// ```
+pub fn estimate_channels_batch<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<ChromaticEstimate<N>>, BatchError> {
+    estimate_channels_batch_with(Engine::lanes(), estimator, medium, rays, t_max, seed)
+}
+
+/// [`estimate_channels_batch`] on the scalar path: the same batches and streams, one scalar
+/// [`estimate_channels`](ChromaticEstimator::estimate_channels) per ray (the channels side
+/// by side in one walk).
+pub fn estimate_channels_batch_scalar<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<ChromaticEstimate<N>>, BatchError> {
+    estimate_channels_batch_with(Engine::Scalar, estimator, medium, rays, t_max, seed)
+}
+
+/// [`estimate_channels_batch`] with a chosen [`Engine`] (a SIMD level, or the scalar path).
+pub fn estimate_channels_batch_with<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+) -> Result<Vec<ChromaticEstimate<N>>, BatchError> {
+    if rays.len() != t_max.len() {
+        return Err(BatchError::LengthMismatch {
+            rays: rays.len(),
+            t_max: t_max.len(),
+        });
+    }
+    let level = level_of(engine);
+    let mut out = vec![ChromaticEstimate::empty(); rays.len()];
+    out.par_chunks_mut(BATCH)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let lo = b * BATCH;
+            let hi = lo + chunk.len();
+            let jobs = Jobs::rays(&rays[lo..hi], &t_max[lo..hi], lo as u64, seed, level);
+            run_channel_jobs(engine, estimator, medium, &jobs, chunk);
+        });
+    Ok(out)
+}
+
+/// `n` chromatic estimates over `[0, t_max]` of `ray`, sample `j` with the stream
+/// `EstimateRng::new(seed, 0, j)`, reduced to one [`Stats`] per channel: channel `c`'s are
+/// those of the estimates [`ChromaticEstimate::channel`]`(c)` (its values, violations,
+/// invalid densities and status; the walk's lookups and collisions, which every channel
+/// shares), reduced in the order and batches of [`estimate_stats`], so bitwise the same
+/// whatever the thread count. Engines as [`estimate_channels_batch`].
+///
+/// Errors with [`BatchError::NoSamples`] when `n == 0` and [`BatchError::Input`] when
+/// `t_max` is NaN or negative.
+///
+/// ```
+/// use nulltrack::medium::ChromaticHomogeneous;
+/// use nulltrack::{batch, RatioTracking, Ray, Vec3};
+/// let fog = ChromaticHomogeneous::new([0.5, 1.0, 2.0]).unwrap();
+/// let ray = Ray::new(Vec3::ZERO, Vec3::X).unwrap();
+/// let rgb = batch::estimate_channels_stats(&RatioTracking::new(), &fog, &ray, 1.0, 100_000, 1)
+///     .unwrap();
+/// for (s, mu) in rgb.iter().zip([0.5f64, 1.0, 2.0]) {
+///     assert!((s.mean - (-mu).exp()).abs() < 5.0 * s.std_error.max(1e-6));
+///     assert_eq!(s.not_clean, 0);
+/// }
+/// // One walk for every channel: the same lookups.
+/// assert_eq!(rgb[0].mean_lookups, rgb[2].mean_lookups);
+/// ```
+pub fn estimate_channels_stats<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<[Stats; N], BatchError> {
+    estimate_channels_stats_with(Engine::lanes(), estimator, medium, ray, t_max, n, seed)
+}
+
+/// [`estimate_channels_stats`] on the scalar path: the same batches, streams and reduction,
+/// one scalar [`estimate_channels`](ChromaticEstimator::estimate_channels) per sample.
+pub fn estimate_channels_stats_scalar<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<[Stats; N], BatchError> {
+    estimate_channels_stats_with(Engine::Scalar, estimator, medium, ray, t_max, n, seed)
+}
+
+/// [`estimate_channels_stats`] with a chosen [`Engine`] (a SIMD level, or the scalar path).
+pub fn estimate_channels_stats_with<
+    const N: usize,
+    E: ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    engine: Engine,
+    estimator: &E,
+    medium: &M,
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+) -> Result<[Stats; N], BatchError> {
+    if n == 0 {
+        return Err(BatchError::NoSamples);
+    }
+    if !(t_max >= 0.0) {
+        return Err(BatchError::Input(InputError::InvalidTMax));
+    }
+    let level = level_of(engine);
+    let batches = n.div_ceil(BATCH as u64);
+    let mut total = [Accumulator::default(); N];
+    let mut start = 0;
+    while start < batches {
+        let end = (start + BATCHES_PER_ROUND).min(batches);
+        let parts: Vec<[Accumulator; N]> = (start..end)
+            .into_par_iter()
+            .map_init(
+                || {
+                    (
+                        vec![ChromaticEstimate::empty(); BATCH],
+                        vec![Estimate::empty(); BATCH],
+                    )
+                },
+                |(buffer, channel), b| {
+                    let first = b * BATCH as u64;
+                    let len = (n - first).min(BATCH as u64) as usize;
+                    let jobs = Jobs::samples(*ray, t_max, first, len, seed, level);
+                    let out = &mut buffer[..len];
+                    run_channel_jobs(engine, estimator, medium, &jobs, out);
+                    core::array::from_fn(|c| {
+                        for (o, e) in channel.iter_mut().zip(out.iter()) {
+                            *o = e.channel(c);
+                        }
+                        Accumulator::of(&channel[..len])
+                    })
+                },
+            )
+            .collect();
+        for part in &parts {
+            for (t, p) in total.iter_mut().zip(part) {
+                t.merge(p);
+            }
+        }
+        start = end;
+    }
+    Ok(total.map(|t| t.stats()))
 }
 
 /// Statistics of a sample of estimates: the moments of the value, of its square and of the

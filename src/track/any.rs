@@ -188,6 +188,16 @@ impl crate::track::ChromaticEstimator for AnyEstimator {
     ) -> crate::track::ChromaticEstimate<N> {
         dispatch!(self, e => e.estimate_channels(medium, ray, t_max, rng))
     }
+
+    #[inline]
+    fn estimate_channel_jobs<const N: usize, M: crate::medium::ChromaticMedium<N> + ?Sized>(
+        &self,
+        medium: &M,
+        jobs: &Jobs<'_>,
+        out: &mut [crate::track::ChromaticEstimate<N>],
+    ) {
+        dispatch!(self, e => e.estimate_channel_jobs(medium, jobs, out))
+    }
 }
 
 impl fmt::Display for AnyEstimator {

@@ -9,7 +9,7 @@ mod walk;
 pub use spectral::{SpectralNorm, SpectralTracking};
 
 use super::null_collision::{Collision, Depths, RateKind, Tracker};
-use super::walk::finish;
+use super::walk::{Jobs, finish};
 use super::{
     DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking,
     PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
@@ -46,7 +46,7 @@ pub struct ChromaticEstimate<const N: usize> {
 }
 
 impl<const N: usize> ChromaticEstimate<N> {
-    fn empty() -> ChromaticEstimate<N> {
+    pub(crate) fn empty() -> ChromaticEstimate<N> {
         ChromaticEstimate {
             values: [0.0; N],
             lookups: 0,
@@ -217,6 +217,48 @@ pub trait ChromaticEstimator: Sync {
         t_max: f32,
         rng: &mut R,
     ) -> ChromaticEstimate<N>;
+
+    /// One estimate per job of `jobs` into `out` (which is as long as `jobs`): the engine of
+    /// the chromatic batch API ([`batch::estimate_channels_batch`](crate::batch) and
+    /// [`batch::estimate_channels_stats`](crate::batch)), called once per batch of up to
+    /// [`BATCH`](crate::batch::BATCH) estimates inside a rayon task.
+    ///
+    /// The default runs [`estimate_channels`](Self::estimate_channels) once per job with the
+    /// job's own stream ([`Job::rng`](crate::batch::Job::rng)), [`scalar_channel_jobs`]: the
+    /// channels side by side in one walk's numbers. The null-collision trackers and
+    /// [`SpectralTracking`] override it with 16 SIMD lanes at the jobs'
+    /// [`level`](crate::batch::Jobs::level), each lane one walk of all `N` channels (the
+    /// faster of the two layouts on walks of more than a couple of collisions; see the
+    /// figures in `examples/chromatic.rs`); the power series and ray marching keep the
+    /// default. An override must give each job the estimate of its own stream, independent
+    /// of the other jobs.
+    fn estimate_channel_jobs<const N: usize, M: ChromaticMedium<N> + ?Sized>(
+        &self,
+        medium: &M,
+        jobs: &Jobs<'_>,
+        out: &mut [ChromaticEstimate<N>],
+    ) {
+        scalar_channel_jobs(self, medium, jobs, out)
+    }
+}
+
+/// The scalar chromatic engine: one [`estimate_channels`](ChromaticEstimator::estimate_channels)
+/// per job, with the job's own stream, into `out` (as long as `jobs`). The default of
+/// [`ChromaticEstimator::estimate_channel_jobs`].
+pub fn scalar_channel_jobs<
+    const N: usize,
+    E: ChromaticEstimator + ?Sized,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [ChromaticEstimate<N>],
+) {
+    for (i, o) in out.iter_mut().enumerate().take(jobs.len()) {
+        let job = jobs.get(i);
+        *o = estimator.estimate_channels(medium, &job.ray, job.t_max, &mut job.rng());
+    }
 }
 
 /// A collision rule of the chromatic walks: the monochrome trackers' rules run on
@@ -285,9 +327,10 @@ impl<E: Tracker, const N: usize> ChannelRule<N> for E {
 }
 
 /// Implements [`ChromaticEstimator`] by `$run` (the chromatic walk of the type's rule, or
-/// the marching estimators' runs per channel).
+/// the marching estimators' runs per channel) and its batches by `$jobs` (the lane walk's
+/// dispatch, or the scalar engine).
 macro_rules! chromatic_estimator {
-    ($run:path: $($t:ty),+) => {$(
+    ($run:path, $jobs:path: $($t:ty),+) => {$(
         impl ChromaticEstimator for $t {
             #[inline]
             fn estimate_channels<const N: usize, M: ChromaticMedium<N> + ?Sized, R: Rng + ?Sized>(
@@ -299,11 +342,21 @@ macro_rules! chromatic_estimator {
             ) -> ChromaticEstimate<N> {
                 $run(self, medium, ray, t_max, rng)
             }
+
+            #[inline]
+            fn estimate_channel_jobs<const N: usize, M: ChromaticMedium<N> + ?Sized>(
+                &self,
+                medium: &M,
+                jobs: &Jobs<'_>,
+                out: &mut [ChromaticEstimate<N>],
+            ) {
+                $jobs(self, medium, jobs, out)
+            }
         }
     )+};
 }
 chromatic_estimator!(
-    walk::run: RatioTracking,
+    walk::run, lanes::dispatch: RatioTracking,
     ResidualRatioTracking,
     NextFlightRatioTracking,
     DeltaTracking,
@@ -312,7 +365,7 @@ chromatic_estimator!(
     SpectralTracking
 );
 chromatic_estimator!(
-    marching::run: UnbiasedRayMarching,
+    marching::run, scalar_channel_jobs: UnbiasedRayMarching,
     DebiasedRayMarching,
     PowerSeriesCmf,
     PowerSeriesCumulative
