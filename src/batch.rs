@@ -63,9 +63,9 @@ use crate::simd::fearless_simd::Level;
 use crate::{Estimate, Medium, Ray, Status, TransmittanceEstimator};
 use rayon::prelude::*;
 
+use crate::medium::ChromaticMedium;
 pub use crate::track::chromatic::scalar_channel_jobs;
 pub use crate::track::walk::{Job, Jobs, scalar_jobs};
-use crate::medium::ChromaticMedium;
 use crate::track::{ChromaticEstimate, ChromaticEstimator};
 use std::fmt;
 

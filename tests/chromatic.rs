@@ -10,14 +10,22 @@
 //! - A channel denser than the shared sampling rate is counted as a violation in that
 //!   channel only; ratio tracking stays unbiased there.
 //! - Mitsuba 3's 3-channel `.vol` files are read and written.
+//! - The chromatic batch API (16 SIMD lanes, each one walk of every channel): with equal
+//!   channels every channel is bitwise the monochrome lane walk's estimate; lanes and
+//!   scalar path take the same walks and agree in distribution (Sidak family); the output is
+//!   bitwise the same whatever the thread count; every channel is unbiased on the lanes;
+//!   the media's lane lookups are their scalar lookups.
 
 mod common;
+use common::lanes::{density_lanes_at, levels};
 use common::marching::{debiased_deep, diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp};
-use common::{ALPHA, Family, Welford};
+use common::{ALPHA, Family, Moments, Welford};
+use nulltrack::batch::{self, Engine, Stats};
 use nulltrack::medium::{
     Channel, ChannelStack, ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural,
     ChromaticSegment, ChromaticVoxelGrid, Gray, TintedMedium,
 };
+use nulltrack::simd::fearless_simd::{Level, dispatch};
 use nulltrack::{
     Aabb, AnyEstimator, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate,
     Homogeneous, Loosened, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
@@ -124,6 +132,120 @@ impl Est {
             Est::DebiasedMarching => debiased_deep().estimate(m, ray, t_max, rng),
             Est::SeriesCmf => PowerSeriesCmf::default().estimate(m, ray, t_max, rng),
             Est::SeriesCumulative => PowerSeriesCumulative::new().estimate(m, ray, t_max, rng),
+        })
+    }
+}
+
+/// Runs `$body` with `$e` the estimator of `$est`.
+macro_rules! with_est {
+    ($est:expr, $e:ident => $body:expr) => {
+        match $est {
+            Est::Ratio => {
+                let $e = RatioTracking::new();
+                $body
+            }
+            Est::Residual => {
+                let $e = ResidualRatioTracking::new();
+                $body
+            }
+            Est::NextFlightRatio => {
+                let $e = NextFlightRatioTracking::new();
+                $body
+            }
+            Est::Delta => {
+                let $e = DeltaTracking::new();
+                $body
+            }
+            Est::RatioDelta => {
+                let $e = RatioDeltaTracking::default();
+                $body
+            }
+            Est::NextFlightDelta => {
+                let $e = NextFlightDeltaTracking::new();
+                $body
+            }
+            Est::Spectral => {
+                let $e = SpectralTracking::new();
+                $body
+            }
+            Est::SpectralMax => {
+                let $e = SpectralTracking::new().with_norm(SpectralNorm::Maximum);
+                $body
+            }
+            Est::UnbiasedMarching => {
+                let $e = UnbiasedRayMarching::default();
+                $body
+            }
+            Est::DebiasedMarching => {
+                let $e = debiased_deep();
+                $body
+            }
+            Est::SeriesCmf => {
+                let $e = PowerSeriesCmf::default();
+                $body
+            }
+            Est::SeriesCumulative => {
+                let $e = PowerSeriesCumulative::new();
+                $body
+            }
+        }
+    };
+}
+
+impl Est {
+    /// Runs on the SIMD lanes in the chromatic batch API (the others on the scalar path).
+    fn has_lanes(self) -> bool {
+        self.counts_violations()
+    }
+
+    fn batch<const K: usize, M: ChromaticMedium<K>>(
+        self,
+        engine: Engine,
+        m: &M,
+        rays: &[Ray],
+        t: &[f32],
+        seed: u64,
+    ) -> Vec<ChromaticEstimate<K>> {
+        with_est!(self, e => batch::estimate_channels_batch_with(engine, &e, m, rays, t, seed))
+            .unwrap()
+    }
+
+    fn stats<const K: usize, M: ChromaticMedium<K>>(
+        self,
+        engine: Engine,
+        m: &M,
+        ray: &Ray,
+        t_max: f32,
+        n: u64,
+        seed: u64,
+    ) -> [Stats; K] {
+        with_est!(self, e => batch::estimate_channels_stats_with(engine, &e, m, ray, t_max, n, seed))
+            .unwrap()
+    }
+
+    /// The monochrome counterpart's batch where it is bitwise the same on equal channels
+    /// ([`Est::mono`]).
+    fn mono_batch<M: Medium>(
+        self,
+        engine: Engine,
+        m: &M,
+        rays: &[Ray],
+        t: &[f32],
+        seed: u64,
+    ) -> Option<Vec<Estimate>> {
+        Some(batch::estimate_batch_with(engine, &self.any()?, m, rays, t, seed).unwrap())
+    }
+
+    /// The monochrome counterpart ([`Est::mono`]) as an `AnyEstimator`.
+    fn any(self) -> Option<AnyEstimator> {
+        Some(match self {
+            Est::Ratio => AnyEstimator::Ratio(RatioTracking::new()),
+            Est::Residual => AnyEstimator::ResidualRatio(ResidualRatioTracking::new()),
+            Est::NextFlightRatio => AnyEstimator::NextFlightRatio(NextFlightRatioTracking::new()),
+            Est::Delta | Est::Spectral => AnyEstimator::Delta(DeltaTracking::new()),
+            Est::RatioDelta => AnyEstimator::RatioDelta(RatioDeltaTracking::default()),
+            Est::NextFlightDelta => AnyEstimator::NextFlightDelta(NextFlightDeltaTracking::new()),
+            _ => return None,
         })
     }
 }
@@ -679,4 +801,496 @@ fn any_estimator_is_chromatic() {
             }
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// The chromatic batch API and its lanes.
+
+/// `batch::Stats`' moments of the value.
+fn value_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.mean,
+        variance: s.variance,
+    }
+}
+
+/// `batch::Stats`' moments of the lookups.
+fn lookup_moments(s: &Stats) -> Moments {
+    Moments {
+        n: s.n,
+        mean: s.mean_lookups,
+        variance: s.lookups_variance,
+    }
+}
+
+/// `n` rays from `ray`'s origin, their directions fanned out a little.
+fn fan(ray: &Ray, n: usize) -> Vec<Ray> {
+    (0..n)
+        .map(|i| {
+            let d = ray.dir() + Vec3::new(0.0, (i % 13) as f32 * 4e-3, (i % 7) as f32 * 3e-3);
+            Ray::new(ray.origin(), d).unwrap()
+        })
+        .collect()
+}
+
+/// Over a fan of rays and the shared segment of `estimate_channels_stats`, at every SIMD
+/// level, each lane estimator's chromatic lanes against its monochrome lanes, bitwise.
+fn check_equal_lanes<C: ChromaticMedium<3>, M: Medium>(
+    name: &str,
+    chromatic: &C,
+    mono: &M,
+    ray: &Ray,
+    t_max: f32,
+) {
+    let rays = fan(ray, 700);
+    let t = vec![t_max; rays.len()];
+    for level in levels() {
+        let engine = Engine::Lanes(level);
+        for est in Est::ALL.into_iter().filter(|e| e.has_lanes()) {
+            let Some(m) = est.mono_batch(engine, mono, &rays, &t, 7) else {
+                continue;
+            };
+            let c = est.batch(engine, chromatic, &rays, &t, 7);
+            let mut compared = 0;
+            for (i, (c, m)) in c.iter().zip(&m).enumerate() {
+                // Spectral tracking is unbiased above the majorant, delta tracking is not.
+                if est == Est::Spectral && m.majorant_violations > 0 {
+                    continue;
+                }
+                compared += 1;
+                if let Err(e) = same(c, m) {
+                    panic!("{name}, {est:?}, {level:?}, ray {i}: {e}");
+                }
+            }
+            assert!(compared > rays.len() / 2, "{name}, {est:?}: {compared}");
+        }
+        // The shared segment's walk, kept once per batch: per channel, the monochrome
+        // statistics bitwise (where spectral tracking never meets a violation).
+        for est in Est::ALL.into_iter().filter(|e| e.has_lanes()) {
+            let n = batch::BATCH as u64 + 300;
+            let Some(any) = est.any() else {
+                continue;
+            };
+            let m = batch::estimate_stats_with(engine, &any, mono, ray, t_max, n, 3).unwrap();
+            if est == Est::Spectral && m.majorant_violations > 0 {
+                continue;
+            }
+            let c = est.stats(engine, chromatic, ray, t_max, n, 3);
+            for (ch, s) in c.iter().enumerate() {
+                assert_eq!(
+                    stats_bits(s),
+                    stats_bits(&m),
+                    "{name}, {est:?}, {level:?}, channel {ch}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn equal_channels_on_the_lanes_reproduce_the_monochrome_lanes_bitwise() {
+    let ray = ray_x();
+    let loose = Loosened::new(Homogeneous::new(1.5).unwrap(), 3.0).unwrap();
+    check_equal_lanes("loosened", &Gray::new(loose), &loose, &ray, 1.0);
+    // A majorant below the density: violations and negative weights.
+    let tight = Loosened::new(mild_ramp(), 0.6).unwrap();
+    check_equal_lanes("non-bounding", &Gray::new(&tight), &tight, &ray, 1.0);
+    let sine = Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+        .unwrap()
+        .with_control(1.0)
+        .unwrap();
+    check_equal_lanes("sin2", &Gray::new(&sine), &sine, &ray, 2.0);
+    let tinted = ChromaticProcedural::tinted(sine.clone(), [1.0; 3]).unwrap();
+    check_equal_lanes("tinted sin2", &tinted, &sine, &ray, 2.0);
+    let grid = VoxelGrid::from_fn([8, 8, 8], Aabb::unit(), |p| {
+        1.0 + 4.0 * p.x * p.y + (6.0 * p.z).sin().abs()
+    })
+    .unwrap();
+    let rgb =
+        ChromaticVoxelGrid::from_channels([grid.clone(), grid.clone(), grid.clone()]).unwrap();
+    let dray = diagonal_ray();
+    check_equal_lanes("voxel grid", &rgb, &grid, &dray, f32::INFINITY);
+    let tinted_grid = TintedMedium::new(&grid, [1.0; 3]).unwrap();
+    check_equal_lanes(
+        "tinted voxel grid",
+        &tinted_grid,
+        &grid,
+        &dray,
+        f32::INFINITY,
+    );
+    let stack = ChannelStack::new([steep_ramp(), steep_ramp(), steep_ramp()]);
+    check_equal_lanes("stack", &stack, &steep_ramp(), &ray, 1.0);
+}
+
+/// The same streams give the same walks: on a medium of constant densities (whose lookups
+/// do not depend on where the flights land) the lanes and the scalar path agree estimate by
+/// estimate in every count, and in value up to the vectorised `exp`; a flight within an ulp
+/// of the segment's end could cross it on one path only (none does in this fixed case with
+/// fused multiply-adds, see `tests/batch.rs`'s `same_seed_same_walks`).
+#[test]
+fn lanes_and_scalar_path_take_the_same_walks() {
+    let m = ChromaticProcedural::new([1.0, 2.0, 4.0], |_p: Vec3| [0.5, 1.0, 2.0])
+        .unwrap()
+        .with_controls([0.25, 1.0, 1.5])
+        .unwrap()
+        .within(Aabb::unit());
+    let rays = vec![ray_x(); 2000];
+    let t = vec![1.0f32; rays.len()];
+    for est in Est::ALL.into_iter().filter(|e| e.has_lanes()) {
+        let a = est.batch(Engine::Scalar, &m, &rays, &t, 11);
+        let b = est.batch(Engine::lanes(), &m, &rays, &t, 11);
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            let counts = |e: &ChromaticEstimate<3>| {
+                (
+                    e.collisions,
+                    e.lookups,
+                    e.majorant_violations,
+                    e.invalid_densities,
+                    e.status,
+                )
+            };
+            assert_eq!(counts(x), counts(y), "{est:?} #{i}");
+            for c in 0..3 {
+                let tol = 4e-6 * x.values[c].abs().max(1.0);
+                assert!(
+                    (x.values[c] - y.values[c]).abs() <= tol,
+                    "{est:?} #{i} channel {c}: {x:?} vs {y:?}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn lanes_and_scalar_path_agree_in_distribution() {
+    let n = 20_000;
+    let sine = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+            .unwrap()
+            .with_control(0.5)
+            .unwrap(),
+        [0.25, 1.0, 1.5],
+    )
+    .unwrap();
+    let grid = ChromaticVoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        [
+            1.0 + 3.0 * p.x,
+            0.2 + 5.0 * (5.0 * p.y).sin().powi(2),
+            2.0 * p.z,
+        ]
+    })
+    .unwrap();
+    let (ray, dray) = (ray_x(), diagonal_ray());
+    let ests: Vec<Est> = Est::ALL.into_iter().filter(|e| e.has_lanes()).collect();
+    let family = Family::new(
+        "chromatic lanes and scalar path agree",
+        ALPHA,
+        ests.len() * 2 * 4,
+    );
+    for &est in &ests {
+        let what = format!("{est:?}");
+        let seed = common::seed_of(&what);
+        let cases: [(&str, [Stats; 3], [Stats; 3]); 2] = [
+            (
+                "tinted sin2",
+                est.stats(Engine::Scalar, &sine, &ray, 2.0, n, seed),
+                est.stats(Engine::lanes(), &sine, &ray, 2.0, n, seed ^ 1),
+            ),
+            (
+                "voxel grid",
+                est.stats(Engine::Scalar, &grid, &dray, 2.0, n, seed),
+                est.stats(Engine::lanes(), &grid, &dray, 2.0, n, seed ^ 1),
+            ),
+        ];
+        for (label, a, b) in &cases {
+            for c in 0..3 {
+                let _ = family.equal(
+                    &format!("{what} on {label}, channel {c}: mean"),
+                    &value_moments(&a[c]),
+                    &value_moments(&b[c]),
+                );
+            }
+            let _ = family.equal(
+                &format!("{what} on {label}: lookups"),
+                &lookup_moments(&a[0]),
+                &lookup_moments(&b[0]),
+            );
+        }
+    }
+    family.finish();
+}
+
+fn in_pool<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+fn stats_bits(s: &Stats) -> Vec<u64> {
+    let f = [
+        s.mean,
+        s.variance,
+        s.std_error,
+        s.second_moment,
+        s.second_moment_variance,
+        s.mean_lookups,
+        s.lookups_variance,
+        s.mean_collisions,
+        s.collisions_variance,
+    ];
+    let c = [
+        s.n,
+        s.collisions,
+        s.with_violations,
+        s.majorant_violations,
+        s.with_invalid_densities,
+        s.invalid_densities,
+        s.budget_exhausted,
+        s.overflow,
+        s.invalid_input,
+        s.invalid_medium,
+        s.not_clean,
+    ];
+    f.iter().map(|x| x.to_bits()).chain(c).collect()
+}
+
+fn chromatic_bits(
+    e: &[ChromaticEstimate<3>],
+) -> Vec<([u32; 3], u32, u32, [u32; 3], [u32; 3], Status)> {
+    e.iter()
+        .map(|x| {
+            (
+                x.values.map(f32::to_bits),
+                x.lookups,
+                x.collisions,
+                x.majorant_violations,
+                x.invalid_densities,
+                x.status,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn chromatic_batches_are_bitwise_the_same_whatever_the_thread_count() {
+    let grid = ChromaticVoxelGrid::from_fn([10, 10, 10], Aabb::unit(), |p| {
+        [0.5 + p.x, 1.0 + 2.0 * p.y * p.z, 3.0 * p.z]
+    })
+    .unwrap();
+    let ray = diagonal_ray();
+    // Not a multiple of the batch size; a NaN t_max among the rays.
+    let n = 2 * batch::BATCH as u64 + 123;
+    let rays = fan(&ray, batch::BATCH + 77);
+    let mut t = vec![2.0f32; rays.len()];
+    t[100] = f32::NAN;
+    for est in Est::ALL {
+        for engine in [Engine::lanes(), Engine::Scalar] {
+            let run = || est.stats(engine, &grid, &ray, 2.0, n, 5);
+            let (one, two) = (in_pool(1, run), in_pool(2, run));
+            for c in 0..3 {
+                assert_eq!(
+                    stats_bits(&one[c]),
+                    stats_bits(&two[c]),
+                    "{est:?}, {engine:?}"
+                );
+            }
+            let run = || est.batch(engine, &grid, &rays, &t, 9);
+            let (one, two) = (in_pool(1, run), in_pool(2, run));
+            assert_eq!(
+                chromatic_bits(&one),
+                chromatic_bits(&two),
+                "{est:?}, {engine:?}"
+            );
+            assert!(matches!(one[100].status, Status::InvalidInput(_)));
+        }
+    }
+    // The batch API's errors.
+    let e = RatioTracking::new();
+    assert_eq!(
+        batch::estimate_channels_batch(&e, &grid, &rays, &[1.0], 1).unwrap_err(),
+        batch::BatchError::LengthMismatch {
+            rays: rays.len(),
+            t_max: 1
+        }
+    );
+    assert_eq!(
+        batch::estimate_channels_stats(&e, &grid, &ray, 1.0, 0, 1).unwrap_err(),
+        batch::BatchError::NoSamples
+    );
+    assert!(batch::estimate_channels_stats(&e, &grid, &ray, f32::NAN, 10, 1).is_err());
+}
+
+#[test]
+fn every_channel_is_unbiased_on_the_lanes() {
+    let ray = ray_x();
+    let fog = ChromaticHomogeneous::new([0.3, 1.0, 2.5]).unwrap();
+    let sine = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+            .unwrap()
+            .with_control(0.5)
+            .unwrap(),
+        [0.25, 1.0, 1.5],
+    )
+    .unwrap();
+    let ramps = ChannelStack::new([
+        mild_ramp(),
+        steep_ramp(),
+        steeper_ramp()
+            .within(Aabb::new(Vec3::new(0.0, 0.0, 0.0), Vec3::new(0.3, 1.0, 1.0)).unwrap()),
+    ]);
+    let grid = ChromaticVoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        [
+            1.0 + 3.0 * p.x,
+            0.2 + 5.0 * (5.0 * p.y).sin().powi(2),
+            if p.z > 0.5 { 4.0 } else { 0.1 },
+        ]
+    })
+    .unwrap();
+    let dray = diagonal_ray();
+    let mono_grid = VoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        0.5 + 3.0 * (4.0 * p.x).sin().powi(2) * (0.5 + p.y) + 2.0 * p.z
+    })
+    .unwrap();
+    let sigma = [0.3f32, 1.0, 1.7];
+    let tinted_grid = TintedMedium::new(&mono_grid, sigma).unwrap();
+    let tau = reference::voxel_optical_depth(&mono_grid, &dray, 2.0).unwrap();
+    let tinted_exact = sigma.map(|s| (-(s as f64) * tau).exp());
+
+    type Run<'a> = Box<dyn Fn(Est, u64) -> [Stats; 3] + 'a>;
+    let lanes = Engine::lanes();
+    let cases: Vec<(&str, [f64; 3], bool, Run)> = vec![
+        (
+            "homogeneous",
+            exact(&fog, &ray, 1.0),
+            true,
+            Box::new(|e, s| e.stats(lanes, &fog, &ray, 1.0, N, s)),
+        ),
+        (
+            "tinted sin2",
+            exact(&sine, &ray, 2.0),
+            true,
+            Box::new(|e, s| e.stats(lanes, &sine, &ray, 2.0, N, s)),
+        ),
+        (
+            "ramp stack",
+            exact(&ramps, &ray, 1.0),
+            true,
+            Box::new(|e, s| e.stats(lanes, &ramps, &ray, 1.0, N, s)),
+        ),
+        (
+            "voxel grid",
+            voxel_exact(&grid, &dray, 2.0),
+            true,
+            Box::new(|e, s| e.stats(lanes, &grid, &dray, 2.0, N, s)),
+        ),
+        (
+            "tinted voxel grid",
+            tinted_exact,
+            true,
+            Box::new(|e, s| e.stats(lanes, &tinted_grid, &dray, 2.0, N, s)),
+        ),
+        // A user medium without lane lookups (the per-lane default), below the densest
+        // channel's bound.
+        (
+            "tinted sin2, average rate",
+            exact(&sine, &ray, 2.0),
+            false,
+            Box::new(|e, s| e.stats(lanes, &AverageRate(&sine), &ray, 2.0, N, s)),
+        ),
+        (
+            "voxel grid, average rate",
+            voxel_exact(&grid, &dray, 2.0),
+            false,
+            Box::new(|e, s| e.stats(lanes, &AverageRate(&grid), &dray, 2.0, N, s)),
+        ),
+    ];
+    let runs = |bounding: bool| {
+        Est::ALL
+            .iter()
+            .filter(move |e| e.has_lanes() && (bounding || !e.needs_bound()))
+    };
+    let n_tests: usize = cases.iter().map(|c| runs(c.2).count() * 3).sum();
+    let family = Family::new("every_channel_is_unbiased_on_the_lanes", ALPHA, n_tests);
+    for (i, (label, t, bounding, run)) in cases.iter().enumerate() {
+        for (j, &est) in runs(*bounding).enumerate() {
+            let stats = run(est, 7000 + (i * 100 + j) as u64);
+            for c in 0..3 {
+                assert_eq!(stats[c].not_clean, 0, "{label}, {est:?}: {:?}", stats[c]);
+                let _ = family.mean(
+                    &format!("{label}, {est:?}, channel {c}"),
+                    &value_moments(&stats[c]),
+                    t[c],
+                );
+            }
+        }
+    }
+    family.finish();
+}
+
+/// Each channel's lane lookup (through `Channel`, whose `density_lanes` is the medium's
+/// `densities_lanes`) against its scalar lookup, at every SIMD level, within `max_ulps`.
+fn lane_densities_match<M: ChromaticMedium<3>>(name: &str, m: &M, max_ulps: u32) {
+    let mut r = nulltrack::simd::EstimateRng::new(5, 5, 5);
+    let mut u = move || r.next_word() as f32 / 4_294_967_296.0;
+    let mut pts: Vec<Vec3> = (0..4000)
+        .map(|_| Vec3::new(3.0 * u() - 1.0, 3.0 * u() - 1.0, 3.0 * u() - 1.0))
+        .collect();
+    pts.extend([Vec3::NAN, Vec3::ZERO, Vec3::ONE, Vec3::splat(0.5)]);
+    for c in 0..3 {
+        let ch = Channel::new(m, c).unwrap();
+        for level in levels() {
+            let lanes = dispatch!(level, simd => density_lanes_at(simd, &ch, &pts, u16::MAX));
+            for (p, &d) in pts.iter().zip(&lanes) {
+                let s = m.densities(*p)[c];
+                let diff = if s == d || (s.is_nan() && d.is_nan()) {
+                    0
+                } else {
+                    (s.to_bits() as i64 - d.to_bits() as i64).unsigned_abs()
+                };
+                assert!(
+                    diff <= max_ulps as u64,
+                    "{name}, channel {c}, {level:?}, at {p}: lanes {d}, scalar {s}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn lane_densities_match_the_scalar_densities() {
+    let _: Level = Level::baseline();
+    lane_densities_match(
+        "homogeneous",
+        &ChromaticHomogeneous::new([0.3, 1.0, 2.5]).unwrap(),
+        0,
+    );
+    let grid = ChromaticVoxelGrid::from_fn([7, 5, 6], Aabb::unit(), |p| {
+        [1.0 + 3.0 * p.x, 0.2 + p.y * p.z, 2.0 * p.z]
+    })
+    .unwrap();
+    lane_densities_match("voxel grid", &grid, 0);
+    lane_densities_match(
+        "tinted voxel grid",
+        &TintedMedium::new(grid.channel(1).clone(), [0.3, 1.0, 1.7]).unwrap(),
+        0,
+    );
+    lane_densities_match("gray voxel grid", &Gray::new(grid.channel(0).clone()), 0);
+    lane_densities_match(
+        "stack",
+        &ChannelStack::new([mild_ramp(), steep_ramp(), steeper_ramp()]),
+        0,
+    );
+    lane_densities_match("closure in a box (per-lane default)", &overdense(), 0);
+    // Through math::sin: a few ulps of f32::sin, times sigma.
+    let sine = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0)
+            .unwrap()
+            .within(Aabb::unit()),
+        [0.25, 1.0, 1.5],
+    )
+    .unwrap();
+    lane_densities_match("tinted sin2 in a box", &sine, 4);
 }

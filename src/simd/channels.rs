@@ -62,7 +62,9 @@ impl<const N: usize, K: Mask> Mask for ChannelMask<N, K> {
     }
     #[inline(always)]
     fn select(mask: Self, a: Self, b: Self) -> Self {
-        ChannelMask(core::array::from_fn(|c| K::select(mask.0[c], a.0[c], b.0[c])))
+        ChannelMask(core::array::from_fn(|c| {
+            K::select(mask.0[c], a.0[c], b.0[c])
+        }))
     }
 }
 
@@ -115,7 +117,9 @@ impl<const N: usize, V: Real> Real for Channels<N, V> {
     }
     #[inline(always)]
     fn select(mask: Self::Mask, a: Self, b: Self) -> Self {
-        Channels(core::array::from_fn(|c| V::select(mask.0[c], a.0[c], b.0[c])))
+        Channels(core::array::from_fn(|c| {
+            V::select(mask.0[c], a.0[c], b.0[c])
+        }))
     }
     #[inline(always)]
     fn mask_like(self, x: bool) -> Self::Mask {

@@ -289,7 +289,12 @@ struct Schedule {
 /// into `out`: runs of steps ([`steps`]) until some lanes need scalar work, then that work
 /// ([`slow_path`]), as the monochrome lane walk.
 #[inline(always)]
-pub(crate) fn run_lanes<S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Sized>(
+pub(crate) fn run_lanes<
+    S: Simd,
+    const N: usize,
+    E: ChannelRule<N>,
+    M: ChromaticMedium<N> + ?Sized,
+>(
     simd: S,
     e: &E,
     medium: &M,
@@ -488,7 +493,13 @@ fn slow_path<'m, S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMedium<
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn slow_path_body<'m, S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Sized>(
+fn slow_path_body<
+    'm,
+    S: Simd,
+    const N: usize,
+    E: ChannelRule<N>,
+    M: ChromaticMedium<N> + ?Sized,
+>(
     simd: S,
     e: &E,
     medium: &'m M,
@@ -507,7 +518,9 @@ fn slow_path_body<'m, S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMe
         // loop ended.
         let m = mask32x16::from_bitmask(simd, attention);
         let split = Channels::splat;
-        let after = v.depths.across(split(v.seg.rate), v.control, split(v.seg.len));
+        let after = v
+            .depths
+            .across(split(v.seg.rate), v.control, split(v.seg.len));
         let pick = |a: Channels<N, f32x16<S>>, b: Channels<N, f32x16<S>>| {
             Channels(core::array::from_fn(|c| m.select(a.0[c], b.0[c])))
         };
@@ -572,7 +585,11 @@ fn slow_path_body<'m, S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMe
 /// One scalar chromatic estimate per job, with the job's own stream, into `out`: layout
 /// (b), the channels in one walk's [`Channels`]. The default of
 /// [`ChromaticEstimator::estimate_channel_jobs`](super::ChromaticEstimator).
-pub(super) fn scalar_rule_jobs<const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Sized>(
+pub(super) fn scalar_rule_jobs<
+    const N: usize,
+    E: ChannelRule<N>,
+    M: ChromaticMedium<N> + ?Sized,
+>(
     e: &E,
     medium: &M,
     jobs: &Jobs<'_>,

@@ -103,9 +103,7 @@ impl SpectralTracking {
     fn norm_of<const N: usize, V: Real>(&self, xs: [V; N], zero: V) -> V {
         match self.norm {
             // `f32::max` of each: a NaN never wins.
-            SpectralNorm::Maximum => xs
-                .into_iter()
-                .fold(zero, |m, x| V::select(m.lt(x), x, m)),
+            SpectralNorm::Maximum => xs.into_iter().fold(zero, |m, x| V::select(m.lt(x), x, m)),
             SpectralNorm::Average => average(xs, zero),
         }
     }
@@ -174,16 +172,13 @@ impl<const N: usize> ChannelRule<N> for SpectralTracking {
         // makes equal channels delta tracking bitwise; rounding that leaves no null
         // probability where a null collision matters falls back to `a + b`.
         let (total, p_null) = if self.norm == SpectralNorm::Average {
-            let bounded = mu
-                .iter()
-                .fold(zero.mask_like(true), |k, &m| k & (m.lt(mubar) | m.eq(mubar)));
+            let bounded = mu.iter().fold(zero.mask_like(true), |k, &m| {
+                k & (m.lt(mubar) | m.eq(mubar))
+            });
             let tight_total = mubar * average(w.map(V::abs), zero);
             let p = tight_total - a;
             let tight = bounded & (zero.lt(p) | !zero.lt(b));
-            (
-                V::select(tight, tight_total, a + b),
-                V::select(tight, p, b),
-            )
+            (V::select(tight, tight_total, a + b), V::select(tight, p, b))
         } else {
             (a + b, b)
         };
