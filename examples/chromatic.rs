@@ -29,6 +29,7 @@
 //! above 1 where one chromatic walk is the better buy for that channel. Times are one run's
 //! on a shared machine: ratios only, pinned with `taskset -c 1`.
 
+use nulltrack::batch::{self, Engine};
 use nulltrack::medium::{
     ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural, ChromaticVoxelGrid, TintedMedium,
 };
@@ -245,9 +246,126 @@ fn cloud() -> ChromaticVoxelGrid<3> {
     .expect("a valid grid")
 }
 
+/// `batch::estimate_channels_stats_with(engine, ...)` of `w`: per channel the means, the
+/// mean lookups, and the best seconds per estimate over `WINDOWS` windows of `n / WINDOWS`.
+fn layout_run<M: ChromaticMedium<3>>(
+    w: Which,
+    engine: Engine,
+    m: &M,
+    ray: &Ray,
+    t: f32,
+    n: u64,
+) -> ([f64; 3], f64, f64) {
+    let mut best = f64::INFINITY;
+    let mut out = ([0.0; 3], 0.0);
+    for k in 0..WINDOWS {
+        let per = n / WINDOWS;
+        let start = Instant::now();
+        let s = match w {
+            Which::Ratio => {
+                batch::estimate_channels_stats_with(engine, &RatioTracking::new(), m, ray, t, per, k)
+            }
+            Which::Residual => batch::estimate_channels_stats_with(
+                engine,
+                &ResidualRatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::NextFlightRatio => batch::estimate_channels_stats_with(
+                engine,
+                &NextFlightRatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::Delta => {
+                batch::estimate_channels_stats_with(engine, &DeltaTracking::new(), m, ray, t, per, k)
+            }
+            Which::Spectral => batch::estimate_channels_stats_with(
+                engine,
+                &SpectralTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            _ => unreachable!("only the trackers have a lane layout"),
+        }
+        .expect("valid input");
+        best = best.min(start.elapsed().as_secs_f64() / per as f64);
+        out = (s.each_ref().map(|s| s.mean), s[0].mean_lookups);
+    }
+    (out.0, out.1, best)
+}
+
+/// The two layouts of a chromatic batch on one medium, and the table's row.
+fn compare_layouts<M: ChromaticMedium<3>>(name: &str, w: Which, m: &M, ray: &Ray, t: f32, n: u64) {
+    let (mean_a, lookups, a) = layout_run(w, Engine::lanes(), m, ray, t, n);
+    let (mean_b, _, b) = layout_run(w, Engine::Scalar, m, ray, t, n);
+    let means = |x: [f64; 3]| x.map(|v| format!("{v:.4}")).join(", ");
+    println!(
+        "| {name} | {w:?} | {lookups:.1} | {:.0} | {:.0} | {:.2} | {} / {} |",
+        a * 1e9,
+        b * 1e9,
+        b / a,
+        means(mean_a),
+        means(mean_b)
+    );
+}
+
+/// The `--layouts` section: (a) 16 walks of 3 channels on the SIMD lanes against (b) one
+/// scalar walk with the channels side by side, both through the batch API.
+fn layouts(n: u64) {
+    let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
+    let sigma = [0.5f32, 1.0, 2.0];
+    let fog = ChromaticHomogeneous::new(sigma.map(|s| 4.0 * s)).expect("valid densities");
+    let tinted = ChromaticProcedural::tinted(
+        Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid"),
+        sigma,
+    )
+    .expect("valid");
+    let grid = cloud();
+    let diag = Ray::new(Vec3::new(0.0, 0.1, 0.2), Vec3::new(1.0, 0.8, 0.6)).expect("a direction");
+    let tinted_cloud = TintedMedium::new(grid.channel(1).clone(), [0.6f32, 1.0, 1.5]).expect("ok");
+    println!("{n} estimates a row through batch::estimate_channels_stats_with, one thread\n");
+    println!(
+        "| medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) | means (a) / (b) |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let trackers = [
+        Which::Ratio,
+        Which::Residual,
+        Which::NextFlightRatio,
+        Which::Delta,
+        Which::Spectral,
+    ];
+    for w in trackers {
+        compare_layouts("RGB fog x4", w, &fog, &ray, 1.0, n);
+    }
+    for w in trackers {
+        compare_layouts("tinted sin2", w, &tinted, &ray, 1.0, n);
+    }
+    for w in trackers {
+        compare_layouts("chromatic cloud", w, &grid, &diag, f32::INFINITY, n);
+    }
+    for w in trackers {
+        compare_layouts("tinted cloud", w, &tinted_cloud, &diag, f32::INFINITY, n);
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let n = if quick { 20_000 } else { 200_000 };
+    if std::env::args().any(|a| a == "--layouts") {
+        layouts(if quick { 100_000 } else { 1_000_000 });
+        return;
+    }
     let all = [
         Which::Ratio,
         Which::Residual,
