@@ -262,9 +262,15 @@ fn layout_run<M: ChromaticMedium<3>>(
         let per = n / WINDOWS;
         let start = Instant::now();
         let s = match w {
-            Which::Ratio => {
-                batch::estimate_channels_stats_with(engine, &RatioTracking::new(), m, ray, t, per, k)
-            }
+            Which::Ratio => batch::estimate_channels_stats_with(
+                engine,
+                &RatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
             Which::Residual => batch::estimate_channels_stats_with(
                 engine,
                 &ResidualRatioTracking::new(),
@@ -283,9 +289,15 @@ fn layout_run<M: ChromaticMedium<3>>(
                 per,
                 k,
             ),
-            Which::Delta => {
-                batch::estimate_channels_stats_with(engine, &DeltaTracking::new(), m, ray, t, per, k)
-            }
+            Which::Delta => batch::estimate_channels_stats_with(
+                engine,
+                &DeltaTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
             Which::Spectral => batch::estimate_channels_stats_with(
                 engine,
                 &SpectralTracking::new(),
@@ -325,11 +337,9 @@ fn layouts(n: u64) {
     let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
     let sigma = [0.5f32, 1.0, 2.0];
     let fog = ChromaticHomogeneous::new(sigma.map(|s| 4.0 * s)).expect("valid densities");
-    let tinted = ChromaticProcedural::tinted(
-        Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid"),
-        sigma,
-    )
-    .expect("valid");
+    let tinted =
+        ChromaticProcedural::tinted(Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid"), sigma)
+            .expect("valid");
     let grid = cloud();
     let diag = Ray::new(Vec3::new(0.0, 0.1, 0.2), Vec3::new(1.0, 0.8, 0.6)).expect("a direction");
     let tinted_cloud = TintedMedium::new(grid.channel(1).clone(), [0.6f32, 1.0, 1.5]).expect("ok");

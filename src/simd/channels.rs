@@ -5,6 +5,11 @@
 //! one `V` per channel for any `V: Real`, `f32x16` in the chromatic lane walk: 16 walks
 //! of `N` channels each, channel `c` of lane `l` in `self.0[c][l]`.
 //!
+//! Every operation is a plain loop over the channels, never `array::map` or `from_fn`: on
+//! the lanes each must inline into the walk compiled for its instruction set, and those
+//! two are left out of line for arrays of vectors (a call out of line loses the target
+//! features, and every vector operation in it becomes a call).
+//!
 //! Each operation is `V`'s operation channel by channel (for `f32`, `exp` is `f32::exp`), so
 //! a channel computes bitwise what the walk of `V` computes on the same inputs: the scalar
 //! chromatic walk's channel what the scalar walk computes, the chromatic lane walk's
@@ -27,7 +32,11 @@ macro_rules! channelwise {
             type Output = $ty<N, V>;
             #[inline(always)]
             fn $f(self, o: $ty<N, V>) -> $ty<N, V> {
-                $ty(core::array::from_fn(|c| self.0[c] $op o.0[c]))
+                let mut out = self.0;
+                for c in 0..N {
+                    out[c] = self.0[c] $op o.0[c];
+                }
+                $ty(out)
             }
         }
     };
@@ -43,7 +52,11 @@ impl<const N: usize, V: Copy + Neg<Output = V>> Neg for Channels<N, V> {
     type Output = Channels<N, V>;
     #[inline(always)]
     fn neg(self) -> Channels<N, V> {
-        Channels(self.0.map(|x| -x))
+        let mut out = self.0;
+        for x in &mut out {
+            *x = -*x;
+        }
+        Channels(out)
     }
 }
 
@@ -51,20 +64,30 @@ impl<const N: usize, K: Copy + Not<Output = K>> Not for ChannelMask<N, K> {
     type Output = ChannelMask<N, K>;
     #[inline(always)]
     fn not(self) -> ChannelMask<N, K> {
-        ChannelMask(self.0.map(|b| !b))
+        let mut out = self.0;
+        for b in &mut out {
+            *b = !*b;
+        }
+        ChannelMask(out)
     }
 }
 
 impl<const N: usize, K: Mask> Mask for ChannelMask<N, K> {
     #[inline(always)]
     fn any(self) -> bool {
-        self.0.iter().any(|&b| b.any())
+        let mut any = false;
+        for b in self.0 {
+            any |= b.any();
+        }
+        any
     }
     #[inline(always)]
     fn select(mask: Self, a: Self, b: Self) -> Self {
-        ChannelMask(core::array::from_fn(|c| {
-            K::select(mask.0[c], a.0[c], b.0[c])
-        }))
+        let mut out = b.0;
+        for c in 0..N {
+            out[c] = K::select(mask.0[c], a.0[c], b.0[c]);
+        }
+        ChannelMask(out)
     }
 }
 
@@ -81,7 +104,31 @@ impl<const N: usize, K: Mask> ChannelMask<N, K> {
     /// the mask with no lane set).
     #[inline(always)]
     pub(crate) fn any_channel(self, zero: K) -> K {
-        self.0.into_iter().fold(zero, |a, b| a | b)
+        let mut any = zero;
+        for b in self.0 {
+            any = any | b;
+        }
+        any
+    }
+
+    /// Per channel, `self & k`.
+    #[inline(always)]
+    pub(crate) fn and(self, k: K) -> ChannelMask<N, K> {
+        let mut out = self.0;
+        for b in &mut out {
+            *b = *b & k;
+        }
+        ChannelMask(out)
+    }
+
+    /// Per channel, `self | k`.
+    #[inline(always)]
+    pub(crate) fn or(self, k: K) -> ChannelMask<N, K> {
+        let mut out = self.0;
+        for b in &mut out {
+            *b = *b | k;
+        }
+        ChannelMask(out)
     }
 }
 
@@ -93,37 +140,75 @@ impl<const N: usize, V: Copy> Channels<N, V> {
     }
 }
 
+impl<const N: usize, V: Real> Channels<N, V> {
+    /// A mask per channel, every one clear: the array the comparisons fill.
+    #[inline(always)]
+    fn clear(self) -> [V::Mask; N] {
+        match self.0.first() {
+            Some(&x) => [x.mask_like(false); N],
+            // No channel: nothing to fill, and `from_fn` calls nothing.
+            None => core::array::from_fn(|_| unreachable!("no channel to fill")),
+        }
+    }
+}
+
 impl<const N: usize, V: Real> Real for Channels<N, V> {
     type Mask = ChannelMask<N, V::Mask>;
     #[inline(always)]
     fn splat_like(self, x: f32) -> Self {
-        Channels(self.0.map(|v| v.splat_like(x)))
+        let mut out = self.0;
+        for v in &mut out {
+            *v = v.splat_like(x);
+        }
+        Channels(out)
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        Channels(self.0.map(V::exp))
+        let mut out = self.0;
+        for v in &mut out {
+            *v = v.exp();
+        }
+        Channels(out)
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        Channels(self.0.map(V::abs))
+        let mut out = self.0;
+        for v in &mut out {
+            *v = v.abs();
+        }
+        Channels(out)
     }
     #[inline(always)]
     fn lt(self, other: Self) -> Self::Mask {
-        ChannelMask(core::array::from_fn(|c| self.0[c].lt(other.0[c])))
+        let mut out = self.clear();
+        for c in 0..N {
+            out[c] = self.0[c].lt(other.0[c]);
+        }
+        ChannelMask(out)
     }
     #[inline(always)]
     fn eq(self, other: Self) -> Self::Mask {
-        ChannelMask(core::array::from_fn(|c| self.0[c].eq(other.0[c])))
+        let mut out = self.clear();
+        for c in 0..N {
+            out[c] = self.0[c].eq(other.0[c]);
+        }
+        ChannelMask(out)
     }
     #[inline(always)]
     fn select(mask: Self::Mask, a: Self, b: Self) -> Self {
-        Channels(core::array::from_fn(|c| {
-            V::select(mask.0[c], a.0[c], b.0[c])
-        }))
+        let mut out = b.0;
+        for c in 0..N {
+            out[c] = V::select(mask.0[c], a.0[c], b.0[c]);
+        }
+        Channels(out)
     }
     #[inline(always)]
     fn mask_like(self, x: bool) -> Self::Mask {
-        ChannelMask(self.0.map(|v| v.mask_like(x)))
+        let mut out = self.clear();
+        for (k, v) in out.iter_mut().zip(self.0) {
+            *k = v.mask_like(x);
+        }
+        ChannelMask(out)
     }
 }
 

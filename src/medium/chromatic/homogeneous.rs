@@ -49,7 +49,12 @@ impl<const N: usize> ChromaticMedium<N> for ChromaticHomogeneous<N> {
 
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, _: mask32x16<S>) -> [f32x16<S>; N] {
-        self.densities.map(|d| f32x16::splat(p.x.simd, d))
+        // A loop, not `array::map`: it must inline into the walk (see `densities_lanes`).
+        let mut out = [f32x16::splat(p.x.simd, 0.0); N];
+        for (o, &d) in out.iter_mut().zip(&self.densities) {
+            *o = f32x16::splat(p.x.simd, d);
+        }
+        out
     }
 
     #[inline(always)]

@@ -547,7 +547,11 @@ pub fn densities_per_lane<S: Simd, const N: usize>(
             }
         }
     }
-    out.map(|lanes| f32x16::simd_from(p.x.simd, lanes))
+    let mut lanes = [f32x16::simd_from(p.x.simd, [0.0f32; 16]); N];
+    for (v, o) in lanes.iter_mut().zip(out) {
+        *v = f32x16::simd_from(p.x.simd, o);
+    }
+    lanes
 }
 
 /// Check that every channel's value is finite and `>= 0` (the first that is not names the

@@ -74,7 +74,12 @@ impl<F: DensityField, const N: usize> ChromaticField<N> for Tinted<F, N> {
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
         let d = self.field.density_lanes(p, active);
-        self.sigma.map(|s| f32x16::splat(p.x.simd, s) * d)
+        // A loop, not `array::map`: it must inline into the walk.
+        let mut out = [d; N];
+        for (o, &s) in out.iter_mut().zip(&self.sigma) {
+            *o = f32x16::splat(p.x.simd, s) * d;
+        }
+        out
     }
 
     fn optical_depths(&self, ray: &Ray, t0: f64, t1: f64) -> Option<[f64; N]> {
@@ -218,9 +223,11 @@ impl<F: ChromaticField<N>, const N: usize> ChromaticMedium<N> for ChromaticProce
             Some(b) => {
                 let inside = contains_lanes(b.min(), b.max(), p);
                 let zero = f32x16::splat(p.x.simd, 0.0);
-                self.field
-                    .densities_lanes(p, active & inside)
-                    .map(|d| inside.select(d, zero))
+                let mut out = self.field.densities_lanes(p, active & inside);
+                for d in &mut out {
+                    *d = inside.select(*d, zero);
+                }
+                out
             }
             None => self.field.densities_lanes(p, active),
         }

@@ -2,7 +2,7 @@ use super::{ChromaticMedium, ChromaticSegment};
 use crate::Ray;
 use crate::medium::{MajorantSegment, Medium, SegmentUse};
 use crate::simd::Vec3x16;
-use fearless_simd::{Simd, f32x16, mask32x16};
+use fearless_simd::{Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 
 /// `N` monochrome media as the `N` channels of one chromatic medium: channel `c`'s density
@@ -150,7 +150,12 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for ChannelStack<M, N> {
     /// Each channel's lane lookup.
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
-        core::array::from_fn(|c| self.channels[c].density_lanes(p, active))
+        // A loop, not `from_fn`: it must inline into the walk.
+        let mut out = [f32x16::splat(p.x.simd, 0.0); N];
+        for (o, m) in out.iter_mut().zip(&self.channels) {
+            *o = m.density_lanes(p, active);
+        }
+        out
     }
 
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {

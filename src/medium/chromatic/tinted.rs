@@ -94,7 +94,12 @@ impl<M: Medium, const N: usize> ChromaticMedium<N> for TintedMedium<M, N> {
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
         let d = self.inner.density_lanes(p, active);
-        self.sigma.map(|k| f32x16::splat(p.x.simd, k) * d)
+        // A loop, not `array::map`: it must inline into the walk.
+        let mut out = [d; N];
+        for (o, &k) in out.iter_mut().zip(&self.sigma) {
+            *o = f32x16::splat(p.x.simd, k) * d;
+        }
+        out
     }
 
     #[inline(always)]

@@ -21,7 +21,7 @@ use super::walk::{collide, run as scalar_run};
 use super::{ChannelRule, ChromaticEstimate};
 use crate::error::InputError;
 use crate::medium::{ChromaticMedium, ChromaticSegment};
-use crate::simd::{ChannelMask, Channels, LaneRng, Lanewise, Vec3x16, uniform};
+use crate::simd::{ChannelMask, Channels, LaneRng, Lanewise, Real, Vec3x16, uniform};
 use crate::track::Status;
 use crate::track::null_collision::{Depths, RateKind, Sampled, flight};
 use crate::track::walk::{Clip, Jobs, RayLanes, check_t_max};
@@ -419,7 +419,7 @@ fn steps<S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Si
             z: o.z + d.z * t,
         };
         let raw = Channels(medium.densities_lanes(&p, hit));
-        let hit_channels = ChannelMask(channels.0.map(|c| c & hit));
+        let hit_channels = channels.and(hit);
         let found = collide(
             e,
             &mut state,
@@ -439,7 +439,7 @@ fn steps<S: Simd, const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Si
                 violations[c] = (h & found.violated.0[c]).select(violations[c] + u1, violations[c]);
             }
         }
-        channels = ChannelMask(core::array::from_fn(|c| channels.0[c] & !found.done.0[c]));
+        channels = channels & !found.done;
         let done = hit & !channels.any_channel(none);
         let left = active & !inside;
         let stop = left | out_of_budget | done;
@@ -521,12 +521,10 @@ fn slow_path_body<
         let after = v
             .depths
             .across(split(v.seg.rate), v.control, split(v.seg.len));
-        let pick = |a: Channels<N, f32x16<S>>, b: Channels<N, f32x16<S>>| {
-            Channels(core::array::from_fn(|c| m.select(a.0[c], b.0[c])))
-        };
+        let m = ChannelMask::splat(m);
         v.depths = Depths {
-            rate: pick(after.rate, v.depths.rate),
-            control: pick(after.control, v.depths.control),
+            rate: Real::select(m, after.rate, v.depths.rate),
+            control: Real::select(m, after.control, v.depths.control),
         };
         for l in lanes_of(events.over) {
             side.status[l] = Status::BudgetExhausted;
@@ -543,9 +541,13 @@ fn slow_path_body<
         sched.active &= !finished;
     }
     if finished != 0 {
-        let value: [[f32; L]; N] = e.value(&v.state, v.depths).0.map(Into::into);
+        let value = e.value(&v.state, v.depths).0;
+        let mut lanes = [[0.0f32; L]; N];
+        for c in 0..N {
+            lanes[c] = value[c].into();
+        }
         for l in lanes_of(finished) {
-            out[side.job[l]] = side.estimate(l, core::array::from_fn(|c| value[c][l]), v);
+            out[side.job[l]] = side.estimate(l, core::array::from_fn(|c| lanes[c][l]), v);
         }
         sched.idle |= finished;
     }
@@ -578,7 +580,7 @@ fn slow_path_body<
         let m = mask32x16::from_bitmask(simd, refilled);
         let fresh = e.start(Channels::splat(f32x16::splat(simd, 1.0)));
         v.state = Lanewise::select(ChannelMask::splat(m), &fresh, &v.state);
-        v.channels = ChannelMask(v.channels.0.map(|c| c | m));
+        v.channels = v.channels.or(m);
     }
 }
 

@@ -103,7 +103,13 @@ impl SpectralTracking {
     fn norm_of<const N: usize, V: Real>(&self, xs: [V; N], zero: V) -> V {
         match self.norm {
             // `f32::max` of each: a NaN never wins.
-            SpectralNorm::Maximum => xs.into_iter().fold(zero, |m, x| V::select(m.lt(x), x, m)),
+            SpectralNorm::Maximum => {
+                let mut m = zero;
+                for x in xs {
+                    m = V::select(m.lt(x), x, m);
+                }
+                m
+            }
             SpectralNorm::Average => average(xs, zero),
         }
     }
@@ -115,11 +121,14 @@ fn average<const N: usize, V: Real>(xs: [V; N], zero: V) -> V {
     let Some(&first) = xs.first() else {
         return zero;
     };
-    let equal = xs
-        .iter()
-        .fold(zero.mask_like(true), |k, &y| k & y.eq(first));
+    // Loops, not iterator adapters: on the lanes everything must inline.
+    let mut equal = zero.mask_like(true);
     // From -0, as `f32`'s `Sum`: `-0 + x` is `x` for every `x`.
-    let sum = xs.iter().fold(zero.splat_like(-0.0), |a, &y| a + y);
+    let mut sum = zero.splat_like(-0.0);
+    for y in xs {
+        equal = equal & y.eq(first);
+        sum = sum + y;
+    }
     V::select(equal, first, sum / zero.splat_like(N as f32))
 }
 
@@ -164,18 +173,26 @@ impl<const N: usize> ChannelRule<N> for SpectralTracking {
         };
         let zero = mubar.splat_like(0.0);
         let (w, mu) = (s.0, c.density.0);
-        let null: [V; N] = mu.map(|m| mubar - m);
-        let a = self.norm_of::<N, V>(core::array::from_fn(|i| (w[i] * mu[i]).abs()), zero);
-        let b = self.norm_of::<N, V>(core::array::from_fn(|i| (w[i] * null[i]).abs()), zero);
+        // Loops, not `array::map`: on the lanes everything must inline.
+        let (mut null, mut wmu, mut wnull, mut wabs) = (mu, mu, mu, w);
+        for i in 0..N {
+            null[i] = mubar - mu[i];
+            wmu[i] = (w[i] * mu[i]).abs();
+            wnull[i] = (w[i] * null[i]).abs();
+            wabs[i] = w[i].abs();
+        }
+        let a = self.norm_of::<N, V>(wmu, zero);
+        let b = self.norm_of::<N, V>(wnull, zero);
         // The total `a + b`, and `P_n` times it. With the average norm and every density
         // within the bound the total is `mubar * avg |w|` in exact arithmetic, which is what
         // makes equal channels delta tracking bitwise; rounding that leaves no null
         // probability where a null collision matters falls back to `a + b`.
         let (total, p_null) = if self.norm == SpectralNorm::Average {
-            let bounded = mu.iter().fold(zero.mask_like(true), |k, &m| {
-                k & (m.lt(mubar) | m.eq(mubar))
-            });
-            let tight_total = mubar * average(w.map(V::abs), zero);
+            let mut bounded = zero.mask_like(true);
+            for m in mu {
+                bounded = bounded & (m.lt(mubar) | m.eq(mubar));
+            }
+            let tight_total = mubar * average(wabs, zero);
             let p = tight_total - a;
             let tight = bounded & (zero.lt(p) | !zero.lt(b));
             (V::select(tight, tight_total, a + b), V::select(tight, p, b))

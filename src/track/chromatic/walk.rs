@@ -12,7 +12,7 @@
 use super::{ChannelRule, ChromaticEstimate};
 use crate::Ray;
 use crate::medium::ChromaticMedium;
-use crate::simd::{ChannelMask, Channels, Mask, uniform};
+use crate::simd::{ChannelMask, Channels, Mask, Real, uniform};
 use crate::track::Status;
 use crate::track::null_collision::{Collision, Depths, Hit, RateKind, Sampled, flight};
 use crate::track::walk::{Clip, Density, check_t_max, sanitise};
@@ -21,7 +21,12 @@ use rand::Rng;
 impl<const N: usize, V: Density> Density for Channels<N, V> {
     #[inline(always)]
     fn invalid(self) -> ChannelMask<N, V::Mask> {
-        ChannelMask(self.0.map(|d| d.invalid()))
+        // As `Channels`' comparisons: a loop, no `array::map` (see `simd/channels.rs`).
+        let mut out = self.lt(self).0;
+        for (k, d) in out.iter_mut().zip(self.0) {
+            *k = d.invalid();
+        }
+        ChannelMask(out)
     }
 }
 
