@@ -19,19 +19,22 @@
 mod common;
 use common::lanes::{density_lanes_at, levels};
 use common::marching::{debiased_deep, diagonal_ray, mild_ramp, ray_x, steep_ramp, steeper_ramp};
-use common::{ALPHA, Family, Moments, Welford};
+use common::{ALPHA, Erased, Family, Moments, Welford};
 use nulltrack::batch::{self, Engine, Stats};
 use nulltrack::medium::{
     Channel, ChannelStack, ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural,
     ChromaticSegment, ChromaticVoxelGrid, Gray, TintedMedium,
 };
-use nulltrack::simd::fearless_simd::{Level, dispatch};
+use nulltrack::simd::Vec3x16;
+use nulltrack::simd::fearless_simd::{
+    Level, Simd, SimdBase, SimdFrom, dispatch, f32x16, mask32x16,
+};
 use nulltrack::{
     Aabb, AnyEstimator, ChromaticEstimate, ChromaticEstimator, DeltaTracking, Estimate,
     Homogeneous, Loosened, Medium, NextFlightDeltaTracking, NextFlightRatioTracking,
     PowerSeriesCmf, PowerSeriesCumulative, Procedural, RatioDeltaTracking, RatioTracking, Ray,
-    ResidualRatioTracking, SpectralNorm, SpectralTracking, Status, TransmittanceEstimator,
-    UnbiasedRayMarching, Vec3, VolError, VoxelGrid, reference,
+    ResidualRatioTracking, SegmentUse, SpectralNorm, SpectralTracking, Status,
+    TransmittanceEstimator, UnbiasedRayMarching, Vec3, VolError, VoxelGrid, reference,
 };
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -806,6 +809,122 @@ fn any_estimator_is_chromatic() {
 // ---------------------------------------------------------------------------------------
 // The chromatic batch API and its lanes.
 
+/// What [`Erased3`] needs of a 3-channel medium, as an object-safe trait.
+trait DynChromatic: Sync {
+    fn dyn_densities(&self, p: Vec3) -> [f32; 3];
+    fn dyn_majorants<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+    ) -> Box<dyn Iterator<Item = ChromaticSegment<3>> + 'a>;
+    fn dyn_majorants_for<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+        use_: SegmentUse,
+    ) -> Box<dyn Iterator<Item = ChromaticSegment<3>> + 'a>;
+    fn dyn_densities_lanes(
+        &self,
+        level: Level,
+        p: &[[f32; 16]; 3],
+        active: &[i32; 16],
+    ) -> [[f32; 16]; 3];
+    fn dyn_optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; 3]>;
+}
+
+impl<M: ChromaticMedium<3>> DynChromatic for M {
+    fn dyn_densities(&self, p: Vec3) -> [f32; 3] {
+        self.densities(p)
+    }
+    fn dyn_majorants<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+    ) -> Box<dyn Iterator<Item = ChromaticSegment<3>> + 'a> {
+        Box::new(self.majorants(ray, t_max))
+    }
+    fn dyn_majorants_for<'a>(
+        &'a self,
+        ray: &Ray,
+        t_max: f32,
+        use_: SegmentUse,
+    ) -> Box<dyn Iterator<Item = ChromaticSegment<3>> + 'a> {
+        Box::new(self.majorants_for(ray, t_max, use_))
+    }
+    fn dyn_densities_lanes(
+        &self,
+        level: Level,
+        p: &[[f32; 16]; 3],
+        active: &[i32; 16],
+    ) -> [[f32; 16]; 3] {
+        dispatch!(level, simd => lanes3(simd, self, p, active))
+    }
+    fn dyn_optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; 3]> {
+        self.optical_depths(ray, t_max)
+    }
+}
+
+/// `medium`'s `densities_lanes` on `simd`, from and to arrays.
+#[inline(always)]
+fn lanes3<S: Simd, M: ChromaticMedium<3>>(
+    simd: S,
+    medium: &M,
+    p: &[[f32; 16]; 3],
+    active: &[i32; 16],
+) -> [[f32; 16]; 3] {
+    let q = Vec3x16 {
+        x: f32x16::simd_from(simd, p[0]),
+        y: f32x16::simd_from(simd, p[1]),
+        z: f32x16::simd_from(simd, p[2]),
+    };
+    let d = medium.densities_lanes(&q, mask32x16::simd_from(simd, *active));
+    [*d[0].as_array(), *d[1].as_array(), *d[2].as_array()]
+}
+
+/// A 3-channel medium behind a trait object, as `common::Erased` for monochrome media: the
+/// lane walks are compiled once per estimator and SIMD level whatever the medium (each
+/// medium's lane lookup still runs at the walk's level; `lane_densities_match_the_scalar_
+/// densities` checks those per concrete type).
+#[derive(Clone, Copy)]
+struct Erased3<'a>(&'a dyn DynChromatic);
+
+impl ChromaticMedium<3> for Erased3<'_> {
+    type Majorants<'b>
+        = Box<dyn Iterator<Item = ChromaticSegment<3>> + 'b>
+    where
+        Self: 'b;
+
+    fn densities(&self, p: Vec3) -> [f32; 3] {
+        self.0.dyn_densities(p)
+    }
+
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; 3] {
+        let simd = p.x.simd;
+        let q = [*p.x.as_array(), *p.y.as_array(), *p.z.as_array()];
+        let d = self
+            .0
+            .dyn_densities_lanes(simd.level(), &q, &<[i32; 16]>::from(active));
+        [
+            f32x16::simd_from(simd, d[0]),
+            f32x16::simd_from(simd, d[1]),
+            f32x16::simd_from(simd, d[2]),
+        ]
+    }
+
+    fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
+        self.0.dyn_majorants(ray, t_max)
+    }
+
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        self.0.dyn_majorants_for(ray, t_max, use_)
+    }
+
+    fn optical_depths(&self, ray: &Ray, t_max: f32) -> Option<[f64; 3]> {
+        self.0.dyn_optical_depths(ray, t_max)
+    }
+}
+
 /// `batch::Stats`' moments of the value.
 fn value_moments(s: &Stats) -> Moments {
     Moments {
@@ -836,13 +955,8 @@ fn fan(ray: &Ray, n: usize) -> Vec<Ray> {
 
 /// Over a fan of rays and the shared segment of `estimate_channels_stats`, at every SIMD
 /// level, each lane estimator's chromatic lanes against its monochrome lanes, bitwise.
-fn check_equal_lanes<C: ChromaticMedium<3>, M: Medium>(
-    name: &str,
-    chromatic: &C,
-    mono: &M,
-    ray: &Ray,
-    t_max: f32,
-) {
+fn check_equal_lanes(name: &str, chromatic: Erased3, mono: Erased, ray: &Ray, t_max: f32) {
+    let (chromatic, mono) = (&chromatic, &mono);
     let rays = fan(ray, 700);
     let t = vec![t_max; rays.len()];
     for level in levels() {
@@ -892,35 +1006,61 @@ fn check_equal_lanes<C: ChromaticMedium<3>, M: Medium>(
 fn equal_channels_on_the_lanes_reproduce_the_monochrome_lanes_bitwise() {
     let ray = ray_x();
     let loose = Loosened::new(Homogeneous::new(1.5).unwrap(), 3.0).unwrap();
-    check_equal_lanes("loosened", &Gray::new(loose), &loose, &ray, 1.0);
+    check_equal_lanes(
+        "loosened",
+        Erased3(&Gray::new(loose)),
+        Erased::new(&loose),
+        &ray,
+        1.0,
+    );
     // A majorant below the density: violations and negative weights.
     let tight = Loosened::new(mild_ramp(), 0.6).unwrap();
-    check_equal_lanes("non-bounding", &Gray::new(&tight), &tight, &ray, 1.0);
+    check_equal_lanes(
+        "non-bounding",
+        Erased3(&Gray::new(&tight)),
+        Erased::new(&tight),
+        &ray,
+        1.0,
+    );
     let sine = Procedural::sin2(0.5, 2.5, 5.0, 3.0)
         .unwrap()
         .with_control(1.0)
         .unwrap();
-    check_equal_lanes("sin2", &Gray::new(&sine), &sine, &ray, 2.0);
+    check_equal_lanes(
+        "sin2",
+        Erased3(&Gray::new(&sine)),
+        Erased::new(&sine),
+        &ray,
+        2.0,
+    );
     let tinted = ChromaticProcedural::tinted(sine.clone(), [1.0; 3]).unwrap();
-    check_equal_lanes("tinted sin2", &tinted, &sine, &ray, 2.0);
+    check_equal_lanes(
+        "tinted sin2",
+        Erased3(&tinted),
+        Erased::new(&sine),
+        &ray,
+        2.0,
+    );
     let grid = VoxelGrid::from_fn([8, 8, 8], Aabb::unit(), |p| {
         1.0 + 4.0 * p.x * p.y + (6.0 * p.z).sin().abs()
     })
     .unwrap();
     let rgb =
         ChromaticVoxelGrid::from_channels([grid.clone(), grid.clone(), grid.clone()]).unwrap();
-    let dray = diagonal_ray();
-    check_equal_lanes("voxel grid", &rgb, &grid, &dray, f32::INFINITY);
+    let (dray, inf) = (diagonal_ray(), f32::INFINITY);
+    check_equal_lanes("voxel grid", Erased3(&rgb), Erased::new(&grid), &dray, inf);
     let tinted_grid = TintedMedium::new(&grid, [1.0; 3]).unwrap();
+    let tinted_grid = Erased3(&tinted_grid);
     check_equal_lanes(
         "tinted voxel grid",
-        &tinted_grid,
-        &grid,
+        tinted_grid,
+        Erased::new(&grid),
         &dray,
-        f32::INFINITY,
+        inf,
     );
     let stack = ChannelStack::new([steep_ramp(), steep_ramp(), steep_ramp()]);
-    check_equal_lanes("stack", &stack, &steep_ramp(), &ray, 1.0);
+    let ramp = steep_ramp();
+    check_equal_lanes("stack", Erased3(&stack), Erased::new(&ramp), &ray, 1.0);
 }
 
 /// The same streams give the same walks: on a medium of constant densities (whose lookups
@@ -935,6 +1075,7 @@ fn lanes_and_scalar_path_take_the_same_walks() {
         .with_controls([0.25, 1.0, 1.5])
         .unwrap()
         .within(Aabb::unit());
+    let m = Erased3(&m);
     let rays = vec![ray_x(); 2000];
     let t = vec![1.0f32; rays.len()];
     for est in Est::ALL.into_iter().filter(|e| e.has_lanes()) {
@@ -981,6 +1122,7 @@ fn lanes_and_scalar_path_agree_in_distribution() {
         ]
     })
     .unwrap();
+    let (sine, grid) = (Erased3(&sine), Erased3(&grid));
     let (ray, dray) = (ray_x(), diagonal_ray());
     let ests: Vec<Est> = Est::ALL.into_iter().filter(|e| e.has_lanes()).collect();
     let family = Family::new(
@@ -1080,6 +1222,7 @@ fn chromatic_batches_are_bitwise_the_same_whatever_the_thread_count() {
         [0.5 + p.x, 1.0 + 2.0 * p.y * p.z, 3.0 * p.z]
     })
     .unwrap();
+    let grid = Erased3(&grid);
     let ray = diagonal_ray();
     // Not a multiple of the batch size; a NaN t_max among the rays.
     let n = 2 * batch::BATCH as u64 + 123;
@@ -1161,6 +1304,16 @@ fn every_channel_is_unbiased_on_the_lanes() {
 
     type Run<'a> = Box<dyn Fn(Est, u64) -> [Stats; 3] + 'a>;
     let lanes = Engine::lanes();
+    let (avg_sine, avg_grid) = (AverageRate(&sine), AverageRate(&grid));
+    let grid_exact = voxel_exact(&grid, &dray, 2.0);
+    let (fog, sine, ramps, grid) = (
+        Erased3(&fog),
+        Erased3(&sine),
+        Erased3(&ramps),
+        Erased3(&grid),
+    );
+    let (avg_sine, avg_grid) = (Erased3(&avg_sine), Erased3(&avg_grid));
+    let tinted_grid = Erased3(&tinted_grid);
     let cases: Vec<(&str, [f64; 3], bool, Run)> = vec![
         (
             "homogeneous",
@@ -1182,7 +1335,7 @@ fn every_channel_is_unbiased_on_the_lanes() {
         ),
         (
             "voxel grid",
-            voxel_exact(&grid, &dray, 2.0),
+            grid_exact,
             true,
             Box::new(|e, s| e.stats(lanes, &grid, &dray, 2.0, N, s)),
         ),
@@ -1198,13 +1351,13 @@ fn every_channel_is_unbiased_on_the_lanes() {
             "tinted sin2, average rate",
             exact(&sine, &ray, 2.0),
             false,
-            Box::new(|e, s| e.stats(lanes, &AverageRate(&sine), &ray, 2.0, N, s)),
+            Box::new(|e, s| e.stats(lanes, &avg_sine, &ray, 2.0, N, s)),
         ),
         (
             "voxel grid, average rate",
-            voxel_exact(&grid, &dray, 2.0),
+            grid_exact,
             false,
-            Box::new(|e, s| e.stats(lanes, &AverageRate(&grid), &dray, 2.0, N, s)),
+            Box::new(|e, s| e.stats(lanes, &avg_grid, &dray, 2.0, N, s)),
         ),
     ];
     let runs = |bounding: bool| {
