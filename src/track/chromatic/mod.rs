@@ -144,8 +144,20 @@ impl<const N: usize> ChromaticEstimate<N> {
 /// No estimator is left out: delta tracking is chromatic in two ways, each channel its own
 /// delta tracking on the shared walk ([`DeltaTracking`], what the monochrome estimator is)
 /// or [`SpectralTracking`] (one termination for all channels, which changes it into a
-/// weighted estimator). Not done: the batch API's SIMD lanes for chromatic media (the
-/// chromatic walks are scalar).
+/// weighted estimator).
+///
+/// # Batches
+///
+/// [`batch::estimate_channels_batch`](crate::batch::estimate_channels_batch) and
+/// [`batch::estimate_channels_stats`](crate::batch::estimate_channels_stats) run many
+/// chromatic estimates ([`estimate_channel_jobs`](ChromaticEstimator::estimate_channel_jobs)).
+/// The null-collision trackers and spectral tracking run on 16 SIMD lanes, each lane one
+/// walk of all `N` channels (the rules and the collision step written once over the
+/// channels' number type: `f32` for one walk, `f32x16` for 16; the densities from
+/// [`ChromaticMedium::densities_lanes`]); with equal channels each channel is bitwise the
+/// monochrome lane walk's estimate. The power series and ray marching run one scalar
+/// chromatic estimate per job (their monochrome lanes are across one comb's lookups, which
+/// the chromatic form shares between channels through a record that is scalar work).
 ///
 /// # Figures
 ///
