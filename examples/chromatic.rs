@@ -6,7 +6,20 @@
 //! ```text
 //! taskset -c 1 cargo run --release --example chromatic            # 200000 estimates a row
 //! taskset -c 1 cargo run --release --example chromatic -- --quick # 20000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts          # 1000000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts --quick  # 100000
 //! ```
+//!
+//! # The batch's two layouts (`--layouts`)
+//!
+//! A chromatic batch can put the SIMD lanes across estimates, (a) 16 walks of 3 channels
+//! each (`Channels<3, f32x16>`, the batch API's default for the trackers), or leave one
+//! walk with its 3 channels side by side in one `Channels<3>` per estimate, (b) (the scalar
+//! engine, `Engine::Scalar`). Both run through `batch::estimate_channels_stats_with` on one
+//! thread, on the same streams (so the means agree to the printed digits), best of 5
+//! windows; the media as below, the fog 4 times as dense so that its walks are not empty:
+//!
+//! LAYOUTS_TABLE
 //!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's

@@ -8,6 +8,15 @@
 //! - [`estimate_stats`]: `n` estimates of one segment reduced to [`Stats`] (mean, variance,
 //!   second moment, cost, and counts of every way an estimate can go wrong).
 //!
+//! and their chromatic forms for a [`ChromaticMedium`], every channel from one walk:
+//! [`estimate_channels_batch`] (one [`ChromaticEstimate`] per ray) and
+//! [`estimate_channels_stats`] (one [`Stats`] per channel), on the same batches, streams
+//! and reduction. For the null-collision trackers and spectral tracking each SIMD lane runs
+//! one walk of all `N` channels ([`ChromaticEstimator::estimate_channel_jobs`]), 1.3 to 7
+//! times the speed of one scalar walk of `N` channels per estimate on walks of a few
+//! collisions or more (`examples/chromatic.rs --layouts`); the power series and ray
+//! marching run their scalar chromatic estimate per job.
+//!
 //! # How they run
 //!
 //! The work is cut into fixed batches of [`BATCH`] estimates, one rayon task each, in the
