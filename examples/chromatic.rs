@@ -17,9 +17,42 @@
 //! walk with its 3 channels side by side in one `Channels<3>` per estimate, (b) (the scalar
 //! engine, `Engine::Scalar`). Both run through `batch::estimate_channels_stats_with` on one
 //! thread, on the same streams (so the means agree to the printed digits), best of 5
-//! windows; the media as below, the fog 4 times as dense so that its walks are not empty:
+//! windows; the media as below, the fog 4 times as dense so that its walks are not empty.
 //!
-//! LAYOUTS_TABLE
+//! From `taskset -c 1 cargo run --release --example chromatic -- --layouts` (AVX2, an AMD
+//! EPYC shared with other jobs; one run, ratios only), nanoseconds per 3-channel estimate:
+//!
+//! | medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) |
+//! | --- | --- | --- | --- | --- | --- |
+//! | RGB fog x4 | Ratio | 8.0 | 245 | 369 | 1.51 |
+//! | RGB fog x4 | Residual | 0.0 | 147 | 40 | 0.27 |
+//! | RGB fog x4 | NextFlightRatio | 8.0 | 312 | 640 | 2.05 |
+//! | RGB fog x4 | Delta | 3.4 | 141 | 147 | 1.04 |
+//! | RGB fog x4 | Spectral | 2.1 | 130 | 143 | 1.10 |
+//! | tinted sin2 | Ratio | 6.0 | 199 | 641 | 3.22 |
+//! | tinted sin2 | Residual | 5.0 | 195 | 547 | 2.80 |
+//! | tinted sin2 | NextFlightRatio | 6.0 | 259 | 736 | 2.84 |
+//! | tinted sin2 | Delta | 4.0 | 220 | 566 | 2.57 |
+//! | tinted sin2 | Spectral | 2.9 | 214 | 508 | 2.37 |
+//! | chromatic cloud | Ratio | 161.4 | 25901 | 33900 | 1.31 |
+//! | chromatic cloud | Residual | 107.6 | 20020 | 27271 | 1.36 |
+//! | chromatic cloud | NextFlightRatio | 22.0 | 3797 | 4346 | 1.14 |
+//! | chromatic cloud | Delta | 12.0 | 2032 | 2978 | 1.47 |
+//! | chromatic cloud | Spectral | 10.0 | 1596 | 2442 | 1.53 |
+//! | tinted cloud | Ratio | 138.7 | 7920 | 15747 | 1.99 |
+//! | tinted cloud | Residual | 116.1 | 7760 | 17591 | 2.27 |
+//! | tinted cloud | NextFlightRatio | 18.7 | 1420 | 2891 | 2.04 |
+//! | tinted cloud | Delta | 10.2 | 719 | 1554 | 2.16 |
+//! | tinted cloud | Spectral | 8.6 | 680 | 1478 | 2.17 |
+//!
+//! The lanes win from a few lookups per walk on (1.1 to 3.2 times here), most where a
+//! lookup is cheap to vectorise (a tinted medium: one lane lookup for all channels); on
+//! the 3-grid cloud each lane lookup is three gathered trilinear lookups and the gain is
+//! smaller. Walks of one or two collisions in fog are a draw, and residual ratio tracking
+//! in homogeneous fog, exact with no lookup at all, is 3.7 times faster on the scalar
+//! engine: the lanes' per-estimate work (refilling a lane, the slow path's `N`-channel
+//! bookkeeping) is all there is. The batch API's default is therefore the lanes for every
+//! tracker and spectral tracking; `Engine::Scalar` remains for lookup-free walks.
 //!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's

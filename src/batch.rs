@@ -12,7 +12,7 @@
 //! [`estimate_channels_batch`] (one [`ChromaticEstimate`] per ray) and
 //! [`estimate_channels_stats`] (one [`Stats`] per channel), on the same batches, streams
 //! and reduction. For the null-collision trackers and spectral tracking each SIMD lane runs
-//! one walk of all `N` channels ([`ChromaticEstimator::estimate_channel_jobs`]), 1.3 to 7
+//! one walk of all `N` channels ([`ChromaticEstimator::estimate_channel_jobs`]), 1.1 to 3
 //! times the speed of one scalar walk of `N` channels per estimate on walks of a few
 //! collisions or more (`examples/chromatic.rs --layouts`); the power series and ray
 //! marching run their scalar chromatic estimate per job.

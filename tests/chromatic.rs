@@ -1199,9 +1199,10 @@ fn stats_bits(s: &Stats) -> Vec<u64> {
     f.iter().map(|x| x.to_bits()).chain(c).collect()
 }
 
-fn chromatic_bits(
-    e: &[ChromaticEstimate<3>],
-) -> Vec<([u32; 3], u32, u32, [u32; 3], [u32; 3], Status)> {
+/// An estimate's values' bits, lookups, collisions, violations, invalid densities, status.
+type Bits = ([u32; 3], u32, u32, [u32; 3], [u32; 3], Status);
+
+fn chromatic_bits(e: &[ChromaticEstimate<3>]) -> Vec<Bits> {
     e.iter()
         .map(|x| {
             (

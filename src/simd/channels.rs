@@ -15,6 +15,9 @@
 //! chromatic walk's channel what the scalar walk computes, the chromatic lane walk's
 //! channel what the monochrome lane walk computes.
 
+// Index loops over the channels: the plainest code to inline (see above).
+#![allow(clippy::needless_range_loop)]
+
 use super::{Lanewise, Mask, Real};
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 

@@ -539,6 +539,7 @@ pub fn densities_per_lane<S: Simd, const N: usize>(
 ) -> [f32x16<S>; N] {
     let bits = fearless_simd::SimdMask::to_bitmask(active);
     let mut out = [[0.0f32; 16]; N];
+    #[allow(clippy::needless_range_loop)] // `l` indexes the inner arrays, and the bits
     for l in 0..16 {
         if bits >> l & 1 != 0 {
             let d = densities(p.lane(l));
