@@ -281,10 +281,13 @@ pub trait ChromaticMedium<const N: usize>: Sync {
     ///         Some(ChromaticSegment::new(0.0, t1, [1.0, 2.0])).into_iter()
     ///     }
     /// }
-    /// let p = Vec3x16::splat(nulltrack::simd::fearless_simd::Fallback::new(), Vec3::splat(0.25));
-    /// let m = mask32x16::splat(p.x.simd, true);
-    /// let d = Wedge.densities_lanes(&p, m);
-    /// assert_eq!((d[0][3], d[1][3]), (0.25, 0.5));
+    /// use nulltrack::simd::fearless_simd::{Level, SimdMask, dispatch};
+    /// let d: [f32; 2] = dispatch!(Level::new(), simd => {
+    ///     let p = Vec3x16::splat(simd, Vec3::splat(0.25));
+    ///     let d = Wedge.densities_lanes(&p, mask32x16::from_bitmask(simd, 0xffff));
+    ///     [d[0][3], d[1][3]]
+    /// });
+    /// assert_eq!(d, [0.25, 0.5]);
     /// ```
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; N] {
