@@ -6,7 +6,53 @@
 //! ```text
 //! taskset -c 1 cargo run --release --example chromatic            # 200000 estimates a row
 //! taskset -c 1 cargo run --release --example chromatic -- --quick # 20000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts          # 1000000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts --quick  # 100000
 //! ```
+//!
+//! # The batch's two layouts (`--layouts`)
+//!
+//! A chromatic batch can put the SIMD lanes across estimates, (a) 16 walks of 3 channels
+//! each (`Channels<3, f32x16>`, the batch API's default for the trackers), or leave one
+//! walk with its 3 channels side by side in one `Channels<3>` per estimate, (b) (the scalar
+//! engine, `Engine::Scalar`). Both run through `batch::estimate_channels_stats_with` on one
+//! thread, on the same streams (so the means agree to the printed digits), best of 5
+//! windows; the media as below, the fog 4 times as dense so that its walks are not empty.
+//!
+//! From `taskset -c 1 cargo run --release --example chromatic -- --layouts` (AVX2, an AMD
+//! EPYC shared with other jobs; one run, ratios only), nanoseconds per 3-channel estimate:
+//!
+//! | medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) |
+//! | --- | --- | --- | --- | --- | --- |
+//! | RGB fog x4 | Ratio | 8.0 | 245 | 369 | 1.51 |
+//! | RGB fog x4 | Residual | 0.0 | 147 | 40 | 0.27 |
+//! | RGB fog x4 | NextFlightRatio | 8.0 | 312 | 640 | 2.05 |
+//! | RGB fog x4 | Delta | 3.4 | 141 | 147 | 1.04 |
+//! | RGB fog x4 | Spectral | 2.1 | 130 | 143 | 1.10 |
+//! | tinted sin2 | Ratio | 6.0 | 199 | 641 | 3.22 |
+//! | tinted sin2 | Residual | 5.0 | 195 | 547 | 2.80 |
+//! | tinted sin2 | NextFlightRatio | 6.0 | 259 | 736 | 2.84 |
+//! | tinted sin2 | Delta | 4.0 | 220 | 566 | 2.57 |
+//! | tinted sin2 | Spectral | 2.9 | 214 | 508 | 2.37 |
+//! | chromatic cloud | Ratio | 161.4 | 25901 | 33900 | 1.31 |
+//! | chromatic cloud | Residual | 107.6 | 20020 | 27271 | 1.36 |
+//! | chromatic cloud | NextFlightRatio | 22.0 | 3797 | 4346 | 1.14 |
+//! | chromatic cloud | Delta | 12.0 | 2032 | 2978 | 1.47 |
+//! | chromatic cloud | Spectral | 10.0 | 1596 | 2442 | 1.53 |
+//! | tinted cloud | Ratio | 138.7 | 7920 | 15747 | 1.99 |
+//! | tinted cloud | Residual | 116.1 | 7760 | 17591 | 2.27 |
+//! | tinted cloud | NextFlightRatio | 18.7 | 1420 | 2891 | 2.04 |
+//! | tinted cloud | Delta | 10.2 | 719 | 1554 | 2.16 |
+//! | tinted cloud | Spectral | 8.6 | 680 | 1478 | 2.17 |
+//!
+//! The lanes win from a few lookups per walk on (1.1 to 3.2 times here), most where a
+//! lookup is cheap to vectorise (a tinted medium: one lane lookup for all channels); on
+//! the 3-grid cloud each lane lookup is three gathered trilinear lookups and the gain is
+//! smaller. Walks of one or two collisions in fog are a draw, and residual ratio tracking
+//! in homogeneous fog, exact with no lookup at all, is 3.7 times faster on the scalar
+//! engine: the lanes' per-estimate work (refilling a lane, the slow path's `N`-channel
+//! bookkeeping) is all there is. The batch API's default is therefore the lanes for every
+//! tracker and spectral tracking; `Engine::Scalar` remains for lookup-free walks.
 //!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's
@@ -29,6 +75,7 @@
 //! above 1 where one chromatic walk is the better buy for that channel. Times are one run's
 //! on a shared machine: ratios only, pinned with `taskset -c 1`.
 
+use nulltrack::batch::{self, Engine};
 use nulltrack::medium::{
     ChromaticHomogeneous, ChromaticMedium, ChromaticProcedural, ChromaticVoxelGrid, TintedMedium,
 };
@@ -245,9 +292,136 @@ fn cloud() -> ChromaticVoxelGrid<3> {
     .expect("a valid grid")
 }
 
+/// `batch::estimate_channels_stats_with(engine, ...)` of `w`: per channel the means, the
+/// mean lookups, and the best seconds per estimate over `WINDOWS` windows of `n / WINDOWS`.
+fn layout_run<M: ChromaticMedium<3>>(
+    w: Which,
+    engine: Engine,
+    m: &M,
+    ray: &Ray,
+    t: f32,
+    n: u64,
+) -> ([f64; 3], f64, f64) {
+    let mut best = f64::INFINITY;
+    let mut out = ([0.0; 3], 0.0);
+    for k in 0..WINDOWS {
+        let per = n / WINDOWS;
+        let start = Instant::now();
+        let s = match w {
+            Which::Ratio => batch::estimate_channels_stats_with(
+                engine,
+                &RatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::Residual => batch::estimate_channels_stats_with(
+                engine,
+                &ResidualRatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::NextFlightRatio => batch::estimate_channels_stats_with(
+                engine,
+                &NextFlightRatioTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::Delta => batch::estimate_channels_stats_with(
+                engine,
+                &DeltaTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            Which::Spectral => batch::estimate_channels_stats_with(
+                engine,
+                &SpectralTracking::new(),
+                m,
+                ray,
+                t,
+                per,
+                k,
+            ),
+            _ => unreachable!("only the trackers have a lane layout"),
+        }
+        .expect("valid input");
+        best = best.min(start.elapsed().as_secs_f64() / per as f64);
+        out = (s.each_ref().map(|s| s.mean), s[0].mean_lookups);
+    }
+    (out.0, out.1, best)
+}
+
+/// The two layouts of a chromatic batch on one medium, and the table's row.
+fn compare_layouts<M: ChromaticMedium<3>>(name: &str, w: Which, m: &M, ray: &Ray, t: f32, n: u64) {
+    let (mean_a, lookups, a) = layout_run(w, Engine::lanes(), m, ray, t, n);
+    let (mean_b, _, b) = layout_run(w, Engine::Scalar, m, ray, t, n);
+    let means = |x: [f64; 3]| x.map(|v| format!("{v:.4}")).join(", ");
+    println!(
+        "| {name} | {w:?} | {lookups:.1} | {:.0} | {:.0} | {:.2} | {} / {} |",
+        a * 1e9,
+        b * 1e9,
+        b / a,
+        means(mean_a),
+        means(mean_b)
+    );
+}
+
+/// The `--layouts` section: (a) 16 walks of 3 channels on the SIMD lanes against (b) one
+/// scalar walk with the channels side by side, both through the batch API.
+fn layouts(n: u64) {
+    let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
+    let sigma = [0.5f32, 1.0, 2.0];
+    let fog = ChromaticHomogeneous::new(sigma.map(|s| 4.0 * s)).expect("valid densities");
+    let tinted =
+        ChromaticProcedural::tinted(Procedural::sin2(0.5, 2.5, 5.0, 3.0).expect("valid"), sigma)
+            .expect("valid");
+    let grid = cloud();
+    let diag = Ray::new(Vec3::new(0.0, 0.1, 0.2), Vec3::new(1.0, 0.8, 0.6)).expect("a direction");
+    let tinted_cloud = TintedMedium::new(grid.channel(1).clone(), [0.6f32, 1.0, 1.5]).expect("ok");
+    println!("{n} estimates a row through batch::estimate_channels_stats_with, one thread\n");
+    println!(
+        "| medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) | means (a) / (b) |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let trackers = [
+        Which::Ratio,
+        Which::Residual,
+        Which::NextFlightRatio,
+        Which::Delta,
+        Which::Spectral,
+    ];
+    for w in trackers {
+        compare_layouts("RGB fog x4", w, &fog, &ray, 1.0, n);
+    }
+    for w in trackers {
+        compare_layouts("tinted sin2", w, &tinted, &ray, 1.0, n);
+    }
+    for w in trackers {
+        compare_layouts("chromatic cloud", w, &grid, &diag, f32::INFINITY, n);
+    }
+    for w in trackers {
+        compare_layouts("tinted cloud", w, &tinted_cloud, &diag, f32::INFINITY, n);
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let n = if quick { 20_000 } else { 200_000 };
+    if std::env::args().any(|a| a == "--layouts") {
+        layouts(if quick { 100_000 } else { 1_000_000 });
+        return;
+    }
     let all = [
         Which::Ratio,
         Which::Residual,

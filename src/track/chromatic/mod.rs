@@ -1,6 +1,7 @@
 //! Chromatic estimators: every channel's transmittance from one walk; see
 //! [`ChromaticEstimator`].
 
+mod lanes;
 mod marching;
 mod spectral;
 mod walk;
@@ -8,7 +9,7 @@ mod walk;
 pub use spectral::{SpectralNorm, SpectralTracking};
 
 use super::null_collision::{Collision, Depths, RateKind, Tracker};
-use super::walk::finish;
+use super::walk::{Jobs, finish};
 use super::{
     DebiasedRayMarching, DeltaTracking, Estimate, NextFlightDeltaTracking, NextFlightRatioTracking,
     PowerSeriesCmf, PowerSeriesCumulative, RatioDeltaTracking, RatioTracking,
@@ -17,7 +18,7 @@ use super::{
 use crate::Ray;
 use crate::error::InputError;
 use crate::medium::ChromaticMedium;
-use crate::simd::{ChannelMask, Channels};
+use crate::simd::{ChannelMask, Channels, Lanewise, Real};
 use rand::Rng;
 
 /// One chromatic estimate: every channel's transmittance from one walk, and what the walk
@@ -45,7 +46,7 @@ pub struct ChromaticEstimate<const N: usize> {
 }
 
 impl<const N: usize> ChromaticEstimate<N> {
-    fn empty() -> ChromaticEstimate<N> {
+    pub(crate) fn empty() -> ChromaticEstimate<N> {
         ChromaticEstimate {
             values: [0.0; N],
             lookups: 0,
@@ -143,8 +144,20 @@ impl<const N: usize> ChromaticEstimate<N> {
 /// No estimator is left out: delta tracking is chromatic in two ways, each channel its own
 /// delta tracking on the shared walk ([`DeltaTracking`], what the monochrome estimator is)
 /// or [`SpectralTracking`] (one termination for all channels, which changes it into a
-/// weighted estimator). Not done: the batch API's SIMD lanes for chromatic media (the
-/// chromatic walks are scalar).
+/// weighted estimator).
+///
+/// # Batches
+///
+/// [`batch::estimate_channels_batch`](crate::batch::estimate_channels_batch) and
+/// [`batch::estimate_channels_stats`](crate::batch::estimate_channels_stats) run many
+/// chromatic estimates ([`estimate_channel_jobs`](ChromaticEstimator::estimate_channel_jobs)).
+/// The null-collision trackers and spectral tracking run on 16 SIMD lanes, each lane one
+/// walk of all `N` channels (the rules and the collision step written once over the
+/// channels' number type: `f32` for one walk, `f32x16` for 16; the densities from
+/// [`ChromaticMedium::densities_lanes`]); with equal channels each channel is bitwise the
+/// monochrome lane walk's estimate. The power series and ray marching run one scalar
+/// chromatic estimate per job (their monochrome lanes are across one comb's lookups, which
+/// the chromatic form shares between channels through a record that is scalar work).
 ///
 /// # Figures
 ///
@@ -216,13 +229,58 @@ pub trait ChromaticEstimator: Sync {
         t_max: f32,
         rng: &mut R,
     ) -> ChromaticEstimate<N>;
+
+    /// One estimate per job of `jobs` into `out` (which is as long as `jobs`): the engine of
+    /// the chromatic batch API ([`batch::estimate_channels_batch`](crate::batch) and
+    /// [`batch::estimate_channels_stats`](crate::batch)), called once per batch of up to
+    /// [`BATCH`](crate::batch::BATCH) estimates inside a rayon task.
+    ///
+    /// The default runs [`estimate_channels`](Self::estimate_channels) once per job with the
+    /// job's own stream ([`Job::rng`](crate::batch::Job::rng)), [`scalar_channel_jobs`]: the
+    /// channels side by side in one walk's numbers. The null-collision trackers and
+    /// [`SpectralTracking`] override it with 16 SIMD lanes at the jobs'
+    /// [`level`](crate::batch::Jobs::level), each lane one walk of all `N` channels (the
+    /// faster of the two layouts on walks of more than a couple of collisions; see the
+    /// figures in `examples/chromatic.rs`); the power series and ray marching keep the
+    /// default. An override must give each job the estimate of its own stream, independent
+    /// of the other jobs.
+    fn estimate_channel_jobs<const N: usize, M: ChromaticMedium<N> + ?Sized>(
+        &self,
+        medium: &M,
+        jobs: &Jobs<'_>,
+        out: &mut [ChromaticEstimate<N>],
+    ) {
+        scalar_channel_jobs(self, medium, jobs, out)
+    }
 }
 
-/// A collision rule of the chromatic walk: the monochrome trackers' rules run on
+/// The scalar chromatic engine: one [`estimate_channels`](ChromaticEstimator::estimate_channels)
+/// per job, with the job's own stream, into `out` (as long as `jobs`). The default of
+/// [`ChromaticEstimator::estimate_channel_jobs`].
+pub fn scalar_channel_jobs<
+    const N: usize,
+    E: ChromaticEstimator + ?Sized,
+    M: ChromaticMedium<N> + ?Sized,
+>(
+    estimator: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [ChromaticEstimate<N>],
+) {
+    for (i, o) in out.iter_mut().enumerate().take(jobs.len()) {
+        let job = jobs.get(i);
+        *o = estimator.estimate_channels(medium, &job.ray, job.t_max, &mut job.rng());
+    }
+}
+
+/// A collision rule of the chromatic walks: the monochrome trackers' rules run on
 /// [`Channels`], and spectral tracking's, which looks at every channel at once.
+///
+/// Written once over the channels' number type `V`: `f32` for the scalar chromatic walk
+/// ([`walk`]), `f32x16` for the lane walk ([`lanes`]: 16 walks of `N` channels).
 pub(crate) trait ChannelRule<const N: usize>: Sync {
-    /// The walk's state.
-    type State: Copy;
+    /// The walk's state, per lane.
+    type State<V: Real>: Lanewise<Channels<N, V>>;
     /// Which shared rate the walk samples at.
     const RATE: RateKind;
     /// What the walk uses the segments for ([`Medium::majorants_for`](crate::Medium)).
@@ -233,21 +291,22 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
     const TAIL: bool;
     /// The collision budget of one walk.
     fn max_collisions(&self) -> u32;
-    /// The state of a fresh walk.
-    fn start(&self) -> Self::State;
-    /// Process a collision in the `active` channels; returns the channels whose walk ends.
-    fn collide(
+    /// The state of a fresh walk; `one` is 1 in every channel and lane.
+    fn start<V: Real>(&self, one: Channels<N, V>) -> Self::State<V>;
+    /// Process a collision in the `active` channels (of the lanes that collide); returns
+    /// the channels whose walk ends there.
+    fn collide<V: Real>(
         &self,
-        s: &mut Self::State,
-        c: &Collision<Channels<N>>,
-        active: ChannelMask<N>,
-    ) -> ChannelMask<N>;
+        s: &mut Self::State<V>,
+        c: &Collision<Channels<N, V>>,
+        active: ChannelMask<N, V::Mask>,
+    ) -> ChannelMask<N, V::Mask>;
     /// The estimate of every channel's `T(t)` past every collision, given the depths at `t`.
-    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N>;
+    fn value<V: Real>(&self, s: &Self::State<V>, at: Depths<Channels<N, V>>) -> Channels<N, V>;
 }
 
 impl<E: Tracker, const N: usize> ChannelRule<N> for E {
-    type State = E::State<Channels<N>>;
+    type State<V: Real> = E::State<Channels<N, V>>;
     const RATE: RateKind = E::RATE;
     const USE: crate::SegmentUse = E::USE;
     const DECIDES: bool = E::DECIDES;
@@ -259,30 +318,31 @@ impl<E: Tracker, const N: usize> ChannelRule<N> for E {
     }
 
     #[inline(always)]
-    fn start(&self) -> Self::State {
-        Tracker::start(self, Channels([1.0; N]))
+    fn start<V: Real>(&self, one: Channels<N, V>) -> Self::State<V> {
+        Tracker::start(self, one)
     }
 
     #[inline(always)]
-    fn collide(
+    fn collide<V: Real>(
         &self,
-        s: &mut Self::State,
-        c: &Collision<Channels<N>>,
-        active: ChannelMask<N>,
-    ) -> ChannelMask<N> {
+        s: &mut Self::State<V>,
+        c: &Collision<Channels<N, V>>,
+        active: ChannelMask<N, V::Mask>,
+    ) -> ChannelMask<N, V::Mask> {
         Tracker::collide(self, s, c, active)
     }
 
     #[inline(always)]
-    fn value(&self, s: &Self::State, at: Depths<Channels<N>>) -> Channels<N> {
+    fn value<V: Real>(&self, s: &Self::State<V>, at: Depths<Channels<N, V>>) -> Channels<N, V> {
         Tracker::value(self, s, at)
     }
 }
 
 /// Implements [`ChromaticEstimator`] by `$run` (the chromatic walk of the type's rule, or
-/// the marching estimators' runs per channel).
+/// the marching estimators' runs per channel) and its batches by `$jobs` (the lane walk's
+/// dispatch, or the scalar engine).
 macro_rules! chromatic_estimator {
-    ($run:path: $($t:ty),+) => {$(
+    ($run:path, $jobs:path: $($t:ty),+) => {$(
         impl ChromaticEstimator for $t {
             #[inline]
             fn estimate_channels<const N: usize, M: ChromaticMedium<N> + ?Sized, R: Rng + ?Sized>(
@@ -294,11 +354,21 @@ macro_rules! chromatic_estimator {
             ) -> ChromaticEstimate<N> {
                 $run(self, medium, ray, t_max, rng)
             }
+
+            #[inline]
+            fn estimate_channel_jobs<const N: usize, M: ChromaticMedium<N> + ?Sized>(
+                &self,
+                medium: &M,
+                jobs: &Jobs<'_>,
+                out: &mut [ChromaticEstimate<N>],
+            ) {
+                $jobs(self, medium, jobs, out)
+            }
         }
     )+};
 }
 chromatic_estimator!(
-    walk::run: RatioTracking,
+    walk::run, lanes::dispatch: RatioTracking,
     ResidualRatioTracking,
     NextFlightRatioTracking,
     DeltaTracking,
@@ -307,7 +377,7 @@ chromatic_estimator!(
     SpectralTracking
 );
 chromatic_estimator!(
-    marching::run: UnbiasedRayMarching,
+    marching::run, scalar_channel_jobs: UnbiasedRayMarching,
     DebiasedRayMarching,
     PowerSeriesCmf,
     PowerSeriesCumulative
