@@ -697,6 +697,51 @@ fn the_tree_walks_one_bound_where_refinement_gains_nothing() {
 }
 
 #[test]
+fn ratio_tracking_samples_at_the_global_bound_until_a_kind_is_chosen() {
+    // The default: the tree for every use but ratio tracking's rate (SegmentUse::Rate),
+    // which walks exactly the global bound's segments; `with_majorants` then serves every
+    // use with its kind, the tree included.
+    use nulltrack::SegmentUse;
+    let g = slab(2.0, Some(400.0));
+    let global = g.clone().with_majorants(VdbMajorantKind::Global).unwrap();
+    let tree = g.clone().with_majorants(VdbMajorantKind::Tree).unwrap();
+    let mut r = rng("rate use");
+    let uses = [
+        SegmentUse::Bound,
+        SegmentUse::Rate,
+        SegmentUse::Residual,
+        SegmentUse::Control,
+        SegmentUse::NextFlightBound,
+        SegmentUse::NextFlightRate,
+    ];
+    for _ in 0..100 {
+        let o = point_in(&mut r, Vec3::splat(-0.5), Vec3::splat(1.5));
+        let ray = Ray::new(o, unit_dir(&mut r)).unwrap();
+        let t_max = if r.random::<bool>() {
+            f32::INFINITY
+        } else {
+            r.random::<f32>() * 2.0
+        };
+        let of = |m: &VdbGrid, u: SegmentUse| m.majorants_for(&ray, t_max, u).collect::<Vec<_>>();
+        let walked = g.majorants(&ray, t_max).collect::<Vec<_>>();
+        for u in uses {
+            let want = if u == SegmentUse::Rate {
+                of(&global, u)
+            } else {
+                walked.clone()
+            };
+            assert_eq!(of(&g, u), want, "{u:?} {ray:?}");
+            assert_eq!(of(&tree, u), walked, "explicit tree, {u:?} {ray:?}");
+            assert_eq!(
+                of(&global, u),
+                of(&global, SegmentUse::Bound),
+                "explicit global"
+            );
+        }
+    }
+}
+
+#[test]
 fn the_background_outside_has_segments_too() {
     let nodes = root_tile_nodes();
     let g = nodes.grid();

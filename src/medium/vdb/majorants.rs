@@ -639,8 +639,7 @@ pub struct VdbMajorants<'a> {
 
 impl<'a> VdbMajorants<'a> {
     #[inline]
-    pub(super) fn new(grid: &'a VdbGrid, ray: &Ray, t_max: f32) -> VdbMajorants<'a> {
-        let h = &grid.majorants;
+    pub(super) fn new(h: &'a Hierarchy, ray: &Ray, t_max: f32) -> VdbMajorants<'a> {
         let (ro, rd) = (ray.origin(), ray.dir());
         let o = [0, 1, 2].map(|a| (ro[a] as f64 - h.translation[a]) * h.inv_scale[a]);
         let d = [0, 1, 2].map(|a| rd[a] as f64 * h.inv_scale[a]);

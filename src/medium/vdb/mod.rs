@@ -26,7 +26,7 @@ pub use read::{
 use self::majorants::Hierarchy;
 use self::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};
 use self::tree::{BLOCK_LEN, CONST, EDGE, TABLE_LEN, Top, Tree, VALUE, padded};
-use super::Medium;
+use super::{Medium, SegmentUse};
 use crate::Ray;
 use crate::simd::{Vec3x16, density_per_lane, gather, gather_pairs};
 use fearless_simd::{
@@ -93,8 +93,18 @@ thread_local! {
 /// largest and the smallest voxel its points can interpolate, and a hierarchical DDA walks
 /// them, one segment per node (equal neighbours merged), descending into a node's
 /// children only where a cost rule says the tighter bounds save more lookups than their
-/// extra segments cost (see [`VdbMajorantKind::Tree`]). [`with_majorants`](Self::with_majorants) switches to a fixed
-/// grid (pbrt-v4's `64^3`) or one global bound (Mitsuba 3's), for comparison.
+/// extra segments cost (see [`VdbMajorantKind::Tree`]). Those bounds serve the trackers
+/// that sample free flights and the controls (delta, next-flight, residual ratio tracking,
+/// the marching estimators); ratio tracking and ratio-then-delta tracking
+/// ([`SegmentUse::Rate`]) sample at one global bound over the content instead: their
+/// variance falls as the rate rises (`exp(-2 tau + integral mu^2 / mubar)` per unit
+/// weight) while their cost grows with it, so the product tends to a constant and a loose
+/// rate is never much worse, while a tight one is (`T (1 - T)` at the density itself).
+/// Measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1 target/release/
+/// examples/vdb_cloud` with `--core`, `--falloff`, `--wide`, `--scale 3`): the global rate
+/// 1.0 to 4.8 times as efficient as the tree's bounds for ratio tracking, never less within
+/// the run's noise. [`with_majorants`](Self::with_majorants) chooses one kind for every use:
+/// a fixed grid (pbrt-v4's `64^3`), one global bound (Mitsuba 3's), or the tree itself.
 ///
 /// ```
 /// use nulltrack::{Medium, Ray, Vec3, VdbGrid};
@@ -127,6 +137,10 @@ pub struct VdbGrid {
     /// 32-bit signed offsets.
     gathers: bool,
     majorants: Hierarchy,
+    /// The bound ratio-type trackers sample at (`SegmentUse::Rate`) while the majorants
+    /// are the default: one global bound ([`VdbMajorantKind::Global`]); `None` once
+    /// [`with_majorants`](Self::with_majorants) chose a kind, which then serves every use.
+    rate: Option<Hierarchy>,
     /// The tree's identity for the last-leaf caches (clones share the tree, so share it).
     id: u64,
 }
@@ -240,9 +254,11 @@ impl VdbGrid {
             gathers,
             tree,
             majorants: Hierarchy::empty(),
+            rate: None,
             id: NEXT_TREE.fetch_add(1, Ordering::Relaxed),
         };
         vdb.majorants = Hierarchy::build(&vdb, VdbMajorantKind::Tree);
+        vdb.rate = Some(Hierarchy::build(&vdb, VdbMajorantKind::Global));
         Ok(vdb)
     }
 
@@ -258,6 +274,7 @@ impl VdbGrid {
             });
         }
         self.majorants = Hierarchy::build(&self, kind);
+        self.rate = None;
         Ok(self)
     }
 
@@ -303,7 +320,10 @@ impl VdbGrid {
     /// The bytes the medium holds on the heap: the tree (padded leaves, region tables, the
     /// top, the constants) and the majorant nodes.
     pub fn heap_bytes(&self) -> usize {
-        self.tree.heap_bytes() + self.majorants.heap_bytes() + self.name.capacity()
+        self.tree.heap_bytes()
+            + self.majorants.heap_bytes()
+            + self.rate.as_ref().map_or(0, Hierarchy::heap_bytes)
+            + self.name.capacity()
     }
 
     /// The kind of majorants the grid walks.
@@ -589,7 +609,18 @@ impl Medium for VdbGrid {
 
     #[inline]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
-        VdbMajorants::new(self, ray, t_max)
+        VdbMajorants::new(&self.majorants, ray, t_max)
+    }
+
+    /// The tree's majorants for every use but ratio tracking's rate (`SegmentUse::Rate`),
+    /// which samples at one global bound while the majorants are the default: see
+    /// "Majorants" above.
+    #[inline]
+    fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
+        match (use_, &self.rate) {
+            (SegmentUse::Rate, Some(rate)) => VdbMajorants::new(rate, ray, t_max),
+            _ => VdbMajorants::new(&self.majorants, ray, t_max),
+        }
     }
 
     /// Exact up to `f64` rounding: the trilinear field integrated cell by cell (a cubic in
