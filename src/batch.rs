@@ -217,21 +217,41 @@ pub fn estimate_batch_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
     t_max: &[f32],
     seed: u64,
 ) -> Result<Vec<Estimate>, BatchError> {
+    over_rays(
+        rays,
+        t_max,
+        seed,
+        level_of(engine),
+        Estimate::empty(),
+        |jobs, out| run_jobs(engine, estimator, medium, jobs, out),
+    )
+}
+
+/// One output per ray, in fixed batches of [`BATCH`] rays, one rayon task a batch: `run`
+/// fills a batch's outputs from its jobs (the streams follow the rays' indices, so the
+/// output does not depend on the thread count).
+fn over_rays<T: Clone + Send + Sync>(
+    rays: &[Ray],
+    t_max: &[f32],
+    seed: u64,
+    level: Level,
+    empty: T,
+    run: impl Fn(&Jobs<'_>, &mut [T]) + Sync,
+) -> Result<Vec<T>, BatchError> {
     if rays.len() != t_max.len() {
         return Err(BatchError::LengthMismatch {
             rays: rays.len(),
             t_max: t_max.len(),
         });
     }
-    let level = level_of(engine);
-    let mut out = vec![Estimate::empty(); rays.len()];
+    let mut out = vec![empty; rays.len()];
     out.par_chunks_mut(BATCH)
         .enumerate()
         .for_each(|(b, chunk)| {
             let lo = b * BATCH;
             let hi = lo + chunk.len();
             let jobs = Jobs::rays(&rays[lo..hi], &t_max[lo..hi], lo as u64, seed, level);
-            run_jobs(engine, estimator, medium, &jobs, chunk);
+            run(&jobs, chunk);
         });
     Ok(out)
 }
@@ -276,38 +296,63 @@ pub fn estimate_stats_with<E: TransmittanceEstimator, M: Medium + ?Sized>(
     n: u64,
     seed: u64,
 ) -> Result<Stats, BatchError> {
+    let mut total = Accumulator::default();
+    over_samples(
+        ray,
+        t_max,
+        n,
+        seed,
+        level_of(engine),
+        || vec![Estimate::empty(); BATCH],
+        |buffer, jobs, len| {
+            let out = &mut buffer[..len];
+            run_jobs(engine, estimator, medium, jobs, out);
+            Accumulator::of(out)
+        },
+        |part| total.merge(part),
+    )?;
+    Ok(total.stats())
+}
+
+/// `n` samples over `[0, t_max]` of `ray` in batches of [`BATCH`], rounds of
+/// [`BATCHES_PER_ROUND`] batches in rayon tasks: `part` turns a batch's jobs (and its
+/// length) into its partial result, with a scratch buffer per task from `scratch`;
+/// `merge` folds the partial results in batch order, so the reduction does not depend on
+/// the thread count.
+#[allow(clippy::too_many_arguments)]
+fn over_samples<S, A: Send>(
+    ray: &Ray,
+    t_max: f32,
+    n: u64,
+    seed: u64,
+    level: Level,
+    scratch: impl Fn() -> S + Sync + Send,
+    part: impl Fn(&mut S, &Jobs<'_>, usize) -> A + Sync + Send,
+    mut merge: impl FnMut(&A),
+) -> Result<(), BatchError> {
     if n == 0 {
         return Err(BatchError::NoSamples);
     }
     if !(t_max >= 0.0) {
         return Err(BatchError::Input(InputError::InvalidTMax));
     }
-    let level = level_of(engine);
     let batches = n.div_ceil(BATCH as u64);
-    let mut total = Accumulator::default();
     let mut start = 0;
     while start < batches {
         let end = (start + BATCHES_PER_ROUND).min(batches);
-        let parts: Vec<Accumulator> = (start..end)
+        let parts: Vec<A> = (start..end)
             .into_par_iter()
-            .map_init(
-                || vec![Estimate::empty(); BATCH],
-                |buffer, b| {
-                    let first = b * BATCH as u64;
-                    let len = (n - first).min(BATCH as u64) as usize;
-                    let jobs = Jobs::samples(*ray, t_max, first, len, seed, level);
-                    let out = &mut buffer[..len];
-                    run_jobs(engine, estimator, medium, &jobs, out);
-                    Accumulator::of(out)
-                },
-            )
+            .map_init(&scratch, |buffer, b| {
+                let first = b * BATCH as u64;
+                let len = (n - first).min(BATCH as u64) as usize;
+                let jobs = Jobs::samples(*ray, t_max, first, len, seed, level);
+                part(buffer, &jobs, len)
+            })
             .collect();
-        for part in &parts {
-            total.merge(part);
-        }
+        parts.iter().for_each(&mut merge);
         start = end;
     }
-    Ok(total.stats())
+    Ok(())
 }
 
 #[inline]
@@ -399,23 +444,10 @@ pub fn estimate_channels_batch_with<
     t_max: &[f32],
     seed: u64,
 ) -> Result<Vec<ChromaticEstimate<N>>, BatchError> {
-    if rays.len() != t_max.len() {
-        return Err(BatchError::LengthMismatch {
-            rays: rays.len(),
-            t_max: t_max.len(),
-        });
-    }
-    let level = level_of(engine);
-    let mut out = vec![ChromaticEstimate::empty(); rays.len()];
-    out.par_chunks_mut(BATCH)
-        .enumerate()
-        .for_each(|(b, chunk)| {
-            let lo = b * BATCH;
-            let hi = lo + chunk.len();
-            let jobs = Jobs::rays(&rays[lo..hi], &t_max[lo..hi], lo as u64, seed, level);
-            run_channel_jobs(engine, estimator, medium, &jobs, chunk);
-        });
-    Ok(out)
+    let empty = ChromaticEstimate::empty();
+    over_rays(rays, t_max, seed, level_of(engine), empty, |jobs, out| {
+        run_channel_jobs(engine, estimator, medium, jobs, out)
+    })
 }
 
 /// `n` chromatic estimates over `[0, t_max]` of `ray`, sample `j` with the stream
@@ -488,49 +520,35 @@ pub fn estimate_channels_stats_with<
     n: u64,
     seed: u64,
 ) -> Result<[Stats; N], BatchError> {
-    if n == 0 {
-        return Err(BatchError::NoSamples);
-    }
-    if !(t_max >= 0.0) {
-        return Err(BatchError::Input(InputError::InvalidTMax));
-    }
-    let level = level_of(engine);
-    let batches = n.div_ceil(BATCH as u64);
     let mut total = [Accumulator::default(); N];
-    let mut start = 0;
-    while start < batches {
-        let end = (start + BATCHES_PER_ROUND).min(batches);
-        let parts: Vec<[Accumulator; N]> = (start..end)
-            .into_par_iter()
-            .map_init(
-                || {
-                    (
-                        vec![ChromaticEstimate::empty(); BATCH],
-                        vec![Estimate::empty(); BATCH],
-                    )
-                },
-                |(buffer, channel), b| {
-                    let first = b * BATCH as u64;
-                    let len = (n - first).min(BATCH as u64) as usize;
-                    let jobs = Jobs::samples(*ray, t_max, first, len, seed, level);
-                    let out = &mut buffer[..len];
-                    run_channel_jobs(engine, estimator, medium, &jobs, out);
-                    core::array::from_fn(|c| {
-                        for (o, e) in channel.iter_mut().zip(out.iter()) {
-                            *o = e.channel(c);
-                        }
-                        Accumulator::of(&channel[..len])
-                    })
-                },
+    over_samples(
+        ray,
+        t_max,
+        n,
+        seed,
+        level_of(engine),
+        || {
+            (
+                vec![ChromaticEstimate::empty(); BATCH],
+                vec![Estimate::empty(); BATCH],
             )
-            .collect();
-        for part in &parts {
+        },
+        |(buffer, channel), jobs, len| {
+            let out = &mut buffer[..len];
+            run_channel_jobs(engine, estimator, medium, jobs, out);
+            core::array::from_fn(|c| {
+                for (o, e) in channel.iter_mut().zip(out.iter()) {
+                    *o = e.channel(c);
+                }
+                Accumulator::of(&channel[..len])
+            })
+        },
+        |part: &[Accumulator; N]| {
             for (t, p) in total.iter_mut().zip(part) {
                 t.merge(p);
             }
-        }
-        start = end;
-    }
+        },
+    )?;
     Ok(total.map(|t| t.stats()))
 }
 
