@@ -51,8 +51,15 @@ pub(crate) fn gather<S: Simd>(data: &[f32], idx: u32x16<S>) -> f32x16<S> {
             return fearless_simd::SimdCombine::combine(lo, hi);
         }
     }
+    // A loop, not `f32x16::from_fn` and a closure: a closure that is not inlined into the
+    // dispatched walk is compiled without its target features, and every vector operation
+    // in it becomes a call.
     let i: [u32; 16] = idx.into();
-    f32x16::from_fn(simd, |l| data[i[l] as usize])
+    let mut out = [0.0f32; 16];
+    for l in 0..16 {
+        out[l] = data[i[l] as usize];
+    }
+    f32x16::simd_from(simd, out)
 }
 
 /// Per lane and per offset `o` of `offsets`, the pair `(data[q + o], data[q + o + 1])`,
@@ -78,6 +85,12 @@ pub(crate) fn gather_pairs<S: Simd, const N: usize>(
     }
     let last = (data.len() - reach).min(i32::MAX as usize) as u32;
     let q = q.min(last);
+    // Loops, not `offsets.map` and a closure: the closure was not inlined into the
+    // dispatched walk, so it ran without the walk's target features and each of its vector
+    // operations (the gathers, the index clamps) was a call; on an AVX2 machine (Zen 2)
+    // that cost ratio tracking through a voxel grid most of its time.
+    let zero = f32x16::splat(simd, 0.0);
+    let mut rows = [(zero, zero); N];
     #[cfg(target_arch = "x86_64")]
     {
         fearless_simd::kernel!(
@@ -123,12 +136,16 @@ pub(crate) fn gather_pairs<S: Simd, const N: usize>(
         );
         if let Some(t) = simd.level().as_avx512() {
             let q = halves(t, q.into());
-            return offsets.map(|o| {
-                let [a, b] = row16(t, data, o, q);
-                (f32x16::simd_from(simd, a), f32x16::simd_from(simd, b))
-            });
+            for r in 0..N {
+                let [a, b] = row16(t, data, offsets[r], q);
+                rows[r] = (f32x16::simd_from(simd, a), f32x16::simd_from(simd, b));
+            }
+            return rows;
         }
     }
-    // Through the module's re-export, which the voxel grid no longer needs itself.
-    offsets.map(|o| (gather(&data[o..], q), gather(&data[o + 1..], q)))
+    for r in 0..N {
+        let o = offsets[r];
+        rows[r] = (gather(&data[o..], q), gather(&data[o + 1..], q));
+    }
+    rows
 }
