@@ -69,8 +69,11 @@ pub(crate) fn gather<S: Simd>(data: &[f32], idx: u32x16<S>) -> f32x16<S> {
 /// The rows of a trilinear lookup: one index vector for the lane's first pair, the other
 /// pairs at fixed distances from it. On AVX-512 each pair is one 64-bit element of a gather
 /// whose base address carries the offset, so the offsets cost no vector additions and the
-/// index is split into its two halves once for all the rows; elsewhere it is two gathers
-/// per offset.
+/// index is split into its two halves once for all the rows. On AVX2 each pair is one
+/// 8-byte load and two shuffles sort 8 lanes' pairs into their two rows: on a Zen 2 core
+/// that is 1.5 to 1.6 times the rate of ratio tracking through a voxel grid with two
+/// hardware gathers per row (`taskset -c 1 target/release/examples/throughput --quick`,
+/// voxel rows). Elsewhere it is two lane-by-lane loads per offset.
 #[inline(always)]
 pub(crate) fn gather_pairs<S: Simd, const N: usize>(
     data: &[f32],
@@ -134,6 +137,61 @@ pub(crate) fn gather_pairs<S: Simd, const N: usize>(
                 ]
             }
         );
+        fearless_simd::kernel!(
+            #[inline(always)]
+            fn row8(
+                token: Avx2,
+                data: &[f32],
+                o: usize,
+                q: &[u32; 8],
+            ) -> [core::arch::x86_64::__m256; 2] {
+                use core::arch::x86_64::*;
+                // SAFETY: as in `row16`: every `q[l] + o + 1` is below `data.len()`, so each
+                // 8-byte load reads `data[q + o]` and `data[q + o + 1]` (unaligned loads).
+                unsafe {
+                    let base = data.as_ptr().add(o);
+                    let at = |l: usize| base.add(q[l] as usize).cast::<f64>();
+                    // Pairs 0, 1 and 4, 5 in one register, 2, 3 and 6, 7 in the other, so
+                    // that the shuffles below leave lanes 0 to 7 in order within each half.
+                    let p01 = _mm_loadh_pd(_mm_load_sd(at(0)), at(1));
+                    let p23 = _mm_loadh_pd(_mm_load_sd(at(2)), at(3));
+                    let p45 = _mm_loadh_pd(_mm_load_sd(at(4)), at(5));
+                    let p67 = _mm_loadh_pd(_mm_load_sd(at(6)), at(7));
+                    let lo = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(
+                        _mm256_castpd128_pd256(p01),
+                        p45,
+                    ));
+                    let hi = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(
+                        _mm256_castpd128_pd256(p23),
+                        p67,
+                    ));
+                    [
+                        _mm256_shuffle_ps::<0b10_00_10_00>(lo, hi),
+                        _mm256_shuffle_ps::<0b11_01_11_01>(lo, hi),
+                    ]
+                }
+            }
+        );
+        if let Some(t) = simd.level().as_avx2() {
+            let q: [u32; 16] = q.into();
+            let (q0, q1) = q.split_at(8);
+            let (q0, q1): (&[u32; 8], &[u32; 8]) = (q0.try_into().unwrap(), q1.try_into().unwrap());
+            for r in 0..N {
+                let [a0, b0] = row8(t, data, offsets[r], q0);
+                let [a1, b1] = row8(t, data, offsets[r], q1);
+                let (a0, a1, b0, b1) = (
+                    fearless_simd::f32x8::simd_from(simd, a0),
+                    fearless_simd::f32x8::simd_from(simd, a1),
+                    fearless_simd::f32x8::simd_from(simd, b0),
+                    fearless_simd::f32x8::simd_from(simd, b1),
+                );
+                rows[r] = (
+                    fearless_simd::SimdCombine::combine(a0, a1),
+                    fearless_simd::SimdCombine::combine(b0, b1),
+                );
+            }
+            return rows;
+        }
         if let Some(t) = simd.level().as_avx512() {
             let q = halves(t, q.into());
             for r in 0..N {
