@@ -26,7 +26,9 @@ the affinity):
    its Sidak-corrected z threshold (family-wise alpha 0.01) of the exact transmittance; on
    the wavefront, every image's block means (16 x 16 pixel blocks, and the whole image)
    agree with the exact image's and the crate's images with Mitsuba's within their standard
-   errors (Sidak over all the blocks and images at alpha 0.01).
+   errors (Sidak over all the blocks and images at alpha 0.01). The standard errors come from
+   the per-pixel sample variances, except for images of 0s and 1s (delta tracking), whose
+   variance under the hypothesis is T (1 - T) of the exact T (see `main`).
 
 Efficiency is 1 / (variance x seconds per estimate); on the wavefront the variance is the
 mean over pixels of the per-pixel sample variance (`--spp` estimates a pixel).
@@ -217,6 +219,16 @@ class Mitsuba:
         return row, (mean, var)
 
 
+def is_binary(mean, var, spp):
+    """Whether every pixel's `spp` estimates are 0 or 1, from their mean and sample
+    variance: then `spp mean` is a whole number and the variance `spp mean (1 - mean) / (spp - 1)`."""
+    for m, v in zip(mean, var):
+        ones = m * spp
+        if abs(ones - round(ones)) > 1e-6 or abs(v - spp * m * (1.0 - m) / (spp - 1)) > 1e-9:
+            return False
+    return True
+
+
 def block_tests(a, b, spp, px, block):
     """z-scores of the differences of two images' means over `block` x `block` pixel
     blocks and over the whole image (`None` for a block where both variances are 0, with
@@ -319,6 +331,17 @@ def main():
 
     # Wavefront: every image against the exact one, the crate's against Mitsuba's.
     spp, px = wave_setup["spp"], wave_setup["pixels"]
+    # The per-pixel variances the tests use: the sample variance, except for an image whose
+    # estimates are all 0 or 1 (delta tracking), whose variance under the null hypothesis
+    # (mean = the exact T) is T (1 - T). Its sample variance is no standard error where the
+    # rare outcome is expected less than once in a block (a nearly clear 16 x 16 block with
+    # T = 0.9998 has 0.6 expected zeros in its 4096 estimates: its sample variance is often
+    # 0 though T < 1).
+    exact_image = images["exact"][0]
+    binary = {name for name, (mean, var) in images.items()
+              if name != "exact" and is_binary(mean, var, spp)}
+    for name in binary:
+        images[name] = (images[name][0], [e * (1.0 - e) for e in exact_image])
     pairs = [(name, "exact") for name in images if name != "exact"]
     pairs += [(r["row"], mi_wave[0]["row"]) for r in crate_wave]
     tests = {pair: block_tests(images[pair[0]], images[pair[1]], spp, px, args.block)
@@ -351,6 +374,8 @@ def main():
     print(table(crate_wave + mi_wave, mi_wave[0]))
     print("\nblock tests (%d x %d pixel blocks and the whole image; Sidak z threshold %.2f over %d):"
           % (args.block, args.block, z_wave, sum(len(t) for t in tests.values())))
+    if binary:
+        print("  (variance of the binary images %s taken as T (1 - T) of the exact T)" % sorted(binary))
     for (a, b), z in worst.items():
         print("  %-55s against %-45s max |z| = %.2f" % (a, b, z))
     results = {"single_setup": setup, "single": checked, "wave_setup": wave_setup,
