@@ -11,8 +11,9 @@
 //!
 //! Every mode reads the grid back with `VoxelGrid::read_vol`, so the crate sees the file
 //! Mitsuba reads. Each row is one line of JSON on stdout: the configuration, estimates per
-//! second (best of `--reps` runs on a one-thread rayon pool, wall time; pin the process to
-//! one core), density lookups per estimate, the variance of an estimate, its mean and
+//! second of wall-clock time and per CPU second of the pool's thread (from
+//! `/proc/thread-self/schedstat`, Linux; each the best of `--reps` runs on a one-thread rayon
+//! pool; pin the process to one core), density lookups per estimate, the variance of an estimate, its mean and
 //! standard error, and the exact transmittance (`reference::voxel_optical_depth`).
 //!
 //! `single`: `batch::estimate_stats` along [`single_ray`], for `RatioTracking::default()`
@@ -110,17 +111,44 @@ const PROBES: [[f32; 3]; 6] = [
     [2.11, 0.33, 0.77],
 ];
 
-/// Runs `f` `reps` times on a one-thread pool; the best wall time and the first result.
-fn timed<T>(pool: &rayon::ThreadPool, reps: usize, f: impl Fn() -> T + Sync) -> (f64, T)
+/// CPU time of the calling thread so far, in seconds (Linux; 0 elsewhere).
+fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|x| x.parse::<u64>().ok())
+        })
+        .unwrap_or(0) as f64
+        * 1e-9
+}
+
+/// The best times of a configuration's runs: wall-clock seconds and CPU seconds of the
+/// pool's thread (what one core delivers, whatever else runs on it).
+#[derive(Clone, Copy)]
+struct Times {
+    wall: f64,
+    cpu: f64,
+}
+
+/// Runs `f` `reps` times on a one-thread pool; the best wall and CPU times and the first
+/// result.
+fn timed<T>(pool: &rayon::ThreadPool, reps: usize, f: impl Fn() -> T + Sync) -> (Times, T)
 where
     T: Send,
 {
-    let mut best = f64::INFINITY;
+    let mut best = Times {
+        wall: f64::INFINITY,
+        cpu: f64::INFINITY,
+    };
     let mut first = None;
     for _ in 0..reps.max(1) {
+        let cpu = pool.install(thread_cpu_seconds);
         let start = Instant::now();
         let out = pool.install(&f);
-        best = best.min(start.elapsed().as_secs_f64());
+        best.wall = best.wall.min(start.elapsed().as_secs_f64());
+        best.cpu = best.cpu.min(pool.install(thread_cpu_seconds) - cpu);
         first.get_or_insert(out);
     }
     (best, first.unwrap())
@@ -190,7 +218,8 @@ fn single_row<E: TransmittanceEstimator + Sync, M: Medium + Sync>(
             ("row", quoted(name)),
             ("structure", structure),
             ("n", n.to_string()),
-            ("est_per_s", num(n as f64 / secs)),
+            ("est_per_s", num(n as f64 / secs.wall)),
+            ("est_per_cpu_s", num(n as f64 / secs.cpu)),
             ("lookups", num(s.mean_lookups)),
             ("collisions", num(s.mean_collisions)),
             ("variance", num(s.variance)),
@@ -373,7 +402,8 @@ impl Wave<'_> {
                 ("row", quoted(name)),
                 ("structure", structure),
                 ("n", out.len().to_string()),
-                ("est_per_s", num(out.len() as f64 / secs)),
+                ("est_per_s", num(out.len() as f64 / secs.wall)),
+                ("est_per_cpu_s", num(out.len() as f64 / secs.cpu)),
                 ("lookups", num(lookups)),
                 ("variance", num(mean_var)),
             ])

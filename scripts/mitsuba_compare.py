@@ -30,8 +30,12 @@ the affinity):
    the per-pixel sample variances, except for images of 0s and 1s (delta tracking), whose
    variance under the hypothesis is T (1 - T) of the exact T (see `main`).
 
-Efficiency is 1 / (variance x seconds per estimate); on the wavefront the variance is the
-mean over pixels of the per-pixel sample variance (`--spp` estimates a pixel).
+Rates are per second of wall-clock time and per CPU second (the crate: of the pool's thread,
+from /proc/thread-self/schedstat; Mitsuba: of the process, `time.process_time`), each the
+best of `--reps` runs; the CPU rate is what the one core delivers whatever else runs on it,
+and efficiency, 1 / (variance x CPU seconds per estimate), uses it. On the wavefront the
+variance is the mean over pixels of the per-pixel sample variance (`--spp` estimates a
+pixel).
 """
 
 import argparse
@@ -146,17 +150,18 @@ class Mitsuba:
         return weight, lookups
 
     def timed(self, make, reps):
-        """A warm-up run (compiles the kernel), then the best wall time of `reps` runs."""
+        """A warm-up run (compiles the kernel), then the best wall time and the best CPU time
+        of the process (all its threads) of `reps` runs."""
         dr = self.dr
-        best, out = math.inf, None
+        best, out = (math.inf, math.inf), None
         for rep in range(reps + 1):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             weight, lookups = make()
             dr.eval(weight, lookups)
             dr.sync_thread()
-            elapsed = time.perf_counter() - start
+            elapsed = (time.perf_counter() - start, time.process_time() - cpu)
             if rep > 0:
-                best = min(best, elapsed)
+                best = (min(best[0], elapsed[0]), min(best[1], elapsed[1]))
             out = (weight, lookups)
         return best, out
 
@@ -180,7 +185,8 @@ class Mitsuba:
             "side": "mitsuba",
             "row": "Mitsuba 3 %s, ratio tracking, global majorant" % self.variant,
             "n": n,
-            "est_per_s": n / secs,
+            "est_per_s": n / secs[0],
+            "est_per_cpu_s": n / secs[1],
             "lookups": look,
             "variance": var,
             "mean": mean,
@@ -212,7 +218,8 @@ class Mitsuba:
             "side": "mitsuba",
             "row": "Mitsuba 3 %s, ratio tracking, global majorant" % self.variant,
             "n": n,
-            "est_per_s": n / secs,
+            "est_per_s": n / secs[0],
+            "est_per_cpu_s": n / secs[1],
             "lookups": dr.mean(self.f64(lookups))[0],
             "variance": sum(var) / len(var),
         }
@@ -253,21 +260,22 @@ def block_tests(a, b, spp, px, block):
 
 
 def efficiency(row):
-    return 1.0 / (row["variance"] / row["est_per_s"])
+    """1 / (variance x CPU seconds per estimate)."""
+    return row["est_per_cpu_s"] / row["variance"]
 
 
 def table(rows, reference):
     ref = efficiency(reference)
     lines = [
-        "| configuration | structure | M est/s | lookups | variance | efficiency | vs Mitsuba |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "| configuration | structure | M est/s | M est/CPU s | lookups | variance | efficiency | vs Mitsuba |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         e = efficiency(r)
         lines.append(
-            "| %s | %s | %.2f | %.1f | %.3g | %.2g | %.3gx |"
-            % (r["row"], r.get("structure", "global"), r["est_per_s"] / 1e6, r["lookups"],
-               r["variance"], e, e / ref)
+            "| %s | %s | %.2f | %.2f | %.1f | %.3g | %.2g | %.3gx |"
+            % (r["row"], r.get("structure", "global"), r["est_per_s"] / 1e6,
+               r["est_per_cpu_s"] / 1e6, r["lookups"], r["variance"], e, e / ref)
         )
     return "\n".join(lines)
 
