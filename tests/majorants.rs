@@ -46,13 +46,14 @@ fn bumpy() -> VoxelGrid {
 }
 
 /// Every use a grid as read answers.
-const USES: [SegmentUse; 6] = [
+const USES: [SegmentUse; 7] = [
     SegmentUse::Bound,
     SegmentUse::Rate,
     SegmentUse::Residual,
     SegmentUse::Control,
     SegmentUse::NextFlightBound,
     SegmentUse::NextFlightRate,
+    SegmentUse::PowerSeries,
 ];
 
 fn choices(g: &VoxelGrid) -> Vec<String> {
@@ -110,6 +111,7 @@ fn the_cost_models_choice_is_pinned() {
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [8, 8, 8] k 1 merge 0",
                 "NextFlightRate [16, 16, 16] k 1 merge 0",
+                "PowerSeries [1, 1, 1] k 2 merge 0",
             ],
         ),
         (
@@ -121,6 +123,7 @@ fn the_cost_models_choice_is_pinned() {
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [8, 8, 8] k 1 merge 0",
                 "NextFlightRate [32, 24, 16] k 1 merge 0",
+                "PowerSeries [32, 24, 16] k 16 merge 0",
             ],
         ),
         (
@@ -132,6 +135,7 @@ fn the_cost_models_choice_is_pinned() {
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [2, 2, 2] k 1 merge 0",
                 "NextFlightRate [8, 8, 8] k 1 merge 0",
+                "PowerSeries [16, 16, 16] k 16 merge 0",
             ],
         ),
     ];
@@ -409,7 +413,7 @@ fn the_trackers_are_unbiased_on_the_chosen_structures() {
                 ),
                 None,
             );
-            // The power series and ray marching walk the control structure.
+            // The power series walk their own structure, ray marching the control's.
             run(
                 "power series (cumulative)",
                 scalar,

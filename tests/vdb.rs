@@ -713,6 +713,7 @@ fn ratio_tracking_samples_at_the_global_bound_until_a_kind_is_chosen() {
         SegmentUse::Control,
         SegmentUse::NextFlightBound,
         SegmentUse::NextFlightRate,
+        SegmentUse::PowerSeries,
     ];
     for _ in 0..100 {
         let o = point_in(&mut r, Vec3::splat(-0.5), Vec3::splat(1.5));

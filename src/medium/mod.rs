@@ -138,9 +138,18 @@ pub enum SegmentUse {
     NextFlightRate,
     /// Collisions at the residual majorant around the control: residual ratio tracking.
     Residual,
-    /// The segments' optical depths as a control: the power-series and ray-marching
-    /// estimators, and [`reference`](crate::reference).
+    /// The segments' optical depths as a control: the ray-marching estimators, and
+    /// [`reference`](crate::reference).
     Control,
+    /// The segments as the power series' control ([`PowerSeriesCmf`](crate::PowerSeriesCmf),
+    /// [`PowerSeriesCumulative`](crate::PowerSeriesCumulative)): any control is unbiased,
+    /// and their variance depends on the control depth (which sizes the sure terms and the
+    /// roulette) and on how the density varies about the control (the samples'
+    /// `E[X^2] = tau_c integral (mubar - mu)^2 / mubar`), unlike ray marching's comb, which
+    /// wants a coarse, loose control (the efficiency sweep: under ray marching's control the
+    /// power series fell to 0.17 to 0.89 of the best per second). A medium with nothing
+    /// better gives its [`Control`](Self::Control) structure.
+    PowerSeries,
 }
 
 /// A participating medium as the trackers see it.

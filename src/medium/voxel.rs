@@ -148,8 +148,9 @@ pub struct VoxelGrid {
 #[derive(Clone)]
 struct Tuned {
     grids: Vec<MajorantGrid>,
-    /// `(grid, choice)` for bound, rate, residual, control and the two next-flight uses.
-    uses: [(usize, MajorantChoice); 6],
+    /// `(grid, choice)` for bound, rate, residual, control, the two next-flight uses and
+    /// the power series.
+    uses: [(usize, MajorantChoice); 7],
 }
 
 impl Tuned {
@@ -186,7 +187,16 @@ impl Tuned {
         ]
         .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
         let control = cost_model::choose_control(grid, &grids);
-        let uses = [bound, rate, residual, control, flight_bound, flight_rate];
+        let series = cost_model::choose_series(grid, &grids);
+        let uses = [
+            bound,
+            rate,
+            residual,
+            control,
+            flight_bound,
+            flight_rate,
+            series,
+        ];
         // Keep only the grids a use walks, renumbered.
         let mut kept: Vec<usize> = uses.iter().map(|(i, _)| *i).collect();
         kept.sort_unstable();
@@ -206,6 +216,7 @@ impl Tuned {
             SegmentUse::Control => 3,
             SegmentUse::NextFlightBound => 4,
             SegmentUse::NextFlightRate => 5,
+            SegmentUse::PowerSeries => 6,
         };
         let (g, c) = self.uses[slot];
         Some((&self.grids[g], c))

@@ -101,6 +101,19 @@ pub(super) const COST_ESTIMATE: f64 = 6.8;
 /// segment and back, the DDA step), measured with [`COST_ESTIMATE`].
 pub(super) const COST_SEGMENT: f64 = 1.9;
 
+/// The cost of one majorant segment to the power series, in their lookups: the segments
+/// are walked once into the control table, each lookup then a search in it, so a segment
+/// costs less than on the trackers' lanes ([`COST_SEGMENT`]).
+///
+/// From the efficiency sweep's rows of commit 6309c45 (`taskset -c 1 cargo run --release
+/// --example efficiency -- --sweep`, one thread's CPU time): fitting
+/// `ns = a_r + b lookups` over `k` per majorant resolution `r`, the p-series CMF on the
+/// spiky grid's single ray (along x, so `r` segments) gave `b = 30` to `46 ns` and `a_r`
+/// rising from 173 ns at `r = 1` to 975 ns at 32 (26 ns a segment), on the cloud's single
+/// ray (about 45 cells at 32^3) from 442 to 1361 ns (20 ns a segment): 0.55 to 0.75 of a
+/// lookup at about 35 ns.
+pub(super) const COST_SERIES_SEGMENT: f64 = 0.7;
+
 /// The share of the best modelled efficiency the chosen ratio-type structure keeps.
 pub(super) const EFFICIENCY_SHARE: f64 = 0.9;
 
@@ -530,6 +543,161 @@ pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize
             evals.push((cost / n, var / n, i, k));
         }
     }
+    let (i, k) = cheapest_within_share(&evals);
+    (
+        i,
+        MajorantChoice {
+            resolution: grids[i].res,
+            k,
+            merge,
+        },
+    )
+}
+
+/// The power series' pilot along one ray and one candidate grid at `k = 1`, uncoalesced:
+/// `(tau_c, tau, integral mu^2 / mubar, segments)` over the positive-majorant segments, the
+/// integrals by the midpoint rule at a spacing of at most `h` (at least one point a
+/// segment). Every point lies under its segment's bound, so `tau <= tau_c` exactly as
+/// summed here, whatever the rounding of the rule.
+fn series_pilot(
+    grid: &VoxelGrid,
+    majorants: &MajorantGrid,
+    ray: &Ray,
+    t_max: f32,
+    h: f64,
+) -> (f64, f64, f64, usize) {
+    let (mut tau_c, mut tau, mut ratio, mut segments) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+    for s in VoxelMajorants::with(grid, majorants, ray, t_max, 1.0, 0.0, false) {
+        segments += 1;
+        let len = s.t_max as f64 - s.t_min as f64;
+        if !(s.majorant > 0.0 && len > 0.0) {
+            continue;
+        }
+        let bound = s.majorant as f64;
+        let n = (len / h).ceil().clamp(1.0, 1e6) as usize;
+        let step = len / n as f64;
+        for j in 0..n {
+            let t = (s.t_min as f64 + (j as f64 + 0.5) * step) as f32;
+            let mu = (grid.density(ray.at(t.clamp(s.t_min, s.t_max))) as f64).min(bound);
+            tau += mu * step;
+            ratio += mu * mu / bound * step;
+        }
+        tau_c += bound * len;
+    }
+    (tau_c, tau.min(tau_c), ratio, segments)
+}
+
+/// `E[V^2]` and `E[N]` of the p-series CMF ([`PowerSeriesCmf`](crate::PowerSeriesCmf)'s
+/// [`Default`]) at control depth `tau_c` with sample moments `m1 = E[X] = tau_c - tau` and
+/// `m2 = E[X^2]`: its roulette ignores the samples, so (its docs)
+/// `E[V^2] = e^-2tau_c sum_l P(N >= l) (w_l^2 m2^l + 2 w_l A_l)`, `w_l = 1 / (l! P(N >= l))`,
+/// `A_l = sum_{k<l} w_k m2^k m1^(l-k)` (the double sum over `k, l <= N` by the larger
+/// index), `E[N] = sum_{l>=1} P(N >= l)`; all in logarithms (every term is positive under a
+/// bounding control), stopped where the terms fall below `2^-60` of the sum.
+fn cmf_moments(tau_c: f64, m1: f64, m2: f64) -> (f64, f64) {
+    let cmf = crate::PowerSeriesCmf::default();
+    let sure = cmf.deterministic_order(tau_c) as f64;
+    let (ln_m1, ln_m2) = (m1.max(0.0).ln(), m2.max(0.0).ln());
+    let lse = |a: f64, b: f64| {
+        let hi = a.max(b);
+        if hi == f64::NEG_INFINITY {
+            hi
+        } else {
+            hi + ((a - hi).exp() + (b - hi).exp()).ln()
+        }
+    };
+    // l = 0: w_0 = 1, P = 1, A_0 = 0.
+    let (mut ln_sum, mut ln_a, mut ln_p, mut ln_fact) = (0.0f64, f64::NEG_INFINITY, 0.0f64, 0.0);
+    let mut ln_w_prev_m2 = 0.0f64; // ln(w_{l-1} m2^(l-1))
+    let mut orders = 0.0f64;
+    let mut l = 0.0f64;
+    while l < 1e6 {
+        l += 1.0;
+        ln_fact += l.ln();
+        if l > sure {
+            ln_p += (tau_c / l).min(1.0).ln();
+        }
+        orders += ln_p.exp();
+        let ln_w = -ln_fact - ln_p;
+        ln_a = ln_m1 + lse(ln_a, ln_w_prev_m2);
+        let term = ln_p + lse(2.0 * ln_w + l * ln_m2, std::f64::consts::LN_2 + ln_w + ln_a);
+        ln_sum = lse(ln_sum, term);
+        ln_w_prev_m2 = ln_w + l * ln_m2;
+        if l > sure.max(tau_c) && (term < ln_sum - 41.6 || term == f64::NEG_INFINITY) {
+            break;
+        }
+    }
+    ((ln_sum - 2.0 * tau_c).exp(), orders)
+}
+
+/// The power series' structure ([`SegmentUse::PowerSeries`]) among `grids` (in increasing
+/// resolution): the index of the grid and the choice.
+///
+/// Any control is unbiased; the variance depends on the control depth `tau_c` (the sure
+/// terms and the roulette) and on how the density varies about the control, through the
+/// samples' moments `m1 = E[X] = tau_c - tau` and `m2 = E[X^2] = tau_c integral
+/// (mubar - mu)^2 / mubar` (`X = tau_c (1 - mu / mubar)` at a point drawn in proportion to
+/// `mubar`). Along the [`PILOT_RAYS`] of the control's model the pilot integrates `tau`,
+/// `tau_c` and `integral mu^2 / mubar` over each candidate grid's cells (the midpoint rule
+/// at half the voxel spacing, [`series_pilot`]: the integrals at `k` follow from those at 1,
+/// `tau_c k`, `integral mu^2 / mubar / k`), and takes the p-series CMF's exact second moment
+/// and expected order at each `k` ([`cmf_moments`]), cost `C_E + E[N] + C_P segments`
+/// ([`COST_SERIES_SEGMENT`]). The
+/// cumulative estimator's roulette depends on the samples, so it has no such closed form;
+/// it is given the same structure (in the efficiency sweep the two power series ranked the
+/// structures alike). The cheapest pair within [`EFFICIENCY_SHARE`] of the best
+/// `1 / (mean variance x mean cost)` wins (ties to the coarser grid and the smaller `k`).
+/// The cells are walked as they are (`merge = 0`): a merge loosens the control, and the
+/// variance depends on it. Deterministic; it costs about two lookups per voxel a pilot
+/// ray crosses, per candidate grid.
+pub(super) fn choose_series(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize, MajorantChoice) {
+    let rays = pilot_rays(grid.bounds);
+    let n = rays.len().max(1) as f64;
+    let extent = grid.bounds.max() - grid.bounds.min();
+    let voxel = (0..3)
+        .map(|a| extent[a] as f64 / grid.res[a] as f64)
+        .fold(f64::INFINITY, f64::min);
+    let h = 0.5 * voxel;
+    let mut evals: Vec<(f64, f64, usize, f32)> = Vec::new();
+    for (i, g) in grids.iter().enumerate() {
+        let pilots: Vec<_> = rays
+            .iter()
+            .map(|(ray, t_max)| series_pilot(grid, g, ray, *t_max, h))
+            .collect();
+        for &k in &FACTORS {
+            let (mut cost, mut var) = (0.0, 0.0);
+            for &(tau_c1, tau, ratio, segments) in &pilots {
+                let kf = k as f64;
+                let tau_c = kf * tau_c1;
+                cost += COST_ESTIMATE + COST_SERIES_SEGMENT * segments as f64;
+                if tau_c > 0.0 {
+                    let m1 = (tau_c - tau).max(0.0);
+                    let m2 = tau_c * (tau_c - 2.0 * tau + ratio / kf).max(0.0);
+                    let (second, orders) = cmf_moments(tau_c, m1, m2);
+                    let t = (-tau).exp();
+                    let floor = (t * f32::EPSILON as f64).powi(2);
+                    cost += orders;
+                    var += (second - t * t).max(floor);
+                }
+            }
+            evals.push((cost / n, var / n, i, k));
+        }
+    }
+    let (i, k) = cheapest_within_share(&evals);
+    (
+        i,
+        MajorantChoice {
+            resolution: grids[i].res,
+            k,
+            merge: 0.0,
+        },
+    )
+}
+
+/// Among `(mean cost, mean variance, grid, k)`, the cheapest whose efficiency
+/// `1 / (variance x cost)` is within [`EFFICIENCY_SHARE`] of the best (a zero variance is
+/// the best there is); `(0, 1)` for none.
+fn cheapest_within_share(evals: &[(f64, f64, usize, f32)]) -> (usize, f32) {
     let efficiency = |cost: f64, var: f64| {
         if var > 0.0 {
             1.0 / (var * cost)
@@ -542,7 +710,7 @@ pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize
         .map(|&(c, v, _, _)| efficiency(c, v))
         .fold(0.0f64, f64::max);
     let mut chosen: Option<(f64, usize, f32)> = None;
-    for &(cost, var, i, k) in &evals {
+    for &(cost, var, i, k) in evals {
         let e = efficiency(cost, var);
         let good = if best.is_infinite() {
             e.is_infinite()
@@ -553,20 +721,52 @@ pub(super) fn choose_control(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize
             chosen = Some((cost, i, k));
         }
     }
-    let (i, k) = chosen.map_or((0, 1.0), |(_, i, k)| (i, k));
-    (
-        i,
-        MajorantChoice {
-            resolution: grids[i].res,
-            k,
-            merge,
-        },
-    )
+    chosen.map_or((0, 1.0), |(_, i, k)| (i, k))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The logarithmic recursion of [`cmf_moments`] against the double sum of the CMF's
+    /// docs, `E[V^2] = e^-2tau_c sum_n P(N = n) sum_{k,l<=n} w_k w_l m2^min(k,l) m1^|k-l|`,
+    /// summed directly with the estimator's own `P(N >= k)`, and `E[N]` against
+    /// `sum_{l>=1} P(N >= l)`; and under the medium's own density (`m1 = m2 = 0`) exactly
+    /// `e^-2tau_c`.
+    #[test]
+    fn the_cmf_moments_match_the_double_sum() {
+        let cmf = crate::PowerSeriesCmf::default();
+        for &(tau_c, m1, m2) in &[(4.0f64, 1.5f64, 3.0f64), (0.7, 0.2, 0.1), (12.0, 9.0, 90.0)] {
+            let p = |k: u64| cmf.order_survival(tau_c, k);
+            let w = |k: u64| 1.0 / ((1..=k).map(|i| i as f64).product::<f64>() * p(k));
+            let top = 120u64;
+            let mut second = 0.0;
+            for n in 0..top {
+                let pn = p(n) - p(n + 1);
+                let mut inner = 0.0;
+                for k in 0..=n {
+                    for l in 0..=n {
+                        let (lo, d) = (k.min(l), k.abs_diff(l));
+                        inner += w(k) * w(l) * m2.powi(lo as i32) * m1.powi(d as i32);
+                    }
+                }
+                second += pn * inner;
+            }
+            second *= (-2.0 * tau_c).exp();
+            let orders: f64 = (1..top).map(p).sum();
+            let (got, got_orders) = cmf_moments(tau_c, m1, m2);
+            assert!(
+                (got / second - 1.0).abs() < 1e-9,
+                "{tau_c}: {got} vs {second}"
+            );
+            assert!(
+                (got_orders / orders - 1.0).abs() < 1e-9,
+                "{got_orders} vs {orders}"
+            );
+        }
+        let (exact, _) = cmf_moments(3.0, 0.0, 0.0);
+        assert!((exact / (-6.0f64).exp() - 1.0).abs() < 1e-12);
+    }
 
     /// The reference's values (estimators.md): `mu = 1, L = 1, mubar = 2`.
     #[test]

@@ -60,7 +60,7 @@ use crate::track::walk::{
     self, Along, Density, Invalid, Jobs, LaneJobs, RayLanes, check_input, sanitise, segments,
 };
 use crate::track::{Estimate, Status};
-use crate::{Medium, Ray};
+use crate::{Medium, Ray, SegmentUse};
 use fearless_simd::{
     Select, Simd, SimdBase, SimdFrom, SimdMask, SimdNarrow, SimdWiden, f32x16, f64x8, mask32x16,
 };
@@ -115,7 +115,8 @@ impl ControlTable {
 
     /// Walk `medium`'s segments over `[0, t_max]` of `ray` (`t_max` already validated) into
     /// this empty table (the caller's: it is a few hundred bytes, and the scalar path
-    /// builds one per estimate). The coordinate is the control depth, or with `by_length`
+    /// builds one per estimate), as the medium gives them for `use_`
+    /// ([`Medium::majorants_for`]). The coordinate is the control depth, or with `by_length`
     /// the length covered by the positive-majorant segments (ray marching uniform in `t`,
     /// skipping vacuum; the integrand is then `mu` itself).
     ///
@@ -129,8 +130,9 @@ impl ControlTable {
         ray: &Ray,
         t_max: f32,
         by_length: bool,
+        use_: SegmentUse,
     ) -> Result<(), Status> {
-        for piece in segments(medium, ray, t_max, crate::SegmentUse::Control) {
+        for piece in segments(medium, ray, t_max, use_) {
             let (seg, t0, t1) = piece.map_err(|Invalid| Status::InvalidMedium)?;
             if seg.majorant == 0.0 {
                 continue;
@@ -584,9 +586,10 @@ pub(crate) fn prepare<M: Medium + ?Sized>(
     t_max: f32,
     curve: Option<(&[f32], usize)>,
     by_length: bool,
+    use_: SegmentUse,
 ) -> Result<ControlTable, Estimate> {
     let mut table = ControlTable::empty();
-    prepare_into(&mut table, medium, ray, t_max, curve, by_length)?;
+    prepare_into(&mut table, medium, ray, t_max, curve, by_length, use_)?;
     Ok(table)
 }
 
@@ -599,10 +602,11 @@ fn prepare_into<M: Medium + ?Sized>(
     t_max: f32,
     curve: Option<(&[f32], usize)>,
     by_length: bool,
+    use_: SegmentUse,
 ) -> Result<(), Estimate> {
     check_input(t_max, curve).map_err(Estimate::invalid)?;
     table
-        .fill(medium, ray, t_max, by_length)
+        .fill(medium, ray, t_max, by_length, use_)
         .map_err(|status| Estimate {
             status,
             ..Estimate::empty()
@@ -621,7 +625,7 @@ pub(crate) fn prepare_for<E: Marching, M: Medium + ?Sized>(
     t_max: f32,
     curve: Option<(&[f32], usize)>,
 ) -> Result<(), Estimate> {
-    prepare_into(table, medium, ray, t_max, curve, e.by_length())?;
+    prepare_into(table, medium, ray, t_max, curve, e.by_length(), E::USE)?;
     if table.depth() > 0.0 {
         table.size = e.sizing(table.depth());
     }
@@ -657,6 +661,10 @@ pub(crate) trait Marching: Sync {
     /// `false` when no lookups can be evaluated together (each depends on the sample before
     /// it): the batched form is then the scalar estimate per job.
     const LANES: bool;
+
+    /// What the estimator uses the segments for ([`Medium::majorants_for`]): ray marching's
+    /// comb wants [`SegmentUse::Control`], the power series [`SegmentUse::PowerSeries`].
+    const USE: SegmentUse = SegmentUse::Control;
 
     /// `true` when the coordinate is the covered length, `false` for the control depth.
     fn by_length(&self) -> bool;

@@ -7,7 +7,7 @@ use crate::error::{UnitInterval, at_least_one, in_unit_interval};
 use crate::simd::uniform;
 use crate::track::walk::finish;
 use crate::track::{DEFAULT_MAX_COLLISIONS, Estimate, Status};
-use crate::{Medium, ParamError, Ray};
+use crate::{Medium, ParamError, Ray, SegmentUse};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
@@ -180,7 +180,7 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
                 continue;
             }
             let mut part = Estimate::empty();
-            match prepare(medium, ray, d, None, false) {
+            match prepare(medium, ray, d, None, false, SegmentUse::PowerSeries) {
                 Ok(table) => {
                     let value = one(&table, &mut part);
                     finish(&mut part, value as f32);
@@ -689,6 +689,8 @@ macro_rules! power_series_marching {
         impl Marching for $t {
             #[doc = $why]
             const LANES: bool = $lanes;
+
+            const USE: SegmentUse = SegmentUse::PowerSeries;
 
             fn by_length(&self) -> bool {
                 false
