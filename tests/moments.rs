@@ -1040,9 +1040,9 @@ fn power_series_cmf_second_moment_is_exact() {
         (
             "bumpy grid, diagonal",
             Box::new(|path, seed| {
-                // The grid's own 16^3 cells, explicitly: as read it gives the power series a
-                // control 16 times a global bound (`SegmentUse::Control`), a control depth of
-                // about 400 whose exact moments (`m1^k` to order 500) overflow `f64` in
+                // The grid's own 16^3 cells, explicitly: as read it gives the power series
+                // those cells at 16 times their bounds (`SegmentUse::PowerSeries`), a control
+                // depth of hundreds whose exact moments (`m1^k` to order 500) overflow `f64` in
                 // `CmfRoulette::moments`; this case is about many segments along the ray.
                 let m = bumpy_grid().with_majorant_resolution([16, 16, 16]).unwrap();
                 let diag = diagonal_ray();

@@ -86,10 +86,11 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// (closed forms) favours. Delta and ratio tracking walk their grid with cells coalesced
 /// along the ray wherever a segment boundary costs more than the null collisions a merge
 /// adds; residual ratio tracking and the next-flight trackers walk their cells as they are
-/// (a merge would loosen what their variance depends on). The power-series
-/// and ray-marching estimators ([`SegmentUse::Control`]) get a grid and a factor `k` on its
-/// bounds chosen by a pilot of debiased ray marching's comb along fixed rays (a looser
-/// control buys more comb points). Every structure bounds the density as the segments
+/// (a merge would loosen what their variance depends on). The ray-marching estimators
+/// ([`SegmentUse::Control`]) get a grid and a factor `k` on its bounds chosen by a pilot of
+/// debiased ray marching's comb along fixed rays (a looser control buys more comb
+/// points); the power series ([`SegmentUse::PowerSeries`]) a grid and a factor chosen by
+/// the p-series CMF's exact variance and cost along the same rays, cells uncoalesced. Every structure bounds the density as the segments
 /// above do, so no estimator sees a violation. [`majorants`](Medium::majorants) and any
 /// grid whose resolution was set with
 /// [`with_majorant_resolution`](Self::with_majorant_resolution) (or wrapped in

@@ -40,12 +40,25 @@
 //!   `q = mean(v / M_c) / k` the bound's mean tightness, over `L`; cost delta tracking's
 //!   walk plus every segment (the tail to the end) for the delta form, ratio tracking's
 //!   for the ratio form;
-//! - the power series and ray marching ([`SegmentUse::Control`]), whose control depth
-//!   `tau_c` sizes the comb (about `tau_c` points): no closed form in these moments gives
-//!   a comb's variance, which depends on how the density varies at the comb's spacing, so
-//!   the model measures it with a deterministic pilot ([`choose_control`]): debiased ray
-//!   marching's base estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb
-//!   offsets along 8 fixed rays, cost `C_E + 1.1246 M + C_S segments`.
+//! - ray marching ([`SegmentUse::Control`]), whose control depth `tau_c` sizes the comb
+//!   (about `tau_c` points): no closed form in these moments gives a comb's variance,
+//!   which depends on how the density varies at the comb's spacing, so the model measures
+//!   it with a deterministic pilot ([`choose_control`]): debiased ray marching's base
+//!   estimate `exp(-tau_hat_M)`, `M = round(tau_c)`, at 8 fixed comb offsets along 8 fixed
+//!   rays, cost `C_E + 1.1246 M + C_S segments`;
+//! - the power series ([`SegmentUse::PowerSeries`]), whose samples
+//!   `X = tau_c (1 - mu / mubar)` (drawn in proportion to `mubar`) have moments
+//!   `m1 = tau_c - tau` and `m2 = tau_c integral (mubar - mu)^2 / mubar` per ray: the
+//!   p-series CMF's roulette ignores the samples, so its second moment is exact in
+//!   `(tau_c, m1, m2)`, `E[V^2] = e^-2tau_c sum_l P(N >= l) (w_l^2 m2^l + 2 w_l A_l)` with
+//!   `w_l = 1 / (l! P(N >= l))`, `A_l = sum_{k<l} w_k m2^k m1^(l-k)`, and its lookups are
+//!   `E[N] = sum_{l>=1} P(N >= l)` ([`cmf_moments`]). A deterministic pilot
+//!   ([`choose_series`]) integrates `tau`, `tau_c` and `integral mu^2 / mubar` along the
+//!   same 8 fixed rays over each candidate's cells (the midpoint rule at half the voxel
+//!   spacing) and takes `Var = E[V^2] - T^2` at every `k`, cost
+//!   `C_E + E[N] + C_P segments` ([`COST_SERIES_SEGMENT`], `C_P = 0.7`: the power series
+//!   walk the segments once into a table). The cumulative estimator, whose roulette
+//!   depends on the samples, is given the same structure.
 //!
 //! For delta tracking the cheapest resolution wins. For the others the model weighs
 //! efficiency `1 / (Var cost)` (for the ratio types it rises with `k` towards a limit,
@@ -57,9 +70,14 @@
 //! Delta tracking, ratio tracking and the control coalesce cells at `merge = C_S`: along
 //! the ray a cell joins the segment before it when the rate's optical depth it adds is at
 //! most `C_S` per boundary removed (for the control, the comb points it adds). Residual
-//! ratio tracking and the next-flight trackers do not coalesce (`merge = 0`): a merge
-//! loosens their residual or bound, which raises their variance, and the model's segment
-//! count assumes the cells as they are.
+//! ratio tracking, the next-flight trackers and the power series do not coalesce
+//! (`merge = 0`): a merge loosens their residual, bound or control, which raises their
+//! variance, and the model's segment count assumes the cells as they are.
+//!
+//! The choice is per grid: where one ray and the grid's other rays want different
+//! structures, the pilot's rays decide. On the study's spiky grid the power series get a
+//! global control at `k = 2` (what a wavefront of rays across the grid wants), while the
+//! study ray, along x next to a spike, is served best by 32^3 cells at `k = 16`.
 
 //!
 //! # Measured

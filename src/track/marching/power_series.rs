@@ -205,7 +205,9 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
 
 /// Georgiev et al.'s cumulative power-series estimator ("Integral formulations of
 /// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
-/// segments.
+/// segments the medium gives the power series ([`SegmentUse::PowerSeries`]; a
+/// [`VoxelGrid`](crate::VoxelGrid) as read chooses them for the p-series CMF's variance
+/// and cost, its `cost_model`).
 ///
 /// # The estimator
 ///
@@ -344,7 +346,7 @@ impl Default for PowerSeriesCumulative {
 
 /// Georgiev et al.'s "p-series CMF" power-series estimator ("Integral formulations of
 /// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
-/// segments, by default exactly as the authors' 1D harness defines it
+/// segments the medium gives the power series ([`SegmentUse::PowerSeries`]), by default exactly as the authors' 1D harness defines it
 /// (ZackMisso/TransmittanceEstimation, `canonical/estimators/pseries_cdf.cpp`), the code
 /// the paper's figures come from.
 ///
