@@ -605,6 +605,12 @@ fn series_pilot(
     (tau_c, tau.min(tau_c), ratio, segments)
 }
 
+/// The largest control depth along a pilot ray at which the power series' model sums the
+/// CMF's moments ([`cmf_moments`], about `tau_c` steps); a candidate deeper than that on any
+/// pilot ray (as many lookups an estimate) is taken as of efficiency 0, and if every
+/// candidate is, the cheapest wins.
+const MAX_SERIES_DEPTH: f64 = 8192.0;
+
 /// `E[V^2]` and `E[N]` of the p-series CMF ([`PowerSeriesCmf`](crate::PowerSeriesCmf)'s
 /// [`Default`]) at control depth `tau_c` with sample moments `m1 = E[X] = tau_c - tau` and
 /// `m2 = E[X^2]`: its roulette ignores the samples, so (its docs)
@@ -667,7 +673,8 @@ fn cmf_moments(tau_c: f64, m1: f64, m2: f64) -> (f64, f64) {
 /// `1 / (mean variance x mean cost)` wins (ties to the coarser grid and the smaller `k`).
 /// The cells are walked as they are (`merge = 0`): a merge loosens the control, and the
 /// variance depends on it. Deterministic; it costs about two lookups per voxel a pilot
-/// ray crosses, per candidate grid.
+/// ray crosses, per candidate grid, and at most about [`MAX_SERIES_DEPTH`] steps of the sum
+/// per ray, candidate and `k`.
 pub(super) fn choose_series(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize, MajorantChoice) {
     let rays = pilot_rays(grid.bounds);
     let n = rays.len().max(1) as f64;
@@ -688,7 +695,11 @@ pub(super) fn choose_series(grid: &VoxelGrid, grids: &[MajorantGrid]) -> (usize,
                 let kf = k as f64;
                 let tau_c = kf * tau_c1;
                 cost += COST_ESTIMATE + COST_SERIES_SEGMENT * segments as f64;
-                if tau_c > 0.0 {
+                if tau_c > MAX_SERIES_DEPTH {
+                    // At least that many lookups an estimate: not worth the sum.
+                    cost += tau_c;
+                    var = f64::INFINITY;
+                } else if tau_c > 0.0 {
                     let m1 = (tau_c - tau).max(0.0);
                     let m2 = tau_c * (tau_c - 2.0 * tau + ratio / kf).max(0.0);
                     let (second, orders) = cmf_moments(tau_c, m1, m2);
@@ -784,6 +795,18 @@ mod tests {
         }
         let (exact, _) = cmf_moments(3.0, 0.0, 0.0);
         assert!((exact / (-6.0f64).exp() - 1.0).abs() < 1e-12);
+    }
+
+    /// A grid far too dense for the power series (`tau_c` beyond [`MAX_SERIES_DEPTH`] on every
+    /// candidate) still gets a choice, the cheapest (the tightest grid, `k = 1`), without
+    /// summing millions of terms.
+    #[test]
+    fn a_grid_too_dense_for_the_series_gets_the_cheapest_structure() {
+        let grid =
+            crate::VoxelGrid::from_fn([32, 32, 32], crate::Aabb::unit(), |p| 1e7 * (1.0 + p.x))
+                .unwrap();
+        let c = grid.majorant_choice(SegmentUse::PowerSeries);
+        assert_eq!((c.k, c.merge), (1.0, 0.0), "{c:?}");
     }
 
     /// The reference's values (estimators.md): `mu = 1, L = 1, mubar = 2`.
