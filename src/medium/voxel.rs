@@ -86,10 +86,11 @@ const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 /// (closed forms) favours. Delta and ratio tracking walk their grid with cells coalesced
 /// along the ray wherever a segment boundary costs more than the null collisions a merge
 /// adds; residual ratio tracking and the next-flight trackers walk their cells as they are
-/// (a merge would loosen what their variance depends on). The power-series
-/// and ray-marching estimators ([`SegmentUse::Control`]) get a grid and a factor `k` on its
-/// bounds chosen by a pilot of debiased ray marching's comb along fixed rays (a looser
-/// control buys more comb points). Every structure bounds the density as the segments
+/// (a merge would loosen what their variance depends on). The ray-marching estimators
+/// ([`SegmentUse::Control`]) get a grid and a factor `k` on its bounds chosen by a pilot of
+/// debiased ray marching's comb along fixed rays (a looser control buys more comb
+/// points); the power series ([`SegmentUse::PowerSeries`]) a grid and a factor chosen by
+/// the p-series CMF's exact variance and cost along the same rays, cells uncoalesced. Every structure bounds the density as the segments
 /// above do, so no estimator sees a violation. [`majorants`](Medium::majorants) and any
 /// grid whose resolution was set with
 /// [`with_majorant_resolution`](Self::with_majorant_resolution) (or wrapped in
@@ -148,8 +149,9 @@ pub struct VoxelGrid {
 #[derive(Clone)]
 struct Tuned {
     grids: Vec<MajorantGrid>,
-    /// `(grid, choice)` for bound, rate, residual, control and the two next-flight uses.
-    uses: [(usize, MajorantChoice); 6],
+    /// `(grid, choice)` for bound, rate, residual, control, the two next-flight uses and
+    /// the power series.
+    uses: [(usize, MajorantChoice); 7],
 }
 
 impl Tuned {
@@ -186,7 +188,16 @@ impl Tuned {
         ]
         .map(|u| cost_model::choose(u, &geometry, mean, &candidates));
         let control = cost_model::choose_control(grid, &grids);
-        let uses = [bound, rate, residual, control, flight_bound, flight_rate];
+        let series = cost_model::choose_series(grid, &grids);
+        let uses = [
+            bound,
+            rate,
+            residual,
+            control,
+            flight_bound,
+            flight_rate,
+            series,
+        ];
         // Keep only the grids a use walks, renumbered.
         let mut kept: Vec<usize> = uses.iter().map(|(i, _)| *i).collect();
         kept.sort_unstable();
@@ -206,6 +217,7 @@ impl Tuned {
             SegmentUse::Control => 3,
             SegmentUse::NextFlightBound => 4,
             SegmentUse::NextFlightRate => 5,
+            SegmentUse::PowerSeries => 6,
         };
         let (g, c) = self.uses[slot];
         Some((&self.grids[g], c))

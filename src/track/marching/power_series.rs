@@ -7,7 +7,7 @@ use crate::error::{UnitInterval, at_least_one, in_unit_interval};
 use crate::simd::uniform;
 use crate::track::walk::finish;
 use crate::track::{DEFAULT_MAX_COLLISIONS, Estimate, Status};
-use crate::{Medium, ParamError, Ray};
+use crate::{Medium, ParamError, Ray, SegmentUse};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
 
@@ -180,7 +180,7 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
                 continue;
             }
             let mut part = Estimate::empty();
-            match prepare(medium, ray, d, None, false) {
+            match prepare(medium, ray, d, None, false, SegmentUse::PowerSeries) {
                 Ok(table) => {
                     let value = one(&table, &mut part);
                     finish(&mut part, value as f32);
@@ -205,7 +205,9 @@ fn run<M: Medium + ?Sized, R: Rng + ?Sized>(
 
 /// Georgiev et al.'s cumulative power-series estimator ("Integral formulations of
 /// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
-/// segments.
+/// segments the medium gives the power series ([`SegmentUse::PowerSeries`]; a
+/// [`VoxelGrid`](crate::VoxelGrid) as read chooses them for the p-series CMF's variance
+/// and cost, its `cost_model`).
 ///
 /// # The estimator
 ///
@@ -344,7 +346,7 @@ impl Default for PowerSeriesCumulative {
 
 /// Georgiev et al.'s "p-series CMF" power-series estimator ("Integral formulations of
 /// volumetric transmittance", SIGGRAPH Asia 2019), with the control taken from the majorant
-/// segments, by default exactly as the authors' 1D harness defines it
+/// segments the medium gives the power series ([`SegmentUse::PowerSeries`]), by default exactly as the authors' 1D harness defines it
 /// (ZackMisso/TransmittanceEstimation, `canonical/estimators/pseries_cdf.cpp`), the code
 /// the paper's figures come from.
 ///
@@ -689,6 +691,8 @@ macro_rules! power_series_marching {
         impl Marching for $t {
             #[doc = $why]
             const LANES: bool = $lanes;
+
+            const USE: SegmentUse = SegmentUse::PowerSeries;
 
             fn by_length(&self) -> bool {
                 false
