@@ -196,9 +196,11 @@ macro_rules! with_est {
 }
 
 impl Est {
-    /// Runs on the SIMD lanes in the chromatic batch API (the others on the scalar path).
+    /// Runs on the SIMD lanes in the chromatic batch API: every estimator (the cumulative
+    /// power series, whose every lookup depends on the one before, runs its scalar
+    /// estimate per job there, as its monochrome batch does).
     fn has_lanes(self) -> bool {
-        self.counts_violations()
+        true
     }
 
     fn batch<const K: usize, M: ChromaticMedium<K>>(
@@ -248,7 +250,15 @@ impl Est {
             Est::Delta | Est::Spectral => AnyEstimator::Delta(DeltaTracking::new()),
             Est::RatioDelta => AnyEstimator::RatioDelta(RatioDeltaTracking::default()),
             Est::NextFlightDelta => AnyEstimator::NextFlightDelta(NextFlightDeltaTracking::new()),
-            _ => return None,
+            Est::SpectralMax => return None,
+            Est::UnbiasedMarching => {
+                AnyEstimator::UnbiasedRayMarching(UnbiasedRayMarching::default())
+            }
+            Est::DebiasedMarching => AnyEstimator::DebiasedRayMarching(debiased_deep()),
+            Est::SeriesCmf => AnyEstimator::PowerSeriesCmf(PowerSeriesCmf::default()),
+            Est::SeriesCumulative => {
+                AnyEstimator::PowerSeriesCumulative(PowerSeriesCumulative::new())
+            }
         })
     }
 }

@@ -603,10 +603,71 @@ pub(super) fn scalar_rule_jobs<
     }
 }
 
-/// Run `e`'s chromatic lane walk on `jobs` at their level: the one place a chromatic batch
-/// chooses its instruction set, once per batch (as the monochrome
-/// [`dispatch`](crate::track::walk::dispatch): AVX-512, AVX2 and SSE2 on x86-64, SSE4.2
-/// running the SSE2 walk; elsewhere `fearless_simd`'s `dispatch!`).
+/// Work on the 16 lanes of a SIMD level, run by [`dispatch_level`]: the chromatic lane
+/// walk, or the marching estimators' chromatic batches.
+pub(super) trait LaneTask: Sized {
+    /// The work at `simd`'s level. Everything it calls must be `#[inline(always)]`, so that
+    /// it is compiled for the instruction set `dispatch_level` enables.
+    fn run<S: Simd>(self, simd: S);
+    /// The work without lanes (where no level is available).
+    fn fallback(self);
+}
+
+/// Run `task` at `level`: the one place a chromatic batch chooses its instruction set,
+/// once per batch (as the monochrome [`dispatch`](crate::track::walk::dispatch): AVX-512,
+/// AVX2 and SSE2 on x86-64, SSE4.2 running the SSE2 code; elsewhere `fearless_simd`'s
+/// `dispatch!`).
+#[inline(always)]
+pub(super) fn dispatch_level<T: LaneTask>(level: Level, task: T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if let Some(t) = level.as_avx512() {
+            return t.vectorize(
+                #[inline(always)]
+                || task.run(t),
+            );
+        }
+        if let Some(t) = level.as_avx2() {
+            return t.vectorize(
+                #[inline(always)]
+                || task.run(t),
+            );
+        }
+        match level.as_sse2().or(Level::baseline().as_sse2()) {
+            Some(t) => t.vectorize(
+                #[inline(always)]
+                || task.run(t),
+            ),
+            // x86-64 always has SSE2; this is only for completeness.
+            None => task.fallback(),
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    fearless_simd::dispatch!(level, simd => task.run(simd))
+}
+
+/// The chromatic lane walk of `e` on `jobs`, as a [`LaneTask`].
+struct Walk<'a, 'j, E, M: ?Sized, const N: usize> {
+    e: &'a E,
+    medium: &'a M,
+    jobs: &'a Jobs<'j>,
+    out: &'a mut [ChromaticEstimate<N>],
+}
+
+impl<const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Sized> LaneTask
+    for Walk<'_, '_, E, M, N>
+{
+    #[inline(always)]
+    fn run<S: Simd>(self, simd: S) {
+        run_lanes(simd, self.e, self.medium, self.jobs, self.out)
+    }
+
+    fn fallback(self) {
+        scalar_rule_jobs(self.e, self.medium, self.jobs, self.out)
+    }
+}
+
+/// Run `e`'s chromatic lane walk on `jobs` at their level ([`dispatch_level`]).
 #[inline(always)]
 pub(super) fn dispatch<const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> + ?Sized>(
     e: &E,
@@ -614,30 +675,13 @@ pub(super) fn dispatch<const N: usize, E: ChannelRule<N>, M: ChromaticMedium<N> 
     jobs: &Jobs<'_>,
     out: &mut [ChromaticEstimate<N>],
 ) {
-    let level: Level = jobs.level();
-    #[cfg(target_arch = "x86_64")]
-    {
-        if let Some(t) = level.as_avx512() {
-            return t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            );
-        }
-        if let Some(t) = level.as_avx2() {
-            return t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            );
-        }
-        match level.as_sse2().or(Level::baseline().as_sse2()) {
-            Some(t) => t.vectorize(
-                #[inline(always)]
-                || run_lanes(t, e, medium, jobs, out),
-            ),
-            // x86-64 always has SSE2; this is only for completeness.
-            None => scalar_rule_jobs(e, medium, jobs, out),
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    fearless_simd::dispatch!(level, simd => run_lanes(simd, e, medium, jobs, out))
+    dispatch_level(
+        jobs.level(),
+        Walk {
+            e,
+            medium,
+            jobs,
+            out,
+        },
+    );
 }

@@ -27,11 +27,14 @@ use super::ChromaticEstimate;
 use crate::Ray;
 use crate::medium::{ChromaticMedium, MajorantSegment, Medium};
 use crate::simd::Vec3x16;
-use crate::track::marching::{BLOCK, ControlTable, Densities, Marching, prepare_for};
-use crate::track::walk::sanitise;
+use crate::track::marching::{
+    BLOCK, Comb, ControlSegment, ControlTable, Densities, Marching, comb_lanes, comb_point,
+    prepare_for,
+};
+use crate::track::walk::{Jobs, RayLanes, sanitise};
 use crate::track::{Estimate, Status};
 use core::convert::Infallible;
-use fearless_simd::{Simd, f32x16, mask32x16};
+use fearless_simd::{Simd, SimdFrom, SimdMask, f32x16, mask32x16};
 use glam::Vec3;
 use rand::Rng;
 use std::cell::RefCell;
@@ -160,31 +163,239 @@ impl<R: Rng + ?Sized> rand::TryRng for Replay<'_, R> {
     }
 }
 
-/// The lookups of channel 0's run, and how far another channel's run has read them.
+/// Where every channel's raw density at a point comes from: [`ScalarLookups`] one point
+/// at a time ([`ChromaticMedium::densities`], the scalar chromatic estimate), or
+/// [`LaneLookups`], a block of up to 16 points in one
+/// [`ChromaticMedium::densities_lanes`] call (the chromatic batch API).
+trait Lookups<const N: usize> {
+    /// Every channel's density at distance `t`.
+    fn one(&self, t: f32) -> [f32; N];
+
+    /// Every channel's density at the distances `t[from..n]` into `out[from..n]`.
+    fn block(&self, t: &[f32; BLOCK], from: usize, n: usize, out: &mut [[f32; N]; BLOCK]);
+
+    /// Every channel's density at the comb points `j..j + n` (inside segment `c`) into
+    /// `out[..n]`.
+    fn comb(&self, c: &ControlSegment, comb: &Comb, j: u32, n: usize, out: &mut [[f32; N]; BLOCK]);
+}
+
+/// [`Lookups`] by [`ChromaticMedium::densities`], point by point, at [`Ray::at`].
+struct ScalarLookups<'a, M: ?Sized> {
+    medium: &'a M,
+    ray: &'a Ray,
+}
+
+impl<M: ChromaticMedium<N> + ?Sized, const N: usize> Lookups<N> for ScalarLookups<'_, M> {
+    #[inline(always)]
+    fn one(&self, t: f32) -> [f32; N] {
+        self.medium.densities(self.ray.at(t))
+    }
+
+    #[inline(always)]
+    fn block(&self, t: &[f32; BLOCK], from: usize, n: usize, out: &mut [[f32; N]; BLOCK]) {
+        for l in from..n {
+            out[l] = self.one(t[l]);
+        }
+    }
+
+    #[inline(always)]
+    fn comb(&self, c: &ControlSegment, comb: &Comb, j: u32, n: usize, out: &mut [[f32; N]; BLOCK]) {
+        for (l, o) in out.iter_mut().enumerate().take(n) {
+            *o = self.one(comb_point(c, comb, j + l as u32));
+        }
+    }
+}
+
+/// [`Lookups`] by [`ChromaticMedium::densities_lanes`], a block of points in one call; the
+/// points `origin + dir * t` computed in the lanes as [`Ray::at`] computes them, and a
+/// comb's points as the monochrome lanes place them ([`comb_lanes`]), so the same points
+/// as the scalar path. Single lookups call [`ChromaticMedium::densities`], as the
+/// monochrome lanes do.
+struct LaneLookups<'a, S: Simd, M: ?Sized> {
+    medium: &'a M,
+    ray: Ray,
+    lanes: RayLanes<S>,
+}
+
+impl<S: Simd, M: ?Sized> LaneLookups<'_, S, M> {
+    /// Every channel's density at the lanes `from..n` of `t`, into `out[from..n]`.
+    #[inline(always)]
+    fn lanes<const N: usize>(
+        &self,
+        t: f32x16<S>,
+        from: usize,
+        n: usize,
+        out: &mut [[f32; N]; BLOCK],
+    ) where
+        M: ChromaticMedium<N>,
+    {
+        let simd = t.simd;
+        let used = mask32x16::from_bitmask(simd, ((1u64 << n) - (1u64 << from)) as _);
+        let (o, d) = (&self.lanes.origin, &self.lanes.dir);
+        let p = Vec3x16 {
+            x: o.x + d.x * t,
+            y: o.y + d.y * t,
+            z: o.z + d.z * t,
+        };
+        let raw = self.medium.densities_lanes(&p, used);
+        for (c, r) in raw.iter().enumerate() {
+            let r: [f32; BLOCK] = (*r).into();
+            for l in from..n {
+                out[l][c] = r[l];
+            }
+        }
+    }
+}
+
+impl<S: Simd, M: ChromaticMedium<N> + ?Sized, const N: usize> Lookups<N> for LaneLookups<'_, S, M> {
+    #[inline(always)]
+    fn one(&self, t: f32) -> [f32; N] {
+        self.medium.densities(self.ray.at(t))
+    }
+
+    #[inline(always)]
+    fn block(&self, t: &[f32; BLOCK], from: usize, n: usize, out: &mut [[f32; N]; BLOCK]) {
+        let simd = self.lanes.origin.x.simd;
+        self.lanes(f32x16::simd_from(simd, *t), from, n, out);
+    }
+
+    #[inline(always)]
+    fn comb(&self, c: &ControlSegment, comb: &Comb, j: u32, n: usize, out: &mut [[f32; N]; BLOCK]) {
+        let simd = self.lanes.origin.x.simd;
+        self.lanes(comb_lanes(simd, c, comb, j), 0, n, out);
+    }
+}
+
+/// What channel 0's run asked for, in order: a point, or a block of a comb's points (the
+/// comb's and its segment's numbers, which fix the points).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Key {
+    Point(u32),
+    Comb {
+        segment: [u64; 3],
+        comb: [u64; 2],
+        j: u32,
+        n: u32,
+    },
+}
+
+impl Key {
+    #[inline(always)]
+    fn comb(c: &ControlSegment, comb: &Comb, j: u32, n: usize) -> Key {
+        let t = (c.t0.to_bits() as u64) << 32 | c.t1.to_bits() as u64;
+        Key::Comb {
+            segment: [t, c.start.to_bits(), c.inv.to_bits()],
+            comb: [comb.offset.to_bits(), comb.h.to_bits()],
+            j,
+            n: n as u32,
+        }
+    }
+}
+
+/// The lookups of channel 0's run (what it asked, and every channel's raw density at each
+/// point, in order), and how far another channel's run has read them.
 struct Cache<const N: usize> {
-    points: Vec<(u32, [f32; N])>,
-    at: usize,
+    keys: Vec<Key>,
+    densities: Vec<[f32; N]>,
+    at_key: usize,
+    at_density: usize,
     recording: bool,
-    /// Set at a channel's first point not in the cache: its later points are fresh.
+    /// Set at a channel's first lookup not in the cache: its later lookups are fresh.
     diverged: bool,
     /// Lookups made afresh by the channels after channel 0.
     extra: u32,
 }
 
-/// [`Densities`] of channel `c`, through the cache.
-struct Cached<'a, M: ?Sized, const N: usize> {
-    medium: &'a M,
-    ray: &'a Ray,
+impl<const N: usize> Cache<N> {
+    fn new() -> Cache<N> {
+        Cache {
+            keys: Vec::new(),
+            densities: Vec::new(),
+            at_key: 0,
+            at_density: 0,
+            recording: true,
+            diverged: false,
+            extra: 0,
+        }
+    }
+
+    /// Empty, recording (the allocations kept for the next estimate).
+    fn clear(&mut self) {
+        self.keys.clear();
+        self.densities.clear();
+        self.recording = true;
+        self.extra = 0;
+        self.rewind();
+    }
+
+    /// Read from the start (the next channel's run).
+    fn rewind(&mut self) {
+        self.at_key = 0;
+        self.at_density = 0;
+        self.diverged = false;
+    }
+
+    /// Where the densities of `key` (of `n` points) start, when the next lookup of the
+    /// record is `key`; otherwise the run has diverged, and the `n` fresh lookups are
+    /// counted.
+    #[inline(always)]
+    fn read(&mut self, key: Key, n: usize) -> Option<usize> {
+        if !self.diverged && self.keys.get(self.at_key) == Some(&key) {
+            let at = self.at_density;
+            self.at_key += 1;
+            self.at_density += n;
+            Some(at)
+        } else {
+            self.diverged = true;
+            self.extra += n as u32;
+            None
+        }
+    }
+}
+
+/// [`Densities`] of channel `c`, through the cache, its lookups from `K`.
+struct Cached<'a, K, const N: usize> {
+    lookups: &'a K,
     c: usize,
     cache: &'a RefCell<Cache<N>>,
 }
 
-impl<M: ChromaticMedium<N> + ?Sized, const N: usize> Densities for Cached<'_, M, N> {
+impl<K: Lookups<N>, const N: usize> Cached<'_, K, N> {
+    /// The raw densities at `t[..n]` into `raw[..n]`, from the record or afresh.
+    #[inline(always)]
+    fn raw_block(&self, t: &[f32; BLOCK], n: usize, raw: &mut [[f32; N]; BLOCK]) {
+        let mut cache = self.cache.borrow_mut();
+        let cache = &mut *cache;
+        if cache.recording {
+            self.lookups.block(t, 0, n, raw);
+            cache
+                .keys
+                .extend(t[..n].iter().map(|t| Key::Point(t.to_bits())));
+            cache.densities.extend_from_slice(&raw[..n]);
+            return;
+        }
+        for l in 0..n {
+            match cache.read(Key::Point(t[l].to_bits()), 1) {
+                Some(at) => raw[l] = cache.densities[at],
+                None => {
+                    // Diverged: this point and the rest of the block afresh.
+                    cache.extra += (n - l - 1) as u32;
+                    self.lookups.block(t, l, n, raw);
+                    return;
+                }
+            }
+        }
+    }
+}
+
+impl<K: Lookups<N>, const N: usize> Densities for Cached<'_, K, N> {
     #[inline(always)]
     fn block(&self, t: &[f32; BLOCK], n: usize, out: &mut [f32; BLOCK]) -> u32 {
+        let mut raw = [[0.0f32; N]; BLOCK];
+        self.raw_block(t, n, &mut raw);
         let mut bad = 0;
         for l in 0..n {
-            let (d, invalid) = self.one(t[l]);
+            let (d, invalid) = sanitise(raw[l][self.c]);
             out[l] = d;
             bad |= (invalid as u32) << l;
         }
@@ -194,29 +405,72 @@ impl<M: ChromaticMedium<N> + ?Sized, const N: usize> Densities for Cached<'_, M,
     #[inline(always)]
     fn one(&self, t: f32) -> (f32, bool) {
         let mut cache = self.cache.borrow_mut();
-        let key = t.to_bits();
+        let key = Key::Point(t.to_bits());
         let ds = if cache.recording {
-            let ds = self.medium.densities(self.ray.at(t));
-            cache.points.push((key, ds));
+            let ds = self.lookups.one(t);
+            cache.keys.push(key);
+            cache.densities.push(ds);
             ds
         } else {
-            let hit = match cache.points.get(cache.at) {
-                Some(&(k, ds)) if !cache.diverged && k == key => Some(ds),
-                _ => None,
-            };
-            match hit {
-                Some(ds) => {
-                    cache.at += 1;
-                    ds
-                }
-                None => {
-                    cache.diverged = true;
-                    cache.extra += 1;
-                    self.medium.densities(self.ray.at(t))
-                }
+            match cache.read(key, 1) {
+                Some(at) => cache.densities[at],
+                None => self.lookups.one(t),
             }
         };
         sanitise(ds[self.c])
+    }
+
+    /// The comb's block from the record (one key for its points) or afresh, each point's
+    /// integrand added as the monochrome paths add it (`d as f64 * c.inv`, the same
+    /// correctly rounded operations in lanes or not; the lanes past `n` would add `+0`).
+    #[inline(always)]
+    fn comb_add(
+        &self,
+        seg: &ControlSegment,
+        comb: &Comb,
+        j: u32,
+        n: usize,
+        acc: &mut [f64; BLOCK],
+    ) -> u32 {
+        let mut raw = [[0.0f32; N]; BLOCK];
+        {
+            let mut cache = self.cache.borrow_mut();
+            let cache = &mut *cache;
+            let key = Key::comb(seg, comb, j, n);
+            if cache.recording {
+                self.lookups.comb(seg, comb, j, n, &mut raw);
+                cache.keys.push(key);
+                cache.densities.extend_from_slice(&raw[..n]);
+            } else {
+                match cache.read(key, n) {
+                    Some(at) => raw[..n].copy_from_slice(&cache.densities[at..at + n]),
+                    None => self.lookups.comb(seg, comb, j, n, &mut raw),
+                }
+            }
+        }
+        let mut bad = 0;
+        for l in 0..n {
+            let (d, invalid) = sanitise(raw[l][self.c]);
+            acc[l] += d as f64 * seg.inv;
+            bad |= (invalid as u32) << l;
+        }
+        bad
+    }
+}
+
+/// What one chromatic marching estimate needs besides the medium, kept from one estimate
+/// to the next of a batch: the recorded draws and the lookups' record.
+struct Scratch<const N: usize> {
+    draws: Vec<Draw>,
+    cache: RefCell<Cache<N>>,
+}
+
+impl<const N: usize> Scratch<N> {
+    fn new() -> Scratch<N> {
+        Scratch {
+            draws: Vec::new(),
+            cache: RefCell::new(Cache::new()),
+        }
     }
 }
 
@@ -235,23 +489,54 @@ where
 {
     let shared = SharedRate(medium);
     let mut table = ControlTable::empty();
-    let mut est = ChromaticEstimate::empty();
     if let Err(bad) = prepare_for(e, &mut table, &shared, ray, t_max, None) {
-        est.walk_status = bad.status;
-        est.finish([bad.value; N]);
-        return est;
+        return rejected(bad);
     }
-    let cache = RefCell::new(Cache {
-        points: Vec::new(),
-        at: 0,
-        recording: true,
-        diverged: false,
-        extra: 0,
-    });
+    let lookups = ScalarLookups { medium, ray };
+    run_channels(
+        e,
+        &shared,
+        &lookups,
+        ray,
+        t_max,
+        &table,
+        &mut Scratch::new(),
+        rng,
+    )
+}
+
+/// The estimate of a ray that [`prepare_for`] rejected.
+fn rejected<const N: usize>(bad: Estimate) -> ChromaticEstimate<N> {
+    let mut est = ChromaticEstimate::empty();
+    est.walk_status = bad.status;
+    est.finish([bad.value; N]);
+    est
+}
+
+/// The monochrome algorithm once per channel on `table` (prepared for `e`), channel 0's
+/// draws replayed and its lookups (from `lookups`) read back by the others.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn run_channels<const N: usize, E, M, K, R>(
+    e: &E,
+    shared: &SharedRate<'_, M, N>,
+    lookups: &K,
+    ray: &Ray,
+    t_max: f32,
+    table: &ControlTable,
+    scratch: &mut Scratch<N>,
+    rng: &mut R,
+) -> ChromaticEstimate<N>
+where
+    E: Marching,
+    M: ChromaticMedium<N> + ?Sized,
+    K: Lookups<N>,
+    R: Rng + ?Sized,
+{
+    let mut est = ChromaticEstimate::empty();
+    scratch.cache.get_mut().clear();
     let mut values = [0.0f32; N];
-    let mut draws = Vec::new();
-    let mut keep = |est: &mut ChromaticEstimate<N>, c: usize, one: Estimate| {
-        values[c] = one.value;
+    let keep = |est: &mut ChromaticEstimate<N>, c: usize, one: Estimate| {
         est.invalid_densities[c] = one.invalid_densities;
         est.majorant_violations[c] = one.majorant_violations;
         if c == 0 {
@@ -261,40 +546,130 @@ where
         if est.walk_status == Status::Complete && one.status != Status::Overflow {
             est.walk_status = one.status;
         }
+        one.value
     };
     for c in 0..N {
         let dens = Cached {
-            medium,
-            ray,
+            lookups,
             c,
-            cache: &cache,
+            cache: &scratch.cache,
         };
         let one = if c == 0 {
             let mut rec = Recording {
                 rng: &mut *rng,
-                draws: Vec::new(),
+                draws: core::mem::take(&mut scratch.draws),
             };
-            let one = e.march(&shared, &dens, ray, t_max, &table, None, &mut rec);
-            draws = rec.draws;
-            let mut k = cache.borrow_mut();
-            k.recording = false;
+            rec.draws.clear();
+            let one = e.march(shared, &dens, ray, t_max, table, None, &mut rec);
+            scratch.draws = rec.draws;
+            scratch.cache.borrow_mut().recording = false;
             one
         } else {
-            {
-                let mut k = cache.borrow_mut();
-                k.at = 0;
-                k.diverged = false;
-            }
+            scratch.cache.borrow_mut().rewind();
             let mut rep = Replay {
-                draws: &draws,
+                draws: &scratch.draws,
                 at: 0,
                 rng: &mut *rng,
             };
-            e.march(&shared, &dens, ray, t_max, &table, None, &mut rep)
+            e.march(shared, &dens, ray, t_max, table, None, &mut rep)
         };
-        keep(&mut est, c, one);
+        values[c] = keep(&mut est, c, one);
     }
-    est.lookups += cache.borrow().extra;
+    est.lookups = est.lookups.saturating_add(scratch.cache.borrow().extra);
     est.finish(values);
     est
+}
+
+/// The chromatic batch of a marching estimator: each job on its own stream, as
+/// [`run`] computes it, with its lookups from [`LaneLookups`] at the jobs' SIMD level
+/// (dispatched once per batch), the table of a segment all jobs share built once, and the
+/// record's allocations kept from one job to the next. An estimator whose lookups each
+/// depend on the one before ([`Marching::LANES`] `false`: the cumulative power series) runs
+/// [`run`] per job, as its monochrome batch does.
+pub(crate) fn jobs<const N: usize, E, M>(
+    e: &E,
+    medium: &M,
+    jobs: &Jobs<'_>,
+    out: &mut [ChromaticEstimate<N>],
+) where
+    E: Marching + super::ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+{
+    if !E::LANES {
+        return super::scalar_channel_jobs(e, medium, jobs, out);
+    }
+    super::lanes::dispatch_level(
+        jobs.level(),
+        MarchingLanes {
+            e,
+            medium,
+            jobs,
+            out,
+        },
+    );
+}
+
+/// [`jobs`]'s lane work, run at a level by [`dispatch_level`](super::lanes::dispatch_level).
+struct MarchingLanes<'a, 'j, E, M: ?Sized, const N: usize> {
+    e: &'a E,
+    medium: &'a M,
+    jobs: &'a Jobs<'j>,
+    out: &'a mut [ChromaticEstimate<N>],
+}
+
+impl<E, M, const N: usize> super::lanes::LaneTask for MarchingLanes<'_, '_, E, M, N>
+where
+    E: Marching + super::ChromaticEstimator,
+    M: ChromaticMedium<N> + ?Sized,
+{
+    #[inline(always)]
+    fn run<S: Simd>(self, simd: S) {
+        let MarchingLanes {
+            e,
+            medium,
+            jobs,
+            out,
+        } = self;
+        let shared = SharedRate(medium);
+        let common = jobs.common_segment().map(|(ray, t_max)| {
+            let mut table = ControlTable::empty();
+            prepare_for(e, &mut table, &shared, &ray, t_max, None).map(|()| table)
+        });
+        let mut own = ControlTable::empty();
+        let mut scratch = Scratch::new();
+        for (i, o) in out.iter_mut().enumerate().take(jobs.len()) {
+            let job = jobs.get(i);
+            let table = match &common {
+                Some(table) => table.as_ref().map_err(|est| *est),
+                None => {
+                    own.clear();
+                    prepare_for(e, &mut own, &shared, &job.ray, job.t_max, None).map(|()| &own)
+                }
+            };
+            *o = match table {
+                Ok(table) => {
+                    let lookups = LaneLookups {
+                        medium,
+                        ray: job.ray,
+                        lanes: RayLanes::splat(simd, &job.ray),
+                    };
+                    run_channels(
+                        e,
+                        &shared,
+                        &lookups,
+                        &job.ray,
+                        job.t_max,
+                        table,
+                        &mut scratch,
+                        &mut job.rng(),
+                    )
+                }
+                Err(est) => rejected(est),
+            };
+        }
+    }
+
+    fn fallback(self) {
+        super::scalar_channel_jobs(self.e, self.medium, self.jobs, self.out)
+    }
 }

@@ -377,7 +377,7 @@ chromatic_estimator!(
     SpectralTracking
 );
 chromatic_estimator!(
-    marching::run, scalar_channel_jobs: UnbiasedRayMarching,
+    marching::run, marching::jobs: UnbiasedRayMarching,
     DebiasedRayMarching,
     PowerSeriesCmf,
     PowerSeriesCumulative

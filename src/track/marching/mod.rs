@@ -155,7 +155,7 @@ impl ControlTable {
 
     /// Empty the table, keeping its spill's allocation.
     #[inline]
-    fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.len = 0;
         self.spill.clear();
         self.total = 0.0;
@@ -392,25 +392,35 @@ impl<S: Simd, M: Medium + ?Sized> Densities for LaneDensities<'_, S, M> {
         acc: &mut [f64; BLOCK],
     ) -> u32 {
         let simd = self.lanes.origin.x.simd;
-        let splat = |x: f64| f64x8::splat(simd, x);
-        // `j + l` is exact, so the offset is added once, as in `Comb::at`.
-        let lo = splat(j as f64) + f64x8::simd_from(simd, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
-        let hi = splat(j as f64)
-            + f64x8::simd_from(simd, [8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0]);
-        let (offset, h) = (splat(comb.offset), splat(comb.h));
-        let (start, inv, t0) = (splat(c.start), splat(c.inv), splat(c.t0 as f64));
-        let at = |k: f64x8<S>| t0 + ((offset + k) * h - start) * inv;
-        let t = at(lo)
-            .narrow(at(hi))
-            .max(f32x16::splat(simd, c.t0))
-            .min(f32x16::splat(simd, c.t1));
+        let t = comb_lanes(simd, c, comb, j);
         let (d, bad) = self.lanes(t, (1u64 << n) - 1);
         let (dl, dh) = d.widen();
+        let inv = f64x8::splat(simd, c.inv);
         let (al, ah) = acc.split_at_mut(8);
         (f64x8::from_slice(simd, al) + dl * inv).store_slice(al);
         (f64x8::from_slice(simd, ah) + dh * inv).store_slice(ah);
         bad
     }
+}
+
+/// The distances of the comb points `j..j + 16` inside segment `c`: [`comb_point`]'s
+/// products and sums on two `f64x8` (IEEE operations, correctly rounded, unfused, and the
+/// narrowing rounds to nearest as `as f32` does), so bitwise the scalar points. The lanes
+/// past the comb's end hold points of the segment too (clamped into it).
+#[inline(always)]
+pub(crate) fn comb_lanes<S: Simd>(simd: S, c: &ControlSegment, comb: &Comb, j: u32) -> f32x16<S> {
+    let splat = |x: f64| f64x8::splat(simd, x);
+    // `j + l` is exact, so the offset is added once, as in `Comb::at`.
+    let lo = splat(j as f64) + f64x8::simd_from(simd, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+    let hi =
+        splat(j as f64) + f64x8::simd_from(simd, [8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0]);
+    let (offset, h) = (splat(comb.offset), splat(comb.h));
+    let (start, inv, t0) = (splat(c.start), splat(c.inv), splat(c.t0 as f64));
+    let at = |k: f64x8<S>| t0 + ((offset + k) * h - start) * inv;
+    at(lo)
+        .narrow(at(hi))
+        .max(f32x16::splat(simd, c.t0))
+        .min(f32x16::splat(simd, c.t1))
 }
 
 /// Count `n` lookups of which those in the bitmask `bad` were invalid.
@@ -440,7 +450,7 @@ impl Comb {
 /// The distance of comb point `j`, inside segment `c` that holds it. The lanes
 /// ([`LaneDensities::comb_add`]) compute the same products and sums.
 #[inline(always)]
-fn comb_point(c: &ControlSegment, comb: &Comb, j: u32) -> f32 {
+pub(crate) fn comb_point(c: &ControlSegment, comb: &Comb, j: u32) -> f32 {
     to_distance(c, comb.at(j))
 }
 
