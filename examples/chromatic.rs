@@ -8,6 +8,7 @@
 //! taskset -c 1 cargo run --release --example chromatic -- --quick # 20000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts          # 1000000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts --quick  # 100000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts --marching  # 1000000
 //! ```
 //!
 //! # The batch's two layouts (`--layouts`)
@@ -292,6 +293,19 @@ fn cloud() -> ChromaticVoxelGrid<3> {
     .expect("a valid grid")
 }
 
+/// `batch::estimate_channels_stats_with` of `e`.
+fn stats<E: ChromaticEstimator, M: ChromaticMedium<3>>(
+    engine: Engine,
+    e: &E,
+    m: &M,
+    ray: &Ray,
+    t: f32,
+    n: u64,
+    seed: u64,
+) -> Result<[batch::Stats; 3], batch::BatchError> {
+    batch::estimate_channels_stats_with(engine, e, m, ray, t, n, seed)
+}
+
 /// `batch::estimate_channels_stats_with(engine, ...)` of `w`: per channel the means, the
 /// mean lookups, and the best seconds per estimate over `WINDOWS` windows of `n / WINDOWS`.
 fn layout_run<M: ChromaticMedium<3>>(
@@ -308,52 +322,32 @@ fn layout_run<M: ChromaticMedium<3>>(
         let per = n / WINDOWS;
         let start = Instant::now();
         let s = match w {
-            Which::Ratio => batch::estimate_channels_stats_with(
+            Which::Ratio => stats(engine, &RatioTracking::new(), m, ray, t, per, k),
+            Which::Residual => stats(engine, &ResidualRatioTracking::new(), m, ray, t, per, k),
+            Which::NextFlightRatio => {
+                stats(engine, &NextFlightRatioTracking::new(), m, ray, t, per, k)
+            }
+            Which::Delta => stats(engine, &DeltaTracking::new(), m, ray, t, per, k),
+            Which::Spectral => stats(engine, &SpectralTracking::new(), m, ray, t, per, k),
+            Which::SpectralMax => stats(
                 engine,
-                &RatioTracking::new(),
+                &SpectralTracking::new().with_norm(SpectralNorm::Maximum),
                 m,
                 ray,
                 t,
                 per,
                 k,
             ),
-            Which::Residual => batch::estimate_channels_stats_with(
-                engine,
-                &ResidualRatioTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::NextFlightRatio => batch::estimate_channels_stats_with(
-                engine,
-                &NextFlightRatioTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::Delta => batch::estimate_channels_stats_with(
-                engine,
-                &DeltaTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::Spectral => batch::estimate_channels_stats_with(
-                engine,
-                &SpectralTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            _ => unreachable!("only the trackers have a lane layout"),
+            Which::UnbiasedMarching => {
+                stats(engine, &UnbiasedRayMarching::default(), m, ray, t, per, k)
+            }
+            Which::DebiasedMarching => {
+                stats(engine, &DebiasedRayMarching::default(), m, ray, t, per, k)
+            }
+            Which::SeriesCmf => stats(engine, &PowerSeriesCmf::default(), m, ray, t, per, k),
+            Which::SeriesCumulative => {
+                stats(engine, &PowerSeriesCumulative::new(), m, ray, t, per, k)
+            }
         }
         .expect("valid input");
         best = best.min(start.elapsed().as_secs_f64() / per as f64);
@@ -379,7 +373,11 @@ fn compare_layouts<M: ChromaticMedium<3>>(name: &str, w: Which, m: &M, ray: &Ray
 
 /// The `--layouts` section: (a) 16 walks of 3 channels on the SIMD lanes against (b) one
 /// scalar walk with the channels side by side, both through the batch API.
-fn layouts(n: u64) {
+///
+/// With `marching`, only the power series and ray marching: (a) their chromatic lanes (a
+/// block of comb points or sure terms per `densities_lanes` call, every channel from one
+/// lookup) against (b) their scalar chromatic estimate per job.
+fn layouts(n: u64, marching: bool) {
     let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
     let sigma = [0.5f32, 1.0, 2.0];
     let fog = ChromaticHomogeneous::new(sigma.map(|s| 4.0 * s)).expect("valid densities");
@@ -401,16 +399,23 @@ fn layouts(n: u64) {
         Which::Delta,
         Which::Spectral,
     ];
-    for w in trackers {
+    let marchers = [
+        Which::SeriesCumulative,
+        Which::SeriesCmf,
+        Which::UnbiasedMarching,
+        Which::DebiasedMarching,
+    ];
+    let rows: &[Which] = if marching { &marchers } else { &trackers };
+    for &w in rows {
         compare_layouts("RGB fog x4", w, &fog, &ray, 1.0, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("tinted sin2", w, &tinted, &ray, 1.0, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("chromatic cloud", w, &grid, &diag, f32::INFINITY, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("tinted cloud", w, &tinted_cloud, &diag, f32::INFINITY, n);
     }
 }
@@ -419,7 +424,8 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let n = if quick { 20_000 } else { 200_000 };
     if std::env::args().any(|a| a == "--layouts") {
-        layouts(if quick { 100_000 } else { 1_000_000 });
+        let marching = std::env::args().any(|a| a == "--marching");
+        layouts(if quick { 100_000 } else { 1_000_000 }, marching);
         return;
     }
     let all = [

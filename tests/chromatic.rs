@@ -1181,6 +1181,73 @@ fn lanes_and_scalar_path_take_the_same_walks() {
     }
 }
 
+/// The power series and ray marching on the lanes compute what their scalar chromatic
+/// path computes: the same draws, the same points (the lanes place a comb's points with the
+/// scalar path's correctly rounded operations) and the same sums, so wherever the medium's
+/// lane lookups are bitwise its scalar ones (voxel grids, ramps, tinted grids) the lanes
+/// give bitwise the scalar estimates, values and counts, per ray and for the shared segment
+/// of `estimate_channels_stats`. (Where the lane lookups differ by a few ulps, as `sin2`'s,
+/// the two paths agree in distribution: `lanes_and_scalar_path_agree_in_distribution`.)
+#[test]
+fn marching_lanes_are_the_scalar_path_bitwise_where_lookups_are() {
+    let grid = ChromaticVoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        [
+            1.0 + 3.0 * p.x,
+            0.2 + 5.0 * (5.0 * p.y).sin().powi(2),
+            if p.z > 0.5 { 4.0 } else { 0.1 },
+        ]
+    })
+    .unwrap();
+    let mono = VoxelGrid::from_fn([12, 12, 12], Aabb::unit(), |p| {
+        0.5 + 3.0 * (4.0 * p.x).sin().powi(2) * (0.5 + p.y) + 2.0 * p.z
+    })
+    .unwrap();
+    let tinted = TintedMedium::new(&mono, [0.3, 1.0, 1.7]).unwrap();
+    let ramps = ChannelStack::new([mild_ramp(), steep_ramp(), steeper_ramp()]);
+    let marching = [
+        Est::UnbiasedMarching,
+        Est::DebiasedMarching,
+        Est::SeriesCmf,
+        Est::SeriesCumulative,
+    ];
+    let (grid, tinted, ramps) = (Erased3(&grid), Erased3(&tinted), Erased3(&ramps));
+    let cases: [(&str, &Erased3, Ray, f32); 3] = [
+        ("voxel grid", &grid, diagonal_ray(), 2.0),
+        ("tinted voxel grid", &tinted, diagonal_ray(), f32::INFINITY),
+        ("ramp stack", &ramps, ray_x(), 1.0),
+    ];
+    for (name, m, ray, t_max) in cases {
+        let rays = fan(&ray, 600);
+        let t = vec![t_max; rays.len()];
+        for est in marching {
+            for level in levels() {
+                let lanes = Engine::Lanes(level);
+                let a = est.batch(Engine::Scalar, m, &rays, &t, 21);
+                let b = est.batch(lanes, m, &rays, &t, 21);
+                assert_eq!(
+                    chromatic_bits(&a),
+                    chromatic_bits(&b),
+                    "{name}, {est:?}, {level:?}"
+                );
+                assert!(
+                    a.iter().all(|e| e.lookups > 0),
+                    "{name}, {est:?}: no lookup"
+                );
+                let n = batch::BATCH as u64 + 200;
+                let a = est.stats(Engine::Scalar, m, &ray, t_max, n, 4);
+                let b = est.stats(lanes, m, &ray, t_max, n, 4);
+                for c in 0..3 {
+                    assert_eq!(
+                        stats_bits(&a[c]),
+                        stats_bits(&b[c]),
+                        "{name}, {est:?}, {level:?}, channel {c}"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn lanes_and_scalar_path_agree_in_distribution() {
     let n = 20_000;
