@@ -1541,6 +1541,98 @@ fn rgb_cloud() -> nulltrack::ChromaticVdbGrid {
         .unwrap()
 }
 
+/// `g.densities_lanes` at `pts`, 16 at a time on `simd`, with the lanes of `mask` active.
+fn densities_lanes_at<S: fearless_simd::Simd>(
+    simd: S,
+    g: &nulltrack::ChromaticVdbGrid,
+    pts: &[Vec3],
+    mask: u16,
+) -> Vec<[f32; 3]> {
+    use fearless_simd::{SimdMask, mask32x16};
+    use nulltrack::medium::ChromaticMedium;
+    use nulltrack::simd::Vec3x16;
+    let mut out = Vec::with_capacity(pts.len());
+    for chunk in pts.chunks(16) {
+        let p = Vec3x16::from_fn(simd, |l| chunk.get(l).copied().unwrap_or(Vec3::ZERO));
+        let active = mask32x16::from_bitmask(simd, mask as u64 & ((1u64 << chunk.len()) - 1));
+        let d = g.densities_lanes(&p, active);
+        let d: [[f32; 16]; 3] = [d[0].into(), d[1].into(), d[2].into()];
+        out.extend((0..chunk.len()).map(|l| [d[0][l], d[1][l], d[2][l]]));
+    }
+    out
+}
+
+/// The Vec3 grids' lane lookups (one descent for the three channels where their slots
+/// agree, each channel's own lane lookup where they do not) are bitwise the scalar
+/// `densities`, at every SIMD level, inside leaves, across node planes, in tiles and
+/// background, at NaN and far away.
+#[test]
+fn vec3_lane_densities_are_bitwise_the_scalar_densities() {
+    use nulltrack::ChromaticVdbGrid;
+    use nulltrack::medium::ChromaticMedium;
+    let cases = [
+        (
+            "rgb_blosc.vdb",
+            ChromaticVdbGrid::open(fixture("rgb_blosc.vdb")).unwrap(),
+        ),
+        (
+            "rgb_half.vdb",
+            ChromaticVdbGrid::open(fixture("rgb_half.vdb")).unwrap(),
+        ),
+        ("rgb cloud", rgb_cloud()),
+    ];
+    for (name, g) in cases {
+        let (lo, hi) = world_box(&cloud(), g.channel(0), 12.0);
+        let (lo, hi) = if name == "rgb cloud" {
+            (lo, hi)
+        } else {
+            let ([a, b, c], [d, e, f]) = g.index_bounds().unwrap();
+            let (s, t) = (g.voxel_size(), g.translation());
+            let w = |i: i32, k: usize| (t[k] + s[k] * i as f64) as f32;
+            let pad = Vec3::from(s.map(|x| 4.0 * x as f32));
+            (
+                Vec3::new(w(a, 0), w(b, 1), w(c, 2)) - pad,
+                Vec3::new(w(d, 0), w(e, 1), w(f, 2)) + pad,
+            )
+        };
+        let mut r = rng(name);
+        let mut pts: Vec<Vec3> = (0..60_000).map(|_| point_in(&mut r, lo, hi)).collect();
+        // Points on the planes between voxels, leaves and regions.
+        let h = Vec3::from(g.voxel_size().map(|s| s as f32));
+        let t = Vec3::from(g.translation().map(|s| s as f32));
+        for i in -80..200 {
+            for j in [-9, -1, 0, 7, 8, 15, 16, 127, 128] {
+                let u = Vec3::new(i as f32 * 0.5, j as f32, (i % 8) as f32 + 0.25);
+                pts.push(t + u * h);
+                pts.push(t + Vec3::new(u.y, u.x, u.z) * h);
+            }
+        }
+        pts.extend([Vec3::NAN, Vec3::INFINITY, Vec3::new(1e30, 0.0, 0.0)]);
+        let mut nonzero = 0;
+        for level in levels() {
+            for mask in [u16::MAX, 0b1010_0110_0101_1001] {
+                let lanes = dispatch!(level, simd => densities_lanes_at(simd, &g, &pts, mask));
+                for (l, (p, d)) in pts.iter().zip(&lanes).enumerate() {
+                    if mask >> (l % 16) & 1 == 0 {
+                        continue;
+                    }
+                    let s = g.densities(*p);
+                    nonzero += s.iter().any(|&x| x > 0.0) as usize;
+                    assert_eq!(
+                        d.map(f32::to_bits),
+                        s.map(f32::to_bits),
+                        "{name} at {level:?}, {p}: lanes {d:?} scalar {s:?}"
+                    );
+                }
+            }
+        }
+        assert!(
+            nonzero > pts.len() / 10,
+            "{name}: {nonzero} points with density"
+        );
+    }
+}
+
 /// For random rays and every kind of majorants, over a file's Vec3 grid and `rgb_cloud`: at
 /// random distances and at both ends of every segment, every channel's density lies within
 /// its own bounds (`<= bounds[c]`, `|density - controls[c]| <= residuals[c]`), the shared

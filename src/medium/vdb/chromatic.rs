@@ -1,9 +1,12 @@
 //! [`ChromaticVdbGrid`]: a sparse Vec3 grid as a three-channel [`ChromaticMedium`].
 
 use super::raw::{IndexToWorld, RawGrid, RawLeaf, RawTile};
-use super::{VdbError, VdbGrid, VdbMajorantKind, VdbMajorants, read};
+use super::tree::Top;
+use super::{VdbError, VdbGrid, VdbMajorantKind, VdbMajorants, lanes_of, read};
 use crate::Ray;
 use crate::medium::{ChannelStack, ChromaticMedium, Medium, SegmentUse, StackMajorants};
+use crate::simd::Vec3x16;
+use fearless_simd::{Simd, SimdBase, f32x16, mask32x16};
 use glam::Vec3;
 use std::fmt;
 use std::path::Path;
@@ -69,6 +72,19 @@ pub struct ChromaticVdbGrid {
     /// Whether the channels' frames and stored blocks are the same (they are, built from the
     /// same nodes and map): then a lookup locates the point and finds its block once.
     shared: bool,
+    /// Whether, besides, the channels' top slots and region tables are bitwise the same
+    /// (the same constant slots, edge flags included): then a lane lookup descends once for
+    /// all three channels, in constant regions too.
+    lanes_shared: bool,
+}
+
+/// Whether `a` and `b` have bitwise the same top slots and region tables.
+fn same_slots(a: &VdbGrid, b: &VdbGrid) -> bool {
+    let top = match (&a.tree.top, &b.tree.top) {
+        (Top::Dense { dims, slots }, Top::Dense { dims: d, slots: s }) => dims == d && slots == s,
+        _ => false,
+    };
+    top && a.tree.tables == b.tree.tables && a.gathers == b.gathers
 }
 
 /// Whether a point has the same frame coordinates in `a` as in `b`, and block `k` holds the
@@ -90,9 +106,13 @@ impl ChromaticVdbGrid {
     fn of(channels: [VdbGrid; 3]) -> ChromaticVdbGrid {
         let shared =
             same_frame(&channels[0], &channels[1]) && same_frame(&channels[0], &channels[2]);
+        let lanes_shared = shared
+            && same_slots(&channels[0], &channels[1])
+            && same_slots(&channels[0], &channels[2]);
         ChromaticVdbGrid {
             stack: ChannelStack::new(channels),
             shared,
+            lanes_shared,
         }
     }
 }
@@ -281,6 +301,40 @@ impl ChromaticMedium<3> for ChromaticVdbGrid {
         }
     }
 
+    /// As [`densities`](Self::densities) on 16 lanes, bitwise: where the channels share
+    /// their slots (grids read from one Vec3 grid do), one descent per lane (the frame
+    /// coordinates, the top and table slots, the block) serves the three channels, each
+    /// gathering and interpolating its own eight voxels or constant
+    /// ([`VdbGrid::density_lanes`]'s steps); the lanes on the edge of a constant region next
+    /// to a different neighbour are looked up one by one. Otherwise each channel's own lane
+    /// lookup.
+    #[inline(always)]
+    fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; 3] {
+        let [r, g, b] = self.stack.channels();
+        if self.lanes_shared
+            && let Some((out, bits)) = lanes_of([r, g, b], p, active)
+        {
+            if bits == 0 {
+                return out;
+            }
+            let mut lanes: [[f32; 16]; 3] = out.map(Into::into);
+            for l in 0..16 {
+                if bits >> l & 1 != 0 {
+                    let d = self.densities(p.lane(l));
+                    for c in 0..3 {
+                        lanes[c][l] = d[c];
+                    }
+                }
+            }
+            return lanes.map(|x| f32x16::from_slice(p.x.simd, &x));
+        }
+        [
+            r.density_lanes(p, active),
+            g.density_lanes(p, active),
+            b.density_lanes(p, active),
+        ]
+    }
+
     #[inline]
     fn majorants(&self, ray: &Ray, t_max: f32) -> Self::Majorants<'_> {
         self.stack.majorants(ray, t_max)
@@ -299,5 +353,39 @@ impl ChromaticMedium<3> for ChromaticVdbGrid {
             *o = g.optical_depth(ray, t_max)?;
         }
         Some(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Which lane lookup a Vec3 grid takes.
+    use super::ChromaticVdbGrid;
+
+    /// A leaf at the origin and a tile beside it, every channel of its own values.
+    fn grid(tile: [f32; 3]) -> ChromaticVdbGrid {
+        let values = Box::new(std::array::from_fn(|n| {
+            let x = (n >> 6) as f32;
+            [x, 1.0, 2.0 * x]
+        }));
+        ChromaticVdbGrid::from_leaves(
+            [0.0; 3],
+            [1.0; 3],
+            [0.0; 3],
+            vec![([0, 0, 0], values)],
+            vec![([128, 0, 0], 7, tile)],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn channels_of_one_topology_share_the_lane_descent() {
+        // Tiles of distinct values in every channel: the same constant slots and edges.
+        let g = grid([1.0, 2.0, 3.0]);
+        assert!(g.shared && g.lanes_shared);
+        // A tile equal to the background in one channel only: that channel's tree has no
+        // edge where the others have one, so the lanes descend per channel.
+        let g = grid([0.0, 2.0, 3.0]);
+        assert!(g.shared);
+        assert!(!g.lanes_shared);
     }
 }

@@ -504,6 +504,86 @@ fn gather_u32<S: Simd>(data: &[u32], idx: u32x16<S>) -> u32x16<S> {
     gather(view, idx).bitcast()
 }
 
+/// The lane lookup of `grids`, `K` trees of one topology (the first's frame, top slots and
+/// region tables serve all: every tree's slots are bitwise the first's, which the caller
+/// guarantees), as [`VdbGrid::density_lanes`] computes it: the frame coordinates, the top
+/// slot, the table slot and the block index found once from `grids[0]`, then each tree's
+/// eight voxels (or constant) gathered and interpolated. Bitwise each tree's scalar
+/// `density`, except in the lanes of the returned bitmask (on the edge of a constant region
+/// next to a different neighbour), which the caller looks up one by one. `None` when the
+/// first tree has no flat top or cannot be gathered from.
+#[inline(always)]
+pub(super) fn lanes_of<S: Simd, const K: usize>(
+    grids: [&VdbGrid; K],
+    p: &Vec3x16<S>,
+    active: mask32x16<S>,
+) -> Option<([f32x16<S>; K], u32)> {
+    let simd = p.x.simd;
+    let first = grids[0];
+    let Top::Dense { dims, slots } = &first.tree.top else {
+        return None;
+    };
+    if !first.gathers {
+        return None;
+    }
+    let t = &first.tree;
+    let zero = f32x16::splat(simd, 0.0);
+    let (w, s, e) = (first.frame_world, first.inv_voxel, first.frame_extent);
+    let vx = (p.x - w.x) * s.x;
+    let vy = (p.y - w.y) * s.y;
+    let vz = (p.z - w.z) * s.z;
+    let inside = vx.simd_ge(zero)
+        & vy.simd_ge(zero)
+        & vz.simd_ge(zero)
+        & vx.simd_lt(e.x)
+        & vy.simd_lt(e.y)
+        & vz.simd_lt(e.z);
+    let (vx, vy, vz) = (
+        inside.select(vx, zero),
+        inside.select(vy, zero),
+        inside.select(vz, zero),
+    );
+    let (cx, cy, cz): (i32x16<S>, i32x16<S>, i32x16<S>) = (vx.to_int(), vy.to_int(), vz.to_int());
+    let fx = vx - cx.to_float::<f32x16<S>>();
+    let fy = vy - cy.to_float::<f32x16<S>>();
+    let fz = vz - cz.to_float::<f32x16<S>>();
+    let region = ((cx >> 7) * dims[1] as i32 + (cy >> 7)) * dims[2] as i32 + (cz >> 7);
+    let rs = gather_u32(slots, region.bitcast());
+    let konst = u32x16::splat(simd, CONST);
+    let in_table = rs.simd_lt(konst);
+    let table = in_table.select(rs, u32x16::splat(simd, 0));
+    let local: i32x16<S> = ((cx >> 3) & 15) << 8 | ((cy >> 3) & 15) << 4 | ((cz >> 3) & 15);
+    let bs = gather_u32(&t.tables, (table << 12) | local.bitcast::<u32x16<S>>());
+    let slot = in_table.select(bs, rs);
+    let is_block = slot.simd_lt(konst);
+    let block = is_block.select(slot, u32x16::splat(simd, 0));
+    let within: i32x16<S> = (cx & 7) * 81 + (cy & 7) * 9 + (cz & 7);
+    let q = block * BLOCK_LEN as u32 + within.bitcast::<u32x16<S>>();
+    #[inline(always)]
+    fn lerp<S: Simd>(a: f32x16<S>, b: f32x16<S>, t: f32x16<S>) -> f32x16<S> {
+        a + (b - a) * t
+    }
+    let mut out = [zero; K];
+    for (o, g) in out.iter_mut().zip(grids) {
+        let [(a000, a001), (a010, a011), (a100, a101), (a110, a111)] =
+            gather_pairs(&g.tree.blocks, q, [0, 9, 81, 90]);
+        let c00 = lerp(a000, a001, fz);
+        let c01 = lerp(a010, a011, fz);
+        let c10 = lerp(a100, a101, fz);
+        let c11 = lerp(a110, a111, fz);
+        let tri = lerp(lerp(c00, c01, fy), lerp(c10, c11, fy), fx);
+        let value = gather(&g.tree.consts, slot & VALUE);
+        let v = is_block.select(tri, value);
+        *o = inside.select(v, f32x16::splat(simd, g.background));
+    }
+    // The edges of constant regions next to a different neighbour.
+    let m = in_table.select(i32x16::splat(simd, 7), i32x16::splat(simd, 127));
+    let on_edge = (cx & m).simd_eq(m) | (cy & m).simd_eq(m) | (cz & m).simd_eq(m);
+    let flagged = (slot & EDGE).simd_ne(u32x16::splat(simd, 0));
+    let slow = flagged & on_edge & inside & active;
+    Some((out, fearless_simd::SimdMask::to_bitmask(slow) as u32))
+}
+
 impl fmt::Debug for VdbGrid {
     /// The grid's shape, not its values.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -534,67 +614,9 @@ impl Medium for VdbGrid {
     /// are looked up one by one.
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
-        let simd = p.x.simd;
-        let Top::Dense { dims, slots } = &self.tree.top else {
+        let Some(([out], bits)) = lanes_of([self], p, active) else {
             return density_per_lane(p, active, |q| self.density(q));
         };
-        if !self.gathers {
-            return density_per_lane(p, active, |q| self.density(q));
-        }
-        let t = &self.tree;
-        let zero = f32x16::splat(simd, 0.0);
-        let (w, s, e) = (self.frame_world, self.inv_voxel, self.frame_extent);
-        let vx = (p.x - w.x) * s.x;
-        let vy = (p.y - w.y) * s.y;
-        let vz = (p.z - w.z) * s.z;
-        let inside = vx.simd_ge(zero)
-            & vy.simd_ge(zero)
-            & vz.simd_ge(zero)
-            & vx.simd_lt(e.x)
-            & vy.simd_lt(e.y)
-            & vz.simd_lt(e.z);
-        let (vx, vy, vz) = (
-            inside.select(vx, zero),
-            inside.select(vy, zero),
-            inside.select(vz, zero),
-        );
-        let (cx, cy, cz): (i32x16<S>, i32x16<S>, i32x16<S>) =
-            (vx.to_int(), vy.to_int(), vz.to_int());
-        let fx = vx - cx.to_float::<f32x16<S>>();
-        let fy = vy - cy.to_float::<f32x16<S>>();
-        let fz = vz - cz.to_float::<f32x16<S>>();
-        let region = ((cx >> 7) * dims[1] as i32 + (cy >> 7)) * dims[2] as i32 + (cz >> 7);
-        let rs = gather_u32(slots, region.bitcast());
-        let konst = u32x16::splat(simd, CONST);
-        let in_table = rs.simd_lt(konst);
-        let table = in_table.select(rs, u32x16::splat(simd, 0));
-        let local: i32x16<S> = ((cx >> 3) & 15) << 8 | ((cy >> 3) & 15) << 4 | ((cz >> 3) & 15);
-        let bs = gather_u32(&t.tables, (table << 12) | local.bitcast::<u32x16<S>>());
-        let slot = in_table.select(bs, rs);
-        let is_block = slot.simd_lt(konst);
-        let block = is_block.select(slot, u32x16::splat(simd, 0));
-        let within: i32x16<S> = (cx & 7) * 81 + (cy & 7) * 9 + (cz & 7);
-        let q = block * BLOCK_LEN as u32 + within.bitcast::<u32x16<S>>();
-        let [(a000, a001), (a010, a011), (a100, a101), (a110, a111)] =
-            gather_pairs(&t.blocks, q, [0, 9, 81, 90]);
-        #[inline(always)]
-        fn lerp<S: Simd>(a: f32x16<S>, b: f32x16<S>, t: f32x16<S>) -> f32x16<S> {
-            a + (b - a) * t
-        }
-        let c00 = lerp(a000, a001, fz);
-        let c01 = lerp(a010, a011, fz);
-        let c10 = lerp(a100, a101, fz);
-        let c11 = lerp(a110, a111, fz);
-        let tri = lerp(lerp(c00, c01, fy), lerp(c10, c11, fy), fx);
-        let value = gather(&t.consts, slot & VALUE);
-        let v = is_block.select(tri, value);
-        let out = inside.select(v, f32x16::splat(simd, self.background));
-        // The edges of constant regions next to a different neighbour.
-        let m = in_table.select(i32x16::splat(simd, 7), i32x16::splat(simd, 127));
-        let on_edge = (cx & m).simd_eq(m) | (cy & m).simd_eq(m) | (cz & m).simd_eq(m);
-        let flagged = (slot & EDGE).simd_ne(u32x16::splat(simd, 0));
-        let slow = flagged & on_edge & inside & active;
-        let bits = fearless_simd::SimdMask::to_bitmask(slow);
         if bits == 0 {
             return out;
         }
@@ -604,7 +626,7 @@ impl Medium for VdbGrid {
                 *x = self.density(p.lane(l));
             }
         }
-        f32x16::from_slice(simd, &lanes)
+        f32x16::from_slice(p.x.simd, &lanes)
     }
 
     #[inline]
