@@ -9,6 +9,7 @@
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts          # 1000000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts --quick  # 100000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts --marching  # 1000000
+//! taskset -c 1 cargo run --release --example chromatic -- --vdb   # 2^20 lookups
 //! ```
 //!
 //! # The batch's two layouts (`--layouts`)
@@ -420,9 +421,118 @@ fn layouts(n: u64, marching: bool) {
     }
 }
 
+/// `f` on `pts` 16 at a time, the best seconds per point over `WINDOWS` runs, and the sum
+/// of the densities (so that no lookup is optimised away).
+fn time_points(pts: &[Vec3], mut f: impl FnMut(&[Vec3]) -> f32) -> (f64, f32) {
+    let mut best = f64::INFINITY;
+    let mut sum = 0.0;
+    for _ in 0..WINDOWS {
+        let start = Instant::now();
+        sum = pts.chunks(16).map(&mut f).sum();
+        best = best.min(start.elapsed().as_secs_f64() / pts.len() as f64);
+    }
+    (best, sum)
+}
+
+/// [`time_points`] of a lane lookup of all 3 channels at `simd`'s level, every lane active.
+#[inline(always)]
+fn time_lanes<S: nulltrack::simd::fearless_simd::Simd>(
+    simd: S,
+    pts: &[Vec3],
+    f: impl Fn(
+        &nulltrack::simd::Vec3x16<S>,
+        nulltrack::simd::fearless_simd::mask32x16<S>,
+    ) -> [nulltrack::simd::fearless_simd::f32x16<S>; 3],
+) -> (f64, f32) {
+    use nulltrack::simd::fearless_simd::{SimdMask, mask32x16};
+    let m = mask32x16::from_bitmask(simd, 0xffff);
+    time_points(pts, |q| {
+        let p = nulltrack::simd::Vec3x16::from_fn(simd, |l| q[l]);
+        let d: [[f32; 16]; 3] = f(&p, m).map(Into::into);
+        d.iter().flatten().sum()
+    })
+}
+
+/// The `--vdb` section: the cost of one lookup of every channel of a Vec3 grid
+/// (`tests/data/vdb/rgb_blosc.vdb`), at points uniform in its index box with a margin, as
+/// `ChromaticVdbGrid::densities_lanes` (one descent for the three channels) and as three
+/// monochrome `VdbGrid::density_lanes` of its channels; on 16 lanes at the CPU's level and
+/// point by point; and the per-lane default a `ChromaticMedium` without an override gets
+/// (`densities_per_lane`, what the grid did before it had one).
+fn vdb_lookups(n: usize) {
+    use nulltrack::ChromaticVdbGrid;
+    use nulltrack::medium::densities_per_lane;
+    use nulltrack::simd::fearless_simd::{Level, dispatch};
+    use rand::RngExt;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/vdb/rgb_blosc.vdb");
+    let g = ChromaticVdbGrid::open(path).expect("the fixture");
+    let ch = [g.channel(0), g.channel(1), g.channel(2)];
+    let ([a, b, c], [d, e, f]) = g.index_bounds().expect("a grid with content");
+    let (s, t) = (g.voxel_size(), g.translation());
+    let w = |i: i32, k: usize, pad: f64| (t[k] + s[k] * (i as f64 + pad)) as f32;
+    let (lo, hi) = (
+        Vec3::new(w(a, 0, -2.0), w(b, 1, -2.0), w(c, 2, -2.0)),
+        Vec3::new(w(d, 0, 3.0), w(e, 1, 3.0), w(f, 2, 3.0)),
+    );
+    let mut rng = Pcg64::seed_from_u64(3);
+    let pts: Vec<Vec3> = (0..n)
+        .map(|_| lo + (hi - lo) * Vec3::new(rng.random(), rng.random(), rng.random()))
+        .collect();
+    let level = Level::new();
+    let (chromatic_lanes, s1) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
+        g.densities_lanes(p, m)
+    }));
+    let (mono_lanes, s2) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
+        [ch[0].density_lanes(p, m), ch[1].density_lanes(p, m), ch[2].density_lanes(p, m)]
+    }));
+    let (per_lane, s3) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
+        densities_per_lane(p, m, |x| g.densities(x))
+    }));
+    let (chromatic_scalar, s4) = time_points(&pts, |q| {
+        q.iter().map(|&p| g.densities(p).iter().sum::<f32>()).sum()
+    });
+    let (mono_scalar, s5) = time_points(&pts, |q| {
+        q.iter()
+            .map(|&p| ch.iter().map(|c| c.density(p)).sum::<f32>())
+            .sum()
+    });
+    let sums = [s1, s2, s3, s4, s5];
+    println!(
+        "{n} points in the index box of {path} (with a margin), ns per point, all 3 channels\n"
+    );
+    println!("| lookup | lanes (16 a call) | point by point |");
+    println!("| --- | --- | --- |");
+    let ns = |x: f64| x * 1e9;
+    println!(
+        "| ChromaticVdbGrid::densities(_lanes) | {:.1} | {:.1} |",
+        ns(chromatic_lanes),
+        ns(chromatic_scalar)
+    );
+    println!(
+        "| 3 x VdbGrid::density(_lanes) | {:.1} | {:.1} |",
+        ns(mono_lanes),
+        ns(mono_scalar)
+    );
+    println!(
+        "| densities_per_lane (no override) | {:.1} | |",
+        ns(per_lane)
+    );
+    println!(
+        "\nratios: 3 mono lanes / chromatic lanes {:.2}; per-lane default / chromatic lanes {:.2}; \
+         chromatic scalar / chromatic lanes {:.2} (sums {sums:?})",
+        mono_lanes / chromatic_lanes,
+        per_lane / chromatic_lanes,
+        chromatic_scalar / chromatic_lanes,
+    );
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let n = if quick { 20_000 } else { 200_000 };
+    if std::env::args().any(|a| a == "--vdb") {
+        vdb_lookups(if quick { 1 << 16 } else { 1 << 20 });
+        return;
+    }
     if std::env::args().any(|a| a == "--layouts") {
         let marching = std::env::args().any(|a| a == "--marching");
         layouts(if quick { 100_000 } else { 1_000_000 }, marching);
