@@ -56,6 +56,44 @@
 //! bookkeeping) is all there is. The batch API's default is therefore the lanes for every
 //! tracker and spectral tracking; `Engine::Scalar` remains for lookup-free walks.
 //!
+//! ## The power series and ray marching (`--layouts --marching`)
+//!
+//! Their lanes are across one estimate's lookups (a block of up to 16 comb points or sure
+//! terms per `densities_lanes` call, every channel from that lookup, channel 0's draws and
+//! lookups replayed to the others), against (b) their scalar chromatic estimate per job.
+//! From `taskset -c 1 cargo run --release --example chromatic -- --layouts --marching
+//! --quick` (100000 estimates a row, AVX2, the shared EPYC at a load of about 7 on its 2
+//! cores; one run, ratios only):
+//!
+//! | medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) |
+//! | --- | --- | --- | --- | --- | --- |
+//! | RGB fog x4 | SeriesCumulative | 16.6 | 1421 | 1419 | 1.00 |
+//! | RGB fog x4 | SeriesCmf | 16.8 | 1255 | 1808 | 1.44 |
+//! | RGB fog x4 | UnbiasedMarching | 17.2 | 796 | 989 | 1.24 |
+//! | RGB fog x4 | DebiasedMarching | 9.0 | 401 | 654 | 1.63 |
+//! | tinted sin2 | SeriesCumulative | 14.8 | 2310 | 2205 | 0.95 |
+//! | tinted sin2 | SeriesCmf | 13.7 | 1421 | 1858 | 1.31 |
+//! | tinted sin2 | UnbiasedMarching | 14.5 | 687 | 1419 | 2.07 |
+//! | tinted sin2 | DebiasedMarching | 6.8 | 530 | 902 | 1.70 |
+//! | chromatic cloud | SeriesCumulative | 1277.3 | 388866 | 499400 | 1.28 |
+//! | chromatic cloud | SeriesCmf | 532.7 | 111741 | 172212 | 1.54 |
+//! | chromatic cloud | UnbiasedMarching | 492.8 | 144048 | 138551 | 0.96 |
+//! | chromatic cloud | DebiasedMarching | 532.4 | 122800 | 101127 | 0.82 |
+//! | tinted cloud | SeriesCumulative | 642.0 | 138742 | 169800 | 1.22 |
+//! | tinted cloud | SeriesCmf | 281.4 | 56840 | 59559 | 1.05 |
+//! | tinted cloud | UnbiasedMarching | 257.6 | 28799 | 35032 | 1.22 |
+//! | tinted cloud | DebiasedMarching | 268.4 | 25549 | 34953 | 1.37 |
+//!
+//! The cumulative power series runs the scalar estimate on both (its every lookup depends
+//! on the one before): its rows measure the noise and the kept allocations, 0.95 to 1.28.
+//! The lanes gain most where a lookup is cheap to vectorise (`sin2`, 1.3 to 2.1 times);
+//! on the grids the AVX2 gathers of this CPU cost about what scalar loads do (the
+//! monochrome ray marching's lanes on one channel of the cloud: 1.1 times its scalar
+//! path), and the per-estimate work the lanes do not touch, `N` runs of the roulette and
+//! pivoted series and the record's replay, bounds the gain (in a separate run the
+//! chromatic lanes cost 5 to 9 times one monochrome lane estimate on `sin2`, for 3
+//! channels' arithmetic: the replay's bookkeeping is the next thing to make cheaper).
+//!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's
 //! channel `VoxelGrid`s. The chromatic walk samples at the shared rate, the largest of the
@@ -444,13 +482,31 @@ fn time_lanes<S: nulltrack::simd::fearless_simd::Simd>(
         nulltrack::simd::fearless_simd::mask32x16<S>,
     ) -> [nulltrack::simd::fearless_simd::f32x16<S>; 3],
 ) -> (f64, f32) {
-    use nulltrack::simd::fearless_simd::{SimdMask, mask32x16};
+    use nulltrack::simd::fearless_simd::{SimdBase, SimdMask, f32x16, mask32x16};
+    // The loop written here, not through `time_points`: everything must inline into the
+    // code compiled for `simd`'s instruction set.
     let m = mask32x16::from_bitmask(simd, 0xffff);
-    time_points(pts, |q| {
-        let p = nulltrack::simd::Vec3x16::from_fn(simd, |l| q[l]);
-        let d: [[f32; 16]; 3] = f(&p, m).map(Into::into);
-        d.iter().flatten().sum()
-    })
+    let mut best = f64::INFINITY;
+    let mut sum = f32x16::splat(simd, 0.0);
+    for _ in 0..WINDOWS {
+        sum = f32x16::splat(simd, 0.0);
+        let start = Instant::now();
+        for q in pts.chunks_exact(16) {
+            let xs: [f32; 16] = core::array::from_fn(|l| q[l].x);
+            let ys: [f32; 16] = core::array::from_fn(|l| q[l].y);
+            let zs: [f32; 16] = core::array::from_fn(|l| q[l].z);
+            let p = nulltrack::simd::Vec3x16 {
+                x: f32x16::from_slice(simd, &xs),
+                y: f32x16::from_slice(simd, &ys),
+                z: f32x16::from_slice(simd, &zs),
+            };
+            let [a, b, c] = f(&p, m);
+            sum = sum + a + b + c;
+        }
+        best = best.min(start.elapsed().as_secs_f64() / pts.len() as f64);
+    }
+    let lanes: [f32; 16] = sum.into();
+    (best, lanes.iter().sum())
 }
 
 /// The `--vdb` section: the cost of one lookup of every channel of a Vec3 grid
@@ -479,14 +535,14 @@ fn vdb_lookups(n: usize) {
         .map(|_| lo + (hi - lo) * Vec3::new(rng.random(), rng.random(), rng.random()))
         .collect();
     let level = Level::new();
-    let (chromatic_lanes, s1) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
+    let (chromatic_lanes, s1) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
         g.densities_lanes(p, m)
     }));
-    let (mono_lanes, s2) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
+    let (mono_lanes, s2) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
         [ch[0].density_lanes(p, m), ch[1].density_lanes(p, m), ch[2].density_lanes(p, m)]
     }));
-    let (per_lane, s3) = dispatch!(level, simd => time_lanes(simd, &pts, |p, m| {
-        densities_per_lane(p, m, |x| g.densities(x))
+    let (per_lane, s3) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
+        densities_per_lane(p, m, #[inline(always)] |x| g.densities(x))
     }));
     let (chromatic_scalar, s4) = time_points(&pts, |q| {
         q.iter().map(|&p| g.densities(p).iter().sum::<f32>()).sum()

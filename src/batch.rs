@@ -14,8 +14,12 @@
 //! and reduction. For the null-collision trackers and spectral tracking each SIMD lane runs
 //! one walk of all `N` channels ([`ChromaticEstimator::estimate_channel_jobs`]), 1.1 to 3
 //! times the speed of one scalar walk of `N` channels per estimate on walks of a few
-//! collisions or more (`examples/chromatic.rs --layouts`); the power series and ray
-//! marching run their scalar chromatic estimate per job.
+//! collisions or more (`examples/chromatic.rs --layouts`). The power series and ray
+//! marching put the lanes across one estimate's lookups, as their monochrome batches do: a
+//! block of up to 16 comb points or sure terms per
+//! [`ChromaticMedium::densities_lanes`] call, every channel from that one lookup (1.3 to 2
+//! times their scalar chromatic estimate on a tinted `sin2`; the cumulative power series,
+//! whose every lookup depends on the one before, runs its scalar estimate per job).
 //!
 //! # How they run
 //!
@@ -375,11 +379,12 @@ fn run_channel_jobs<const N: usize, E: ChromaticEstimator, M: ChromaticMedium<N>
 ///
 /// For the null-collision trackers and spectral tracking each SIMD lane runs one walk of
 /// all `N` channels (16 walks at once, the densities from
-/// [`ChromaticMedium::densities_lanes`]); the power series and ray marching run one scalar
-/// chromatic estimate per ray (their lanes across a comb's lookups are monochrome only).
-/// Same seed, same numbers, whatever the thread count; the lanes are not bitwise the scalar
-/// path (the vectorised `ln` and `exp`), but draw the same random numbers
-/// ([`estimate_channels_batch_scalar`]).
+/// [`ChromaticMedium::densities_lanes`]); the power series and ray marching put the lanes
+/// across one estimate's lookups (blocks of comb points or sure terms, every channel from
+/// one lane lookup). Same seed, same numbers, whatever the thread count; the trackers'
+/// lanes are not bitwise the scalar path (the vectorised `ln` and `exp`), but draw the same
+/// random numbers ([`estimate_channels_batch_scalar`]); the marching estimators' lanes are
+/// bitwise the scalar path wherever the medium's lane lookups are bitwise its scalar ones.
 ///
 /// Cost: per ray, one walk at the shared rate and one lookup of every channel per
 /// tentative collision (see [`ChromaticEstimator`]).

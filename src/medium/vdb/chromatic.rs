@@ -302,17 +302,20 @@ impl ChromaticMedium<3> for ChromaticVdbGrid {
     }
 
     /// As [`densities`](Self::densities) on 16 lanes, bitwise: where the channels share
-    /// their slots (grids read from one Vec3 grid do), one descent per lane (the frame
-    /// coordinates, the top and table slots, the block) serves the three channels, each
-    /// gathering and interpolating its own eight voxels or constant
-    /// ([`VdbGrid::density_lanes`]'s steps); the lanes on the edge of a constant region next
-    /// to a different neighbour are looked up one by one. Otherwise each channel's own lane
+    /// their frame and blocks (grids read from one Vec3 grid do), one descent per lane (the
+    /// frame coordinates, the top and table slots, the block) serves the three channels,
+    /// each gathering and interpolating its own eight voxels ([`VdbGrid::density_lanes`]'s
+    /// steps). A lane in a constant region takes each channel's constant from that descent
+    /// when the channels' slots are bitwise the same, otherwise from each channel's own top
+    /// and table slots (two more gathers per channel, only for the calls with such a lane);
+    /// the lanes on the edge of a constant region next to a different neighbour, in any
+    /// channel, are looked up one by one. Grids of other frames: each channel's own lane
     /// lookup.
     #[inline(always)]
     fn densities_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> [f32x16<S>; 3] {
         let [r, g, b] = self.stack.channels();
-        if self.lanes_shared
-            && let Some((out, bits)) = lanes_of([r, g, b], p, active)
+        if self.shared
+            && let Some((out, bits)) = lanes_of([r, g, b], self.lanes_shared, p, active)
         {
             if bits == 0 {
                 return out;

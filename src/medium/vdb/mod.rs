@@ -504,17 +504,21 @@ fn gather_u32<S: Simd>(data: &[u32], idx: u32x16<S>) -> u32x16<S> {
     gather(view, idx).bitcast()
 }
 
-/// The lane lookup of `grids`, `K` trees of one topology (the first's frame, top slots and
-/// region tables serve all: every tree's slots are bitwise the first's, which the caller
-/// guarantees), as [`VdbGrid::density_lanes`] computes it: the frame coordinates, the top
-/// slot, the table slot and the block index found once from `grids[0]`, then each tree's
-/// eight voxels (or constant) gathered and interpolated. Bitwise each tree's scalar
-/// `density`, except in the lanes of the returned bitmask (on the edge of a constant region
-/// next to a different neighbour), which the caller looks up one by one. `None` when the
-/// first tree has no flat top or cannot be gathered from.
+/// The lane lookup of `grids`, `K` trees of one topology (the same frame, and the same
+/// stored blocks in the same order, which the caller guarantees), as
+/// [`VdbGrid::density_lanes`] computes it: the frame coordinates, the top slot, the table
+/// slot and the block index found once from `grids[0]`, then each tree's eight voxels
+/// gathered and interpolated. A cell in a constant region has each tree's own constant:
+/// with `same_slots` (every tree's top slots and tables bitwise the first's) from the first
+/// descent, otherwise, when any lane is in such a cell, from each tree's own top and table
+/// slots. Bitwise each tree's scalar `density`, except in the lanes of the returned bitmask
+/// (on the edge of a constant region next to a different neighbour, in any tree), which the
+/// caller looks up one by one. `None` when a tree has no flat top or cannot be gathered
+/// from.
 #[inline(always)]
 pub(super) fn lanes_of<S: Simd, const K: usize>(
     grids: [&VdbGrid; K],
+    same_slots: bool,
     p: &Vec3x16<S>,
     active: mask32x16<S>,
 ) -> Option<([f32x16<S>; K], u32)> {
@@ -563,8 +567,26 @@ pub(super) fn lanes_of<S: Simd, const K: usize>(
     fn lerp<S: Simd>(a: f32x16<S>, b: f32x16<S>, t: f32x16<S>) -> f32x16<S> {
         a + (b - a) * t
     }
+    // The edges of constant regions next to a different neighbour.
+    #[inline(always)]
+    fn on_edge<S: Simd>(
+        c: [i32x16<S>; 3],
+        slot: u32x16<S>,
+        in_table: mask32x16<S>,
+        live: mask32x16<S>,
+    ) -> mask32x16<S> {
+        let simd = slot.simd;
+        let m = in_table.select(i32x16::splat(simd, 7), i32x16::splat(simd, 127));
+        let on_edge = (c[0] & m).simd_eq(m) | (c[1] & m).simd_eq(m) | (c[2] & m).simd_eq(m);
+        let flagged = (slot & EDGE).simd_ne(u32x16::splat(simd, 0));
+        flagged & on_edge & live
+    }
+    let live = inside & active;
+    let mut slow = on_edge([cx, cy, cz], slot, in_table, live);
+    // Every tree's descent is the first's where every lane is in a block or outside.
+    let own = K > 1 && !same_slots && fearless_simd::SimdMask::any_true(!is_block & inside);
     let mut out = [zero; K];
-    for (o, g) in out.iter_mut().zip(grids) {
+    for (k, (o, g)) in out.iter_mut().zip(grids).enumerate() {
         let [(a000, a001), (a010, a011), (a100, a101), (a110, a111)] =
             gather_pairs(&g.tree.blocks, q, [0, 9, 81, 90]);
         let c00 = lerp(a000, a001, fz);
@@ -572,15 +594,24 @@ pub(super) fn lanes_of<S: Simd, const K: usize>(
         let c10 = lerp(a100, a101, fz);
         let c11 = lerp(a110, a111, fz);
         let tri = lerp(lerp(c00, c01, fy), lerp(c10, c11, fy), fx);
+        let slot = if own && k > 0 {
+            let Top::Dense { slots, .. } = &g.tree.top else {
+                return None;
+            };
+            let rs = gather_u32(slots, region.bitcast());
+            let in_table = rs.simd_lt(konst);
+            let table = in_table.select(rs, u32x16::splat(simd, 0));
+            let bs = gather_u32(&g.tree.tables, (table << 12) | local.bitcast::<u32x16<S>>());
+            let slot = in_table.select(bs, rs);
+            slow = slow | on_edge([cx, cy, cz], slot, in_table, live);
+            slot
+        } else {
+            slot
+        };
         let value = gather(&g.tree.consts, slot & VALUE);
         let v = is_block.select(tri, value);
         *o = inside.select(v, f32x16::splat(simd, g.background));
     }
-    // The edges of constant regions next to a different neighbour.
-    let m = in_table.select(i32x16::splat(simd, 7), i32x16::splat(simd, 127));
-    let on_edge = (cx & m).simd_eq(m) | (cy & m).simd_eq(m) | (cz & m).simd_eq(m);
-    let flagged = (slot & EDGE).simd_ne(u32x16::splat(simd, 0));
-    let slow = flagged & on_edge & inside & active;
     Some((out, fearless_simd::SimdMask::to_bitmask(slow) as u32))
 }
 
@@ -614,7 +645,7 @@ impl Medium for VdbGrid {
     /// are looked up one by one.
     #[inline(always)]
     fn density_lanes<S: Simd>(&self, p: &Vec3x16<S>, active: mask32x16<S>) -> f32x16<S> {
-        let Some(([out], bits)) = lanes_of([self], p, active) else {
+        let Some(([out], bits)) = lanes_of([self], true, p, active) else {
             return density_per_lane(p, active, |q| self.density(q));
         };
         if bits == 0 {

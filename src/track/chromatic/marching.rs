@@ -22,6 +22,21 @@
 //! densities, so its lookups are shared in full; the power series share theirs until a
 //! roulette or an early end differs. Cost: one walk of lookups, `N` times the arithmetic,
 //! and two small allocations (the recorded draws and lookups) per estimate.
+//!
+//! # Lanes
+//!
+//! The chromatic batch API ([`jobs`]) runs the same algorithm with its lookups from
+//! [`LaneLookups`]: the blocks the monochrome lanes evaluate together (a jittered comb's 16
+//! points inside one segment, placed in `f64` lanes by [`comb_lanes`]; the power series'
+//! sure terms; a block across segment boundaries) go to one
+//! [`ChromaticMedium::densities_lanes`] call for every channel, recorded for the other
+//! channels as a block. The points are the scalar path's (the same correctly rounded
+//! operations) and each channel adds its integrands as the monochrome paths do, so a lane
+//! estimate is the scalar chromatic estimate with lane lookups in place of scalar ones:
+//! bitwise the same where the medium's lane lookups are bitwise its scalar ones (voxel
+//! grids, ramps, tinted grids), and with equal channels, channel by channel, bitwise the
+//! monochrome lanes' estimate. The record's allocations are kept from one job to the next,
+//! and the table of a segment all jobs share is built once per batch.
 
 use super::ChromaticEstimate;
 use crate::Ray;

@@ -155,9 +155,14 @@ impl<const N: usize> ChromaticEstimate<N> {
 /// walk of all `N` channels (the rules and the collision step written once over the
 /// channels' number type: `f32` for one walk, `f32x16` for 16; the densities from
 /// [`ChromaticMedium::densities_lanes`]); with equal channels each channel is bitwise the
-/// monochrome lane walk's estimate. The power series and ray marching run one scalar
-/// chromatic estimate per job (their monochrome lanes are across one comb's lookups, which
-/// the chromatic form shares between channels through a record that is scalar work).
+/// monochrome lane walk's estimate. The power series and ray marching put the lanes across
+/// one estimate's lookups, as their monochrome batches do: channel 0's run looks a block of
+/// up to 16 comb points (or sure terms) up in one [`ChromaticMedium::densities_lanes`]
+/// call, recording every channel's densities, and the other channels read them back; with
+/// equal channels each channel is bitwise the monochrome lanes' estimate, and wherever the
+/// medium's lane lookups are bitwise its scalar ones the lanes are bitwise the scalar
+/// chromatic path (elsewhere they agree in distribution). The cumulative power series,
+/// whose every lookup depends on the one before, runs its scalar estimate per job.
 ///
 /// # Figures
 ///
@@ -241,8 +246,9 @@ pub trait ChromaticEstimator: Sync {
     /// [`SpectralTracking`] override it with 16 SIMD lanes at the jobs'
     /// [`level`](crate::batch::Jobs::level), each lane one walk of all `N` channels (the
     /// faster of the two layouts on walks of more than a couple of collisions; see the
-    /// figures in `examples/chromatic.rs`); the power series and ray marching keep the
-    /// default. An override must give each job the estimate of its own stream, independent
+    /// figures in `examples/chromatic.rs`); the power series and ray marching override it
+    /// with their lanes across one estimate's lookups (the cumulative power series keeps the
+    /// default, as its monochrome batch does). An override must give each job the estimate of its own stream, independent
     /// of the other jobs.
     fn estimate_channel_jobs<const N: usize, M: ChromaticMedium<N> + ?Sized>(
         &self,
