@@ -321,12 +321,10 @@ impl ChromaticMedium<3> for ChromaticVdbGrid {
                 return out;
             }
             let mut lanes: [[f32; 16]; 3] = out.map(Into::into);
-            for l in 0..16 {
-                if bits >> l & 1 != 0 {
-                    let d = self.densities(p.lane(l));
-                    for c in 0..3 {
-                        lanes[c][l] = d[c];
-                    }
+            for l in (0..16).filter(|l| bits >> l & 1 != 0) {
+                let d = self.densities(p.lane(l));
+                for (lane, d) in lanes.iter_mut().zip(d) {
+                    lane[l] = d;
                 }
             }
             return lanes.map(|x| f32x16::from_slice(p.x.simd, &x));

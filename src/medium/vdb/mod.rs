@@ -603,7 +603,7 @@ pub(super) fn lanes_of<S: Simd, const K: usize>(
             let table = in_table.select(rs, u32x16::splat(simd, 0));
             let bs = gather_u32(&g.tree.tables, (table << 12) | local.bitcast::<u32x16<S>>());
             let slot = in_table.select(bs, rs);
-            slow = slow | on_edge([cx, cy, cz], slot, in_table, live);
+            slow |= on_edge([cx, cy, cz], slot, in_table, live);
             slot
         } else {
             slot

@@ -563,6 +563,7 @@ where
         }
         one.value
     };
+    #[allow(clippy::needless_range_loop)] // `c` also picks the channel and the record's role
     for c in 0..N {
         let dens = Cached {
             lookups,
