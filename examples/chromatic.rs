@@ -94,6 +94,25 @@
 //! chromatic lanes cost 5 to 9 times one monochrome lane estimate on `sin2`, for 3
 //! channels' arithmetic: the replay's bookkeeping is the next thing to make cheaper).
 //!
+//! ## A Vec3 VDB grid's lookup (`--vdb`)
+//!
+//! From `taskset -c 1 cargo run --release --example chromatic -- --vdb` (2^20 points
+//! uniform in `rgb_blosc.vdb`'s index box with a margin, one run, same machine and load),
+//! nanoseconds per lookup of all 3 channels:
+//!
+//! | lookup | lanes (16 a call) | point by point |
+//! | --- | --- | --- |
+//! | ChromaticVdbGrid::densities(_lanes) | 79.5 | 36.8 |
+//! | 3 x VdbGrid::density(_lanes) | 85.7 | 49.6 |
+//! | densities_per_lane (no override) | 39.9 | |
+//!
+//! One descent for the three channels makes the grid's lane lookup 1.08 times as fast as
+//! three monochrome lane lookups, and its scalar lookup 1.35 times. On this CPU (AMD EPYC,
+//! AVX2, whose gathers are slow) the lane lookups of the VDB trees, monochrome or not, cost
+//! about twice the scalar ones at scattered points, so the per-lane default is the faster
+//! here; the override is bitwise the scalar densities, as `VdbGrid::density_lanes` is, and
+//! gains where gathers are cheap.
+//!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's
 //! channel `VoxelGrid`s. The chromatic walk samples at the shared rate, the largest of the
