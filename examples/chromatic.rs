@@ -8,6 +8,8 @@
 //! taskset -c 1 cargo run --release --example chromatic -- --quick # 20000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts          # 1000000
 //! taskset -c 1 cargo run --release --example chromatic -- --layouts --quick  # 100000
+//! taskset -c 1 cargo run --release --example chromatic -- --layouts --marching  # 1000000
+//! taskset -c 1 cargo run --release --example chromatic -- --vdb   # 2^20 lookups
 //! ```
 //!
 //! # The batch's two layouts (`--layouts`)
@@ -53,6 +55,63 @@
 //! engine: the lanes' per-estimate work (refilling a lane, the slow path's `N`-channel
 //! bookkeeping) is all there is. The batch API's default is therefore the lanes for every
 //! tracker and spectral tracking; `Engine::Scalar` remains for lookup-free walks.
+//!
+//! ## The power series and ray marching (`--layouts --marching`)
+//!
+//! Their lanes are across one estimate's lookups (a block of up to 16 comb points or sure
+//! terms per `densities_lanes` call, every channel from that lookup, channel 0's draws and
+//! lookups replayed to the others), against (b) their scalar chromatic estimate per job.
+//! From `taskset -c 1 cargo run --release --example chromatic -- --layouts --marching
+//! --quick` (100000 estimates a row, AVX2, the shared EPYC at a load of about 7 on its 2
+//! cores; one run, ratios only):
+//!
+//! | medium | estimator | lookups | ns (a) lanes | ns (b) scalar | (b)/(a) |
+//! | --- | --- | --- | --- | --- | --- |
+//! | RGB fog x4 | SeriesCumulative | 16.6 | 1421 | 1419 | 1.00 |
+//! | RGB fog x4 | SeriesCmf | 16.8 | 1255 | 1808 | 1.44 |
+//! | RGB fog x4 | UnbiasedMarching | 17.2 | 796 | 989 | 1.24 |
+//! | RGB fog x4 | DebiasedMarching | 9.0 | 401 | 654 | 1.63 |
+//! | tinted sin2 | SeriesCumulative | 14.8 | 2310 | 2205 | 0.95 |
+//! | tinted sin2 | SeriesCmf | 13.7 | 1421 | 1858 | 1.31 |
+//! | tinted sin2 | UnbiasedMarching | 14.5 | 687 | 1419 | 2.07 |
+//! | tinted sin2 | DebiasedMarching | 6.8 | 530 | 902 | 1.70 |
+//! | chromatic cloud | SeriesCumulative | 1277.3 | 388866 | 499400 | 1.28 |
+//! | chromatic cloud | SeriesCmf | 532.7 | 111741 | 172212 | 1.54 |
+//! | chromatic cloud | UnbiasedMarching | 492.8 | 144048 | 138551 | 0.96 |
+//! | chromatic cloud | DebiasedMarching | 532.4 | 122800 | 101127 | 0.82 |
+//! | tinted cloud | SeriesCumulative | 642.0 | 138742 | 169800 | 1.22 |
+//! | tinted cloud | SeriesCmf | 281.4 | 56840 | 59559 | 1.05 |
+//! | tinted cloud | UnbiasedMarching | 257.6 | 28799 | 35032 | 1.22 |
+//! | tinted cloud | DebiasedMarching | 268.4 | 25549 | 34953 | 1.37 |
+//!
+//! The cumulative power series runs the scalar estimate on both (its every lookup depends
+//! on the one before): its rows measure the noise and the kept allocations, 0.95 to 1.28.
+//! The lanes gain most where a lookup is cheap to vectorise (`sin2`, 1.3 to 2.1 times);
+//! on the grids the AVX2 gathers of this CPU cost about what scalar loads do (the
+//! monochrome ray marching's lanes on one channel of the cloud: 1.1 times its scalar
+//! path), and the per-estimate work the lanes do not touch, `N` runs of the roulette and
+//! pivoted series and the record's replay, bounds the gain (in a separate run the
+//! chromatic lanes cost 5 to 9 times one monochrome lane estimate on `sin2`, for 3
+//! channels' arithmetic: the replay's bookkeeping is the next thing to make cheaper).
+//!
+//! ## A Vec3 VDB grid's lookup (`--vdb`)
+//!
+//! From `taskset -c 1 cargo run --release --example chromatic -- --vdb` (2^20 points
+//! uniform in `rgb_blosc.vdb`'s index box with a margin, one run, same machine and load),
+//! nanoseconds per lookup of all 3 channels:
+//!
+//! | lookup | lanes (16 a call) | point by point |
+//! | --- | --- | --- |
+//! | ChromaticVdbGrid::densities(_lanes) | 79.5 | 36.8 |
+//! | 3 x VdbGrid::density(_lanes) | 85.7 | 49.6 |
+//! | densities_per_lane (no override) | 39.9 | |
+//!
+//! One descent for the three channels makes the grid's lane lookup 1.08 times as fast as
+//! three monochrome lane lookups, and its scalar lookup 1.35 times. On this CPU (AMD EPYC,
+//! AVX2, whose gathers are slow) the lane lookups of the VDB trees, monochrome or not, cost
+//! about twice the scalar ones at scattered points, so the per-lane default is the faster
+//! here; the override is bitwise the scalar densities, as `VdbGrid::density_lanes` is, and
+//! gains where gathers are cheap.
 //!
 //! The monochrome walks are native monochrome media, each with its own channel's bounds
 //! (its tighter majorant): `Homogeneous`, a closure `Procedural`, and the chromatic grid's
@@ -292,6 +351,19 @@ fn cloud() -> ChromaticVoxelGrid<3> {
     .expect("a valid grid")
 }
 
+/// `batch::estimate_channels_stats_with` of `e`.
+fn stats<E: ChromaticEstimator, M: ChromaticMedium<3>>(
+    engine: Engine,
+    e: &E,
+    m: &M,
+    ray: &Ray,
+    t: f32,
+    n: u64,
+    seed: u64,
+) -> Result<[batch::Stats; 3], batch::BatchError> {
+    batch::estimate_channels_stats_with(engine, e, m, ray, t, n, seed)
+}
+
 /// `batch::estimate_channels_stats_with(engine, ...)` of `w`: per channel the means, the
 /// mean lookups, and the best seconds per estimate over `WINDOWS` windows of `n / WINDOWS`.
 fn layout_run<M: ChromaticMedium<3>>(
@@ -308,52 +380,32 @@ fn layout_run<M: ChromaticMedium<3>>(
         let per = n / WINDOWS;
         let start = Instant::now();
         let s = match w {
-            Which::Ratio => batch::estimate_channels_stats_with(
+            Which::Ratio => stats(engine, &RatioTracking::new(), m, ray, t, per, k),
+            Which::Residual => stats(engine, &ResidualRatioTracking::new(), m, ray, t, per, k),
+            Which::NextFlightRatio => {
+                stats(engine, &NextFlightRatioTracking::new(), m, ray, t, per, k)
+            }
+            Which::Delta => stats(engine, &DeltaTracking::new(), m, ray, t, per, k),
+            Which::Spectral => stats(engine, &SpectralTracking::new(), m, ray, t, per, k),
+            Which::SpectralMax => stats(
                 engine,
-                &RatioTracking::new(),
+                &SpectralTracking::new().with_norm(SpectralNorm::Maximum),
                 m,
                 ray,
                 t,
                 per,
                 k,
             ),
-            Which::Residual => batch::estimate_channels_stats_with(
-                engine,
-                &ResidualRatioTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::NextFlightRatio => batch::estimate_channels_stats_with(
-                engine,
-                &NextFlightRatioTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::Delta => batch::estimate_channels_stats_with(
-                engine,
-                &DeltaTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            Which::Spectral => batch::estimate_channels_stats_with(
-                engine,
-                &SpectralTracking::new(),
-                m,
-                ray,
-                t,
-                per,
-                k,
-            ),
-            _ => unreachable!("only the trackers have a lane layout"),
+            Which::UnbiasedMarching => {
+                stats(engine, &UnbiasedRayMarching::default(), m, ray, t, per, k)
+            }
+            Which::DebiasedMarching => {
+                stats(engine, &DebiasedRayMarching::default(), m, ray, t, per, k)
+            }
+            Which::SeriesCmf => stats(engine, &PowerSeriesCmf::default(), m, ray, t, per, k),
+            Which::SeriesCumulative => {
+                stats(engine, &PowerSeriesCumulative::new(), m, ray, t, per, k)
+            }
         }
         .expect("valid input");
         best = best.min(start.elapsed().as_secs_f64() / per as f64);
@@ -379,7 +431,11 @@ fn compare_layouts<M: ChromaticMedium<3>>(name: &str, w: Which, m: &M, ray: &Ray
 
 /// The `--layouts` section: (a) 16 walks of 3 channels on the SIMD lanes against (b) one
 /// scalar walk with the channels side by side, both through the batch API.
-fn layouts(n: u64) {
+///
+/// With `marching`, only the power series and ray marching: (a) their chromatic lanes (a
+/// block of comb points or sure terms per `densities_lanes` call, every channel from one
+/// lookup) against (b) their scalar chromatic estimate per job.
+fn layouts(n: u64, marching: bool) {
     let ray = Ray::new(Vec3::new(0.0, 0.5, 0.5), Vec3::X).expect("a unit direction");
     let sigma = [0.5f32, 1.0, 2.0];
     let fog = ChromaticHomogeneous::new(sigma.map(|s| 4.0 * s)).expect("valid densities");
@@ -401,25 +457,160 @@ fn layouts(n: u64) {
         Which::Delta,
         Which::Spectral,
     ];
-    for w in trackers {
+    let marchers = [
+        Which::SeriesCumulative,
+        Which::SeriesCmf,
+        Which::UnbiasedMarching,
+        Which::DebiasedMarching,
+    ];
+    let rows: &[Which] = if marching { &marchers } else { &trackers };
+    for &w in rows {
         compare_layouts("RGB fog x4", w, &fog, &ray, 1.0, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("tinted sin2", w, &tinted, &ray, 1.0, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("chromatic cloud", w, &grid, &diag, f32::INFINITY, n);
     }
-    for w in trackers {
+    for &w in rows {
         compare_layouts("tinted cloud", w, &tinted_cloud, &diag, f32::INFINITY, n);
     }
+}
+
+/// `f` on `pts` 16 at a time, the best seconds per point over `WINDOWS` runs, and the sum
+/// of the densities (so that no lookup is optimised away).
+fn time_points(pts: &[Vec3], mut f: impl FnMut(&[Vec3]) -> f32) -> (f64, f32) {
+    let mut best = f64::INFINITY;
+    let mut sum = 0.0;
+    for _ in 0..WINDOWS {
+        let start = Instant::now();
+        sum = pts.chunks(16).map(&mut f).sum();
+        best = best.min(start.elapsed().as_secs_f64() / pts.len() as f64);
+    }
+    (best, sum)
+}
+
+/// [`time_points`] of a lane lookup of all 3 channels at `simd`'s level, every lane active.
+#[inline(always)]
+fn time_lanes<S: nulltrack::simd::fearless_simd::Simd>(
+    simd: S,
+    pts: &[Vec3],
+    f: impl Fn(
+        &nulltrack::simd::Vec3x16<S>,
+        nulltrack::simd::fearless_simd::mask32x16<S>,
+    ) -> [nulltrack::simd::fearless_simd::f32x16<S>; 3],
+) -> (f64, f32) {
+    use nulltrack::simd::fearless_simd::{SimdBase, SimdMask, f32x16, mask32x16};
+    // The loop written here, not through `time_points`: everything must inline into the
+    // code compiled for `simd`'s instruction set.
+    let m = mask32x16::from_bitmask(simd, 0xffff);
+    let mut best = f64::INFINITY;
+    let mut sum = f32x16::splat(simd, 0.0);
+    for _ in 0..WINDOWS {
+        sum = f32x16::splat(simd, 0.0);
+        let start = Instant::now();
+        for q in pts.chunks_exact(16) {
+            let xs: [f32; 16] = core::array::from_fn(|l| q[l].x);
+            let ys: [f32; 16] = core::array::from_fn(|l| q[l].y);
+            let zs: [f32; 16] = core::array::from_fn(|l| q[l].z);
+            let p = nulltrack::simd::Vec3x16 {
+                x: f32x16::from_slice(simd, &xs),
+                y: f32x16::from_slice(simd, &ys),
+                z: f32x16::from_slice(simd, &zs),
+            };
+            let [a, b, c] = f(&p, m);
+            sum = sum + a + b + c;
+        }
+        best = best.min(start.elapsed().as_secs_f64() / pts.len() as f64);
+    }
+    let lanes: [f32; 16] = sum.into();
+    (best, lanes.iter().sum())
+}
+
+/// The `--vdb` section: the cost of one lookup of every channel of a Vec3 grid
+/// (`tests/data/vdb/rgb_blosc.vdb`), at points uniform in its index box with a margin, as
+/// `ChromaticVdbGrid::densities_lanes` (one descent for the three channels) and as three
+/// monochrome `VdbGrid::density_lanes` of its channels; on 16 lanes at the CPU's level and
+/// point by point; and the per-lane default a `ChromaticMedium` without an override gets
+/// (`densities_per_lane`, what the grid did before it had one).
+fn vdb_lookups(n: usize) {
+    use nulltrack::ChromaticVdbGrid;
+    use nulltrack::medium::densities_per_lane;
+    use nulltrack::simd::fearless_simd::{Level, dispatch};
+    use rand::RngExt;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/vdb/rgb_blosc.vdb");
+    let g = ChromaticVdbGrid::open(path).expect("the fixture");
+    let ch = [g.channel(0), g.channel(1), g.channel(2)];
+    let ([a, b, c], [d, e, f]) = g.index_bounds().expect("a grid with content");
+    let (s, t) = (g.voxel_size(), g.translation());
+    let w = |i: i32, k: usize, pad: f64| (t[k] + s[k] * (i as f64 + pad)) as f32;
+    let (lo, hi) = (
+        Vec3::new(w(a, 0, -2.0), w(b, 1, -2.0), w(c, 2, -2.0)),
+        Vec3::new(w(d, 0, 3.0), w(e, 1, 3.0), w(f, 2, 3.0)),
+    );
+    let mut rng = Pcg64::seed_from_u64(3);
+    let pts: Vec<Vec3> = (0..n)
+        .map(|_| lo + (hi - lo) * Vec3::new(rng.random(), rng.random(), rng.random()))
+        .collect();
+    let level = Level::new();
+    let (chromatic_lanes, s1) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
+        g.densities_lanes(p, m)
+    }));
+    let (mono_lanes, s2) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
+        [ch[0].density_lanes(p, m), ch[1].density_lanes(p, m), ch[2].density_lanes(p, m)]
+    }));
+    let (per_lane, s3) = dispatch!(level, simd => time_lanes(simd, &pts, #[inline(always)] |p, m| {
+        densities_per_lane(p, m, #[inline(always)] |x| g.densities(x))
+    }));
+    let (chromatic_scalar, s4) = time_points(&pts, |q| {
+        q.iter().map(|&p| g.densities(p).iter().sum::<f32>()).sum()
+    });
+    let (mono_scalar, s5) = time_points(&pts, |q| {
+        q.iter()
+            .map(|&p| ch.iter().map(|c| c.density(p)).sum::<f32>())
+            .sum()
+    });
+    let sums = [s1, s2, s3, s4, s5];
+    println!(
+        "{n} points in the index box of {path} (with a margin), ns per point, all 3 channels\n"
+    );
+    println!("| lookup | lanes (16 a call) | point by point |");
+    println!("| --- | --- | --- |");
+    let ns = |x: f64| x * 1e9;
+    println!(
+        "| ChromaticVdbGrid::densities(_lanes) | {:.1} | {:.1} |",
+        ns(chromatic_lanes),
+        ns(chromatic_scalar)
+    );
+    println!(
+        "| 3 x VdbGrid::density(_lanes) | {:.1} | {:.1} |",
+        ns(mono_lanes),
+        ns(mono_scalar)
+    );
+    println!(
+        "| densities_per_lane (no override) | {:.1} | |",
+        ns(per_lane)
+    );
+    println!(
+        "\nratios: 3 mono lanes / chromatic lanes {:.2}; per-lane default / chromatic lanes {:.2}; \
+         chromatic scalar / chromatic lanes {:.2} (sums {sums:?})",
+        mono_lanes / chromatic_lanes,
+        per_lane / chromatic_lanes,
+        chromatic_scalar / chromatic_lanes,
+    );
 }
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let n = if quick { 20_000 } else { 200_000 };
+    if std::env::args().any(|a| a == "--vdb") {
+        vdb_lookups(if quick { 1 << 16 } else { 1 << 20 });
+        return;
+    }
     if std::env::args().any(|a| a == "--layouts") {
-        layouts(if quick { 100_000 } else { 1_000_000 });
+        let marching = std::env::args().any(|a| a == "--marching");
+        layouts(if quick { 100_000 } else { 1_000_000 }, marching);
         return;
     }
     let all = [
