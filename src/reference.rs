@@ -275,14 +275,16 @@ fn adaptive(
 }
 
 /// Ratio tracking's exact second moment on any medium:
-/// `E[X^2] = exp(-integral (2 mu - mu^2 / mubar))`, by quadrature.
+/// `E[X^2] = exp(-integral (2 mu - mu^2 / mubar))`, by quadrature, over the segments
+/// [`RatioTracking::new`](crate::RatioTracking) walks ([`SegmentUse::AnyRate`]: a rate
+/// `mubar` that need not bound the density).
 pub fn ratio_second_moment<M: Medium + ?Sized>(
     medium: &M,
     ray: &Ray,
     t_max: f32,
     tol: f64,
 ) -> Result<f64, ReferenceError> {
-    integrate_segments_for(medium, ray, t_max, tol, SegmentUse::Rate, ratio_exponent)
+    integrate_segments_for(medium, ray, t_max, tol, SegmentUse::AnyRate, ratio_exponent)
         .map(|x| (-x).exp())
 }
 
@@ -384,8 +386,15 @@ pub fn voxel_ratio_second_moment<M: Medium + ?Sized>(
     ray: &Ray,
     t_max: f32,
 ) -> Result<f64, ReferenceError> {
-    voxel_integrate_segments(grid, medium, ray, t_max, SegmentUse::Rate, ratio_exponent)
-        .map(|x| (-x).exp())
+    voxel_integrate_segments(
+        grid,
+        medium,
+        ray,
+        t_max,
+        SegmentUse::AnyRate,
+        ratio_exponent,
+    )
+    .map(|x| (-x).exp())
 }
 
 /// Residual ratio tracking's exact second moment, as [`residual_second_moment`], on a

@@ -45,10 +45,12 @@ fn bumpy() -> VoxelGrid {
     .unwrap()
 }
 
-/// Every use a grid as read answers.
-const USES: [SegmentUse; 6] = [
+/// Every use a grid as read answers. All but `AnyRate` must bound the density
+/// ([`SegmentUse::bounds`]); `AnyRate` is ratio tracking's sampling rate, which need not.
+const USES: [SegmentUse; 7] = [
     SegmentUse::Bound,
     SegmentUse::Rate,
+    SegmentUse::AnyRate,
     SegmentUse::Residual,
     SegmentUse::Control,
     SegmentUse::NextFlightBound,
@@ -106,6 +108,7 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [4, 4, 4] k 1 merge 1.9",
                 "Rate [1, 1, 1] k 4 merge 1.9",
+                "AnyRate [1, 1, 1] k 4 merge 1.9",
                 "Residual [16, 16, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [8, 8, 8] k 1 merge 0",
@@ -117,6 +120,7 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
+                "AnyRate [8, 8, 8] k 16 merge 1.9",
                 "Residual [32, 24, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [8, 8, 8] k 1 merge 0",
@@ -128,6 +132,7 @@ fn the_cost_models_choice_is_pinned() {
             [
                 "Bound [1, 1, 1] k 1 merge 1.9",
                 "Rate [8, 8, 8] k 16 merge 1.9",
+                "AnyRate [8, 8, 8] k 16 merge 1.9",
                 "Residual [16, 16, 16] k 16 merge 0",
                 "Control [1, 1, 1] k 16 merge 1.9",
                 "NextFlightBound [2, 2, 2] k 1 merge 0",
@@ -218,9 +223,19 @@ fn check_segments(grid: &VoxelGrid, ray: &Ray, t_max: f32, u: SegmentUse, probes
 fn the_chosen_segments_bound_the_density_on_the_study_grids() {
     let probes: Vec<f32> = (0..=16).map(|i| i as f32 / 16.0).collect();
     for (_, grid, ray, t_max) in cases() {
-        for u in USES {
+        // Every use whose segments must bound; `AnyRate` (a sampling rate) is excluded
+        // explicitly, and a grid as read serves it with ratio tracking's bounds, checked
+        // as `Rate`'s.
+        for u in USES.into_iter().filter(|u| u.bounds()) {
             check_segments(&grid, &ray, t_max, u, &probes);
         }
+        assert!(!SegmentUse::AnyRate.bounds());
+        assert_eq!(
+            grid.majorants_for(&ray, t_max, SegmentUse::AnyRate)
+                .collect::<Vec<_>>(),
+            grid.majorants_for(&ray, t_max, SegmentUse::Rate)
+                .collect::<Vec<_>>()
+        );
     }
 }
 
@@ -262,7 +277,8 @@ proptest! {
         prop_assume!(d.length() > 0.1);
         let ray = Ray::new(Vec3::from(origin) - d.normalize(), d.normalize()).unwrap();
         let probes: Vec<f32> = (0..=8).map(|i| i as f32 / 8.0).chain([0.37, 0.91]).collect();
-        for u in USES {
+        // The bounding uses only: `AnyRate`'s segments are a sampling rate.
+        for u in USES.into_iter().filter(|u| u.bounds()) {
             check_segments(&grid, &ray, t_max + 1.0, u, &probes);
         }
     }

@@ -38,7 +38,8 @@ use fearless_simd::{Simd, f32x16, mask32x16};
 use glam::Vec3;
 
 /// One piece of the piecewise-constant majorant along a ray: over `t` in
-/// `[t_min, t_max)` the density is bounded by `majorant`.
+/// `[t_min, t_max)` the density is bounded by `majorant` (for every [`SegmentUse`] but
+/// [`SegmentUse::AnyRate`], under which `majorant` is a sampling rate that need not bound).
 ///
 /// Each segment also carries a `control` density, a constant whose optical depth is known,
 /// and a `residual` majorant, a bound on `|density - control|`: residual ratio tracking
@@ -113,18 +114,31 @@ impl MajorantSegment {
 /// A tracker that samples free flights at the majorant wants a tight bound (its variance,
 /// `T (1 - T)` for delta tracking, does not depend on the bound; its cost does); a
 /// ratio-type tracker wants a loose, smooth rate (its variance falls as the rate rises, its
-/// cost rises); residual ratio tracking wants a tight residual. Every structure a medium
-/// gives for any use must bound the density as [`MajorantSegment`]'s fields say: the
-/// uses only choose among valid bounds.
+/// cost rises); residual ratio tracking wants a tight residual.
+///
+/// # The contract per use
+///
+/// For every use but [`AnyRate`](Self::AnyRate) ([`SegmentUse::bounds`] is `true`), the
+/// structure a medium gives must bound the density as [`MajorantSegment`]'s fields say:
+/// those uses only choose among valid bounds, and a density above the majorant (or
+/// `|density - control|` above the residual) is counted as a violation
+/// ([`Estimate::majorant_violations`](crate::Estimate)). Under
+/// [`AnyRate`](Self::AnyRate) the segment's `majorant` is a *sampling rate* only: it must
+/// be positive wherever the density is not 0 (a segment of rate 0, or a gap, must be
+/// vacuum), and a density above it is not a violation and is not counted; `control` and
+/// `residual` are not read. Any valid bound is also a valid rate, so a medium that does not
+/// distinguish the uses (the default [`Medium::majorants_for`]) serves it with its bounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[non_exhaustive]
 pub enum SegmentUse {
     /// Collisions at the majorant, a density above it a violation, a variance that does not
     /// depend on the bound: delta tracking.
     Bound,
-    /// Collisions at the majorant, any positive rate unbiased, a looser one lower in
-    /// variance: ratio tracking; and ratio-then-delta tracking, whose ratio phase wants the
-    /// same loose rate (its delta phase needs a bound, which every structure is).
+    /// Collisions at the majorant, a bound, a looser one lower in variance: the clamped
+    /// ratio tracking ([`RatioTracking::clamped`](crate::RatioTracking::clamped), whose
+    /// mean is right only under a bound), and ratio-then-delta tracking, whose ratio phase
+    /// wants a loose rate and whose delta phase needs a bound. Pure ratio tracking, which
+    /// needs no bound, walks [`AnyRate`](Self::AnyRate).
     Rate,
     /// Collisions at the majorant, a density above it a violation, each collision scoring
     /// the majorant's transmittance to the end: next-flight delta tracking, whose variance
@@ -138,9 +152,31 @@ pub enum SegmentUse {
     NextFlightRate,
     /// Collisions at the residual majorant around the control: residual ratio tracking.
     Residual,
+    /// Collisions at the segment's `majorant` taken as a sampling rate that need not bound
+    /// the density: pure ratio tracking ([`RatioTracking::new`](crate::RatioTracking)),
+    /// unbiased at any positive rate (`E[X^2] = exp(-integral (2 mu - mu^2 / r))` at rate
+    /// `r`; where `r < mu` the weights `1 - mu / r` go negative, the mean stays right). No
+    /// violation is counted under it. Not for ratio-then-delta tracking (its delta phase
+    /// needs a bound: it walks [`Rate`](Self::Rate)), nor for the clamped ratio tracking,
+    /// whose mean changes where the rate is below the density (it walks `Rate` too).
+    ///
+    /// The optimum over piecewise-constant rates of `integral (mu^2 / r) x integral r` (the
+    /// limit of variance x collisions as the rate grows) is a rate in proportion to each
+    /// piece's RMS density `sqrt(mean(mu^2))` (Cauchy–Schwarz), not its maximum: a medium
+    /// that keeps such statistics ([`VdbGrid`]) answers this use with them.
+    AnyRate,
     /// The segments' optical depths as a control: the power-series and ray-marching
     /// estimators, and [`reference`](crate::reference).
     Control,
+}
+
+impl SegmentUse {
+    /// Whether the segments for this use must bound the density (and a density above the
+    /// bound is counted as a violation): every use but [`AnyRate`](Self::AnyRate).
+    #[inline(always)]
+    pub const fn bounds(self) -> bool {
+        !matches!(self, SegmentUse::AnyRate)
+    }
 }
 
 /// A participating medium as the trackers see it.

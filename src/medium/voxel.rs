@@ -201,7 +201,8 @@ impl Tuned {
     fn get(&self, use_: SegmentUse) -> Option<(&MajorantGrid, MajorantChoice)> {
         let slot = match use_ {
             SegmentUse::Bound => 0,
-            SegmentUse::Rate => 1,
+            // Ratio tracking's rate need not bound, but its bounds serve (the same model).
+            SegmentUse::Rate | SegmentUse::AnyRate => 1,
             SegmentUse::Residual => 2,
             SegmentUse::Control => 3,
             SegmentUse::NextFlightBound => 4,

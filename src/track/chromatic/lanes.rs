@@ -332,7 +332,7 @@ pub(crate) fn run_lanes<
         violations: [u0; N],
         state: e.start(Channels::splat(f32x16::splat(simd, 1.0))),
     };
-    let mut side = Side::<M, N>::new(medium, jobs, E::USE);
+    let mut side = Side::<M, N>::new(medium, jobs, e.segment_use());
     let mut sched = Schedule {
         next_job: 0,
         active: 0,

@@ -283,14 +283,15 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
     type State<V: Real>: Lanewise<Channels<N, V>>;
     /// Which shared rate the walk samples at.
     const RATE: RateKind;
-    /// What the walk uses the segments for ([`Medium::majorants_for`](crate::Medium)).
-    const USE: crate::SegmentUse;
     /// Whether the rule draws a uniform at each collision.
     const DECIDES: bool;
     /// Whether the estimate still depends on the rate's depth after the walk stopped.
     const TAIL: bool;
     /// The collision budget of one walk.
     fn max_collisions(&self) -> u32;
+    /// What the walk uses the segments for ([`Medium::majorants_for`](crate::Medium)), and
+    /// whether a density above the rate is a violation ([`crate::SegmentUse::bounds`]).
+    fn segment_use(&self) -> crate::SegmentUse;
     /// The state of a fresh walk; `one` is 1 in every channel and lane.
     fn start<V: Real>(&self, one: Channels<N, V>) -> Self::State<V>;
     /// Process a collision in the `active` channels (of the lanes that collide); returns
@@ -308,13 +309,17 @@ pub(crate) trait ChannelRule<const N: usize>: Sync {
 impl<E: Tracker, const N: usize> ChannelRule<N> for E {
     type State<V: Real> = E::State<Channels<N, V>>;
     const RATE: RateKind = E::RATE;
-    const USE: crate::SegmentUse = E::USE;
     const DECIDES: bool = E::DECIDES;
     const TAIL: bool = E::TAIL;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         Tracker::max_collisions(self)
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        Tracker::segment_use(self)
     }
 
     #[inline(always)]

@@ -143,14 +143,19 @@ impl<const N: usize> ChannelRule<N> for SpectralTracking {
     /// The channels' weights.
     type State<V: Real> = Channels<N, V>;
     const RATE: RateKind = RateKind::Majorant;
-    // Its probabilities come from the densities under the shared bound, as delta tracking's.
-    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    /// Its probabilities come from the densities under the shared bound, as delta
+    /// tracking's.
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::Bound
     }
 
     #[inline(always)]

@@ -57,9 +57,12 @@ pub(super) fn collide<const N: usize, E: ChannelRule<N>, V: Density>(
         u: Channels::splat(u),
         depth: depth_rate + seg.rate * Channels::splat(s),
     };
+    // Under a use whose segments need not bound (`SegmentUse::AnyRate`) a density above
+    // the rate is no violation.
+    let bounds = density.mask_like(e.segment_use().bounds());
     Hit {
         invalid,
-        violated: E::RATE.violated(density, seg),
+        violated: E::RATE.violated(density, seg) & bounds,
         done: e.collide(state, &c, active),
     }
 }
@@ -93,7 +96,7 @@ where
     let mut stopped = false;
     let mut clip = Clip::new(t_max);
 
-    for seg in medium.majorants_for(ray, t_max, E::USE) {
+    for seg in medium.majorants_for(ray, t_max, e.segment_use()) {
         if !seg.is_valid() {
             est.walk_status = Status::InvalidMedium;
             break;

@@ -67,13 +67,17 @@ lanewise!(Alive { alive: Real });
 impl Tracker for DeltaTracking {
     type State<V: Real> = Alive<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Bound;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::Bound
     }
 
     #[inline(always)]

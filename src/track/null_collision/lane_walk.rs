@@ -55,7 +55,7 @@ struct Side<'m, M: Medium + ?Sized + 'm> {
     clip: [Clip; L],
     stopped: [bool; L],
     status: [Status; L],
-    /// The structure the tracker asks for ([`Tracker::USE`]).
+    /// The structure the tracker asks for ([`Tracker::segment_use`]).
     use_: SegmentUse,
 }
 
@@ -301,7 +301,7 @@ pub(crate) fn run_lanes<S: Simd, E: Tracker, M: Medium + ?Sized>(
         violations: u0,
         state: e.start(f32x16::splat(simd, 1.0)),
     };
-    let mut side = Side::<M>::new(medium, jobs, E::USE);
+    let mut side = Side::<M>::new(medium, jobs, e.segment_use());
     let mut sched = Schedule {
         next_job: 0,
         active: 0,

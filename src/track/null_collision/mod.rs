@@ -75,9 +75,6 @@ pub(crate) trait Tracker: Sync {
     type State<V: Real>: Lanewise<V>;
     /// Which bound the collision rate is.
     const RATE: RateKind;
-    /// What the walk uses the segments for: the structure it asks the medium for
-    /// ([`Medium::majorants_for`](crate::Medium::majorants_for)).
-    const USE: crate::SegmentUse;
     /// Whether the rule draws a uniform at each collision.
     const DECIDES: bool;
     /// Whether the estimate after the walk stopped still depends on the majorant's optical
@@ -86,6 +83,13 @@ pub(crate) trait Tracker: Sync {
 
     /// The collision budget of one walk.
     fn max_collisions(&self) -> u32;
+
+    /// What the walk uses the segments for: the structure it asks the medium for
+    /// ([`Medium::majorants_for`](crate::Medium::majorants_for)), and whether a density
+    /// above the segment's rate is a violation ([`SegmentUse::bounds`](crate::SegmentUse)).
+    /// A method, not a constant: the clamped ratio tracking is the same type as the
+    /// unclamped one but needs a bound.
+    fn segment_use(&self) -> crate::SegmentUse;
 
     /// The state of a fresh walk; `one` is 1 in every lane.
     fn start<V: Real>(&self, one: V) -> Self::State<V>;

@@ -65,13 +65,17 @@ lanewise!(Scored {
 impl Tracker for NextFlightDeltaTracking {
     type State<V: Real> = Scored<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::NextFlightBound;
     const DECIDES: bool = true;
     const TAIL: bool = true;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::NextFlightBound
     }
 
     #[inline(always)]

@@ -75,13 +75,17 @@ pub(crate) fn carried<V: Real>(a: V, last: V, depth: V) -> V {
 impl Tracker for NextFlightRatioTracking {
     type State<V: Real> = NextFlight<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::NextFlightRate;
     const DECIDES: bool = false;
     const TAIL: bool = true;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::NextFlightRate
     }
 
     #[inline(always)]

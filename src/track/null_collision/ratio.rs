@@ -92,13 +92,24 @@ lanewise!(Weight { w: Real });
 impl Tracker for RatioTracking {
     type State<V: Real> = Weight<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
     const DECIDES: bool = false;
     const TAIL: bool = false;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    /// [`SegmentUse::AnyRate`](crate::SegmentUse::AnyRate): unbiased at any positive rate,
+    /// so the medium may give a rate that does not bound; the clamped variant, whose mean
+    /// is right only under a bound, [`SegmentUse::Rate`](crate::SegmentUse::Rate).
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        if self.clamp {
+            crate::SegmentUse::Rate
+        } else {
+            crate::SegmentUse::AnyRate
+        }
     }
 
     #[inline(always)]

@@ -95,13 +95,17 @@ lanewise!(WeightPhase {
 impl Tracker for RatioDeltaTracking {
     type State<V: Real> = WeightPhase<V>;
     const RATE: RateKind = RateKind::Majorant;
-    const USE: crate::SegmentUse = crate::SegmentUse::Rate;
     const DECIDES: bool = true;
     const TAIL: bool = false;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::Rate
     }
 
     #[inline(always)]

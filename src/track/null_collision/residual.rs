@@ -56,13 +56,17 @@ impl Default for ResidualRatioTracking {
 impl Tracker for ResidualRatioTracking {
     type State<V: Real> = Weight<V>;
     const RATE: RateKind = RateKind::Residual;
-    const USE: crate::SegmentUse = crate::SegmentUse::Residual;
     const DECIDES: bool = false;
     const TAIL: bool = false;
 
     #[inline(always)]
     fn max_collisions(&self) -> u32 {
         self.max_collisions
+    }
+
+    #[inline(always)]
+    fn segment_use(&self) -> crate::SegmentUse {
+        crate::SegmentUse::Residual
     }
 
     #[inline(always)]

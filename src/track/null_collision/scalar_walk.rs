@@ -72,7 +72,7 @@ pub(crate) fn run<E: Tracker, M: Medium + ?Sized, R: Rng + ?Sized>(
     };
     let mut stopped = false;
 
-    for piece in segments(medium, ray, t_max, E::USE) {
+    for piece in segments(medium, ray, t_max, e.segment_use()) {
         let Ok((seg, t0, t1)) = piece else {
             est.status = Status::InvalidMedium;
             break;

@@ -9,6 +9,8 @@
 use super::{Collision, Depths, RateKind, Tracker};
 use crate::MajorantSegment;
 use crate::Medium;
+#[cfg(doc)]
+use crate::SegmentUse;
 use crate::simd::{Real, Word, survival};
 use crate::track::walk::{Along, Density, sanitise};
 
@@ -75,7 +77,8 @@ pub(crate) struct Hit<K> {
 }
 
 /// The tentative collision at distance `s` into `seg` in the lanes `hit`: the density
-/// looked up along `ray`, sanitised, tested against the tracker's bound, and handed with
+/// looked up along `ray`, sanitised, tested against the tracker's bound (where its
+/// [`Tracker::segment_use`] is one that bounds), and handed with
 /// the decision draw `u` and the rate's optical depth (`depth_rate` at the segment's start)
 /// to `e`'s rule. The lanes outside `hit` are looked up as the medium pleases and their
 /// state is left as it was; the caller counts what `hit`'s lanes found.
@@ -107,9 +110,12 @@ where
         u,
         depth: depth_rate + seg.rate * s,
     };
+    // Under a use whose segments need not bound ([`SegmentUse::AnyRate`]) a density above
+    // the rate is no violation.
+    let bounds = density.mask_like(e.segment_use().bounds());
     Hit {
         invalid,
-        violated: E::RATE.violated(density, seg),
+        violated: E::RATE.violated(density, seg) & bounds,
         done: e.collide(state, &c, hit),
     }
 }
