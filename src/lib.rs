@@ -37,7 +37,7 @@ pub use error::{InputError, ParamError};
 pub use glam::Vec3;
 pub use medium::{
     Aabb, ChromaticVdbGrid, Homogeneous, Loosened, MajorantSegment, Medium, Procedural, SegmentUse,
-    Split, VdbError, VdbGrid, VdbMajorantKind, VolError, VoxelGrid,
+    Split, VdbError, VdbGrid, VdbMajorantKind, VdbRate, VdbRateLevel, VolError, VoxelGrid,
 };
 pub use ray::Ray;
 pub use track::{

@@ -29,7 +29,9 @@ pub use split::{Split, SplitMajorants};
 pub use vdb::{
     __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbReadForTests,
 };
-pub use vdb::{ChromaticVdbGrid, VdbError, VdbGrid, VdbMajorantKind, VdbMajorants};
+pub use vdb::{
+    ChromaticVdbGrid, VdbError, VdbGrid, VdbMajorantKind, VdbMajorants, VdbRate, VdbRateLevel,
+};
 pub use voxel::{VolError, VoxelGrid, VoxelMajorants};
 
 use crate::Ray;

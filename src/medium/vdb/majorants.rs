@@ -59,7 +59,7 @@ pub enum VdbMajorantKind {
 /// flight that overshoots a segment's end and the restart in the next one. Used by the
 /// refinement rule of [`VdbMajorantKind::Tree`] and by its walk's coalescing of
 /// neighbouring nodes.
-const SEGMENT_COST: f64 = 1.0;
+pub(super) const SEGMENT_COST: f64 = 1.0;
 
 /// The cost of a node the walk steps through, in tentative collisions (`C_V`): one DDA
 /// step (an empty node or one merged into its neighbour's segment costs it too). Measured
@@ -67,22 +67,22 @@ const SEGMENT_COST: f64 = 1.0;
 /// (`vdb_cloud -- --costs`); at 0.3 the `128^3` cloud of `vdb_cloud -- --quick` was
 /// refined to 10.5 nodes a ray for a bound 1.15 times tighter than the global one, and
 /// lost a quarter of its delta-tracking efficiency to it.
-const VISIT_COST: f64 = 0.5;
+pub(super) const VISIT_COST: f64 = 0.5;
 
 /// The factor by which a non-constant node's maximum is rounded up (see
 /// [`VoxelGrid`](crate::VoxelGrid)'s notes: the seven lerps can round past their operands).
 const ROUND_UP: f32 = 1.0 + 16.0 * f32::EPSILON;
 
 /// No children.
-const LEAF: u32 = u32::MAX;
+pub(super) const LEAF: u32 = u32::MAX;
 
 /// A node's bounds and its children.
 #[derive(Clone, Copy, Debug)]
-struct Node {
-    max: f32,
-    min: f32,
+pub(super) struct Node {
+    pub max: f32,
+    pub min: f32,
     /// The index of the first child in the next level, or [`LEAF`].
-    child: u32,
+    pub child: u32,
 }
 
 impl Node {
@@ -181,6 +181,49 @@ impl Hierarchy {
             .iter()
             .map(|l| l.capacity() * size_of::<Node>())
             .sum()
+    }
+
+    /// One node over the content box `[lo, hi)` (index units): a global bound or rate.
+    pub fn single(grid: &VdbGrid, lo: [f64; 3], hi: [f64; 3], node: Node) -> Hierarchy {
+        let mut h = Hierarchy {
+            kind: VdbMajorantKind::Global,
+            background: grid.background,
+            lo,
+            hi,
+            origin: lo,
+            size: [0, 1, 2].map(|a| hi[a] - lo[a]),
+            dims: [1; 3],
+            ..Hierarchy::empty()
+        };
+        h.levels[0] = vec![node];
+        h.finish(grid)
+    }
+
+    /// The regions of a top grid of `dims` cells from `origin` over the content box `[lo,
+    /// hi)`, with their quads and blocks (`levels`, as the tree's walk reads them),
+    /// walked and coalesced as [`VdbMajorantKind::Tree`]'s.
+    pub fn regions(
+        grid: &VdbGrid,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        origin: [f64; 3],
+        dims: [usize; 3],
+        levels: [Vec<Node>; 3],
+    ) -> Hierarchy {
+        let [regions, quads, blocks] = levels;
+        Hierarchy {
+            kind: VdbMajorantKind::Tree,
+            background: grid.background,
+            lo,
+            hi,
+            origin,
+            size: [128.0; 3],
+            dims,
+            skip: 1,
+            levels: [regions, quads, blocks, Vec::new()],
+            ..Hierarchy::empty()
+        }
+        .finish(grid)
     }
 
     /// The bounds of `kind` over `grid`.
@@ -441,10 +484,10 @@ fn region_blocks(tree: &Tree, r: [i64; 3], s: u32) -> Vec<Node> {
 }
 
 /// A region's bounds, with its quads and their blocks unless it is uniform.
-type RegionNodes = (Node, Option<(Vec<Node>, Vec<Node>)>);
+pub(super) type RegionNodes = (Node, Option<(Vec<Node>, Vec<Node>)>);
 
 /// The bounds of region `r` (global region coordinates).
-fn region_nodes(tree: &Tree, r: [i64; 3]) -> RegionNodes {
+pub(super) fn region_nodes(tree: &Tree, r: [i64; 3]) -> RegionNodes {
     let s = tree.region_slot(r);
     if s & CONST != 0 {
         let uniform = (0..27).all(|n| {

@@ -10,6 +10,7 @@ mod error;
 mod majorants;
 mod nanovdb;
 mod openvdb;
+mod rate;
 mod raw;
 mod read;
 mod transform;
@@ -18,6 +19,7 @@ mod tree;
 pub use chromatic::ChromaticVdbGrid;
 pub use error::VdbError;
 pub use majorants::{VdbMajorantKind, VdbMajorants};
+pub use rate::{VdbRate, VdbRateLevel};
 #[doc(hidden)]
 pub use read::{
     __vdb_grid_names_for_tests, __vdb_read_for_tests, __vdb_read_vec3_for_tests, VdbReadForTests,
@@ -141,6 +143,13 @@ pub struct VdbGrid {
     /// are the default: one global bound ([`VdbMajorantKind::Global`]); `None` once
     /// [`with_majorants`](Self::with_majorants) chose a kind, which then serves every use.
     rate: Option<Hierarchy>,
+    /// Pure ratio tracking's sampling rate (`SegmentUse::AnyRate`), which need not bound:
+    /// the rate per node the cost model chose ([`rate`](self::rate)), or the one
+    /// [`with_ratio_rate`](Self::with_ratio_rate) set; `None` once
+    /// [`with_majorants`](Self::with_majorants) chose a kind, which then serves every use,
+    /// and for grids the model does not cover (more than `32^3` regions, a hashed top),
+    /// where the rate is [`rate`](Self::rate)'s global bound.
+    any_rate: Option<(Hierarchy, VdbRate)>,
     /// The tree's identity for the last-leaf caches (clones share the tree, so share it).
     id: u64,
 }
@@ -255,10 +264,15 @@ impl VdbGrid {
             tree,
             majorants: Hierarchy::empty(),
             rate: None,
+            any_rate: None,
             id: NEXT_TREE.fetch_add(1, Ordering::Relaxed),
         };
         vdb.majorants = Hierarchy::build(&vdb, VdbMajorantKind::Tree);
         vdb.rate = Some(Hierarchy::build(&vdb, VdbMajorantKind::Global));
+        if let Some(stats) = rate::Statistics::of(&vdb) {
+            let choice = stats.choose(vdb.mean_voxel_size());
+            vdb.any_rate = Some((stats.hierarchy(&vdb, &choice), choice));
+        }
         Ok(vdb)
     }
 
@@ -275,7 +289,48 @@ impl VdbGrid {
         }
         self.majorants = Hierarchy::build(&self, kind);
         self.rate = None;
+        self.any_rate = None;
         Ok(self)
+    }
+
+    /// The same grid with pure ratio tracking's sampling rate ([`SegmentUse::AnyRate`]) set
+    /// to `rate` instead of the cost model's choice; every other use keeps its structure.
+    ///
+    /// Errors with [`VdbError::InvalidGrid`] when `rate.k` is not finite and positive,
+    /// `rate.min_share` not in `[0, 1]`, or the grid is one the rate structure does not
+    /// cover (content over more than `32^3` regions, a hashed top).
+    pub fn with_ratio_rate(mut self, rate: VdbRate) -> Result<VdbGrid, VdbError> {
+        let bad = |reason: String| VdbError::InvalidGrid {
+            grid: self.name.clone(),
+            reason,
+        };
+        if !(rate.k.is_finite() && rate.k > 0.0 && (0.0..=1.0).contains(&rate.min_share)) {
+            return Err(bad(format!(
+                "a ratio-tracking rate with k = {} and min_share = {} (k must be finite and positive, min_share in [0, 1])",
+                rate.k, rate.min_share
+            )));
+        }
+        let Some(stats) = rate::Statistics::of(&self) else {
+            return Err(bad(
+                "a per-node ratio-tracking rate on a grid over more than 32^3 regions or with a hashed top"
+                    .into(),
+            ));
+        };
+        self.any_rate = Some((stats.hierarchy(&self, &rate), rate));
+        Ok(self)
+    }
+
+    /// Pure ratio tracking's sampling rate ([`SegmentUse::AnyRate`]): the cost model's
+    /// choice, or the one [`with_ratio_rate`](Self::with_ratio_rate) set; `None` when the
+    /// majorants serve it (after [`with_majorants`](Self::with_majorants), or on a grid the
+    /// rate structure does not cover, where it is the global bound).
+    pub fn ratio_rate(&self) -> Option<VdbRate> {
+        self.any_rate.as_ref().map(|(_, r)| *r)
+    }
+
+    /// The geometric mean of the voxel sizes (world units per index unit).
+    fn mean_voxel_size(&self) -> f64 {
+        (self.map.scale.iter().map(|s| s.abs().ln()).sum::<f64>() / 3.0).exp()
     }
 
     /// The grid's name in its file.
@@ -323,6 +378,7 @@ impl VdbGrid {
         self.tree.heap_bytes()
             + self.majorants.heap_bytes()
             + self.rate.as_ref().map_or(0, Hierarchy::heap_bytes)
+            + self.any_rate.as_ref().map_or(0, |(h, _)| h.heap_bytes())
             + self.name.capacity()
     }
 
@@ -612,13 +668,17 @@ impl Medium for VdbGrid {
         VdbMajorants::new(&self.majorants, ray, t_max)
     }
 
-    /// The tree's majorants for every use but ratio tracking's rate (`SegmentUse::Rate`),
-    /// which samples at one global bound while the majorants are the default: see
-    /// "Majorants" above.
+    /// The tree's majorants for every use but ratio tracking's: pure ratio tracking
+    /// (`SegmentUse::AnyRate`) samples at the per-node RMS rate, ratio-then-delta and the
+    /// clamped ratio tracking (`SegmentUse::Rate`) at one global bound, while the majorants
+    /// are the default: see "Majorants" above.
     #[inline]
     fn majorants_for(&self, ray: &Ray, t_max: f32, use_: SegmentUse) -> Self::Majorants<'_> {
-        match (use_, &self.rate) {
-            (SegmentUse::Rate, Some(rate)) => VdbMajorants::new(rate, ray, t_max),
+        match (use_, &self.rate, &self.any_rate) {
+            (SegmentUse::AnyRate, _, Some((rate, _))) => VdbMajorants::new(rate, ray, t_max),
+            (SegmentUse::Rate | SegmentUse::AnyRate, Some(rate), _) => {
+                VdbMajorants::new(rate, ray, t_max)
+            }
             _ => VdbMajorants::new(&self.majorants, ray, t_max),
         }
     }
