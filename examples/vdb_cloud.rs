@@ -142,12 +142,12 @@
 //! cell centre, so its box starts half a voxel lower. The cloud is 0 near the box's faces,
 //! where the two conventions differ.
 
-use nulltrack::medium::VdbMajorantKind;
+use nulltrack::medium::{VdbMajorantKind, VdbRate, VdbRateLevel};
 use nulltrack::simd::Vec3x16;
 use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
     Aabb, DeltaTracking, Estimate, Loosened, MajorantSegment, Medium, RatioTracking, Ray,
-    TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
+    SegmentUse, TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -372,6 +372,11 @@ fn wavefront(rays: usize, reps: usize, aim: f32) -> (Vec<Ray>, Vec<f32>) {
 struct Run {
     seconds: f64,
     variance: f64,
+    /// The relative standard error of `variance` (from each ray's fourth central moment):
+    /// how stable the sample variance is.
+    variance_rse: f64,
+    /// The largest `|estimate|`.
+    max_abs: f64,
     collisions: u64,
     estimates: usize,
 }
@@ -399,12 +404,12 @@ fn cpu_seconds() -> f64 {
         * 1e-9
 }
 
-/// The mean number of majorant segments of the rays (each walked to its end).
-fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize) -> f64 {
+/// The mean number of majorant segments for `use_` of the rays (each walked to its end).
+fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize, use_: SegmentUse) -> f64 {
     let n = rays.len() / reps;
     rays.iter()
         .step_by(reps)
-        .map(|r| m.majorants(r, f32::INFINITY).count())
+        .map(|r| m.majorants_for(r, f32::INFINITY, use_).count())
         .sum::<usize>() as f64
         / n as f64
 }
@@ -479,19 +484,19 @@ fn per_call(mut work: impl FnMut()) -> f64 {
     best
 }
 
-/// The walk alone: CPU nanoseconds per ray to take every segment, nodes the DDA visits per
-/// ray and segments per ray, over the distinct rays.
-fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize) -> (f64, f64, f64) {
+/// The walk alone: CPU nanoseconds per ray to take every segment for `use_`, nodes the DDA
+/// visits per ray and segments per ray, over the distinct rays.
+fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize, use_: SegmentUse) -> (f64, f64, f64) {
     let distinct: Vec<Ray> = rays.iter().step_by(reps).copied().collect();
     let (mut nodes, mut segs) = (0u64, 0u64);
     for r in &distinct {
-        let mut w = g.majorants(r, f32::INFINITY);
+        let mut w = g.majorants_for(r, f32::INFINITY, use_);
         segs += w.by_ref().count() as u64;
         nodes += w.__nodes_visited() as u64;
     }
     let seconds = per_call(|| {
         for r in &distinct {
-            for s in g.majorants(black_box(r), f32::INFINITY) {
+            for s in g.majorants_for(black_box(r), f32::INFINITY, use_) {
                 black_box(s);
             }
         }
@@ -602,17 +607,32 @@ fn run<E: TransmittanceEstimator, M: Medium>(
         "estimates that are not clean or saw a majorant violation"
     );
     let mut variance = 0.0;
+    // The variance of the mean of the rays' sample variances: per ray `(m4 - s^4) / reps`.
+    let mut spread = 0.0;
     for group in last.chunks(reps) {
         let mean = group.iter().map(|x| x.value as f64).sum::<f64>() / reps as f64;
-        variance += group
+        let s2 = group
             .iter()
             .map(|x| (x.value as f64 - mean).powi(2))
             .sum::<f64>()
             / (reps - 1) as f64;
+        let m4 = group
+            .iter()
+            .map(|x| (x.value as f64 - mean).powi(4))
+            .sum::<f64>()
+            / reps as f64;
+        variance += s2;
+        spread += (m4 - s2 * s2).max(0.0) / reps as f64;
     }
+    let rays = (last.len() / reps) as f64;
     Run {
         seconds: best,
-        variance: variance / (last.len() / reps) as f64,
+        variance: variance / rays,
+        variance_rse: spread.sqrt() / variance,
+        max_abs: last
+            .iter()
+            .map(|x| (x.value as f64).abs())
+            .fold(0.0, f64::max),
         collisions: last.iter().map(|x| x.collisions as u64).sum(),
         estimates: last.len(),
     }
@@ -625,6 +645,7 @@ fn main() {
     let wide = std::env::args().any(|a| a == "--wide");
     let walk_only = std::env::args().any(|a| a == "--walk");
     let falloff = std::env::args().any(|a| a == "--falloff");
+    let rate_sweep = std::env::args().any(|a| a == "--rate-sweep");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -731,10 +752,18 @@ fn main() {
 
     println!("\ncosts: the walk alone (every segment of the distinct rays) and lookups alone");
     for (kind, g, _) in &kinds {
-        let (ns, nodes, segs) = walk_cost(g, &rays, reps);
+        let (ns, nodes, segs) = walk_cost(g, &rays, reps, SegmentUse::Bound);
         println!(
             "  walk {:<9} {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node",
             format!("{kind:?}"),
+            ns / nodes.max(1.0)
+        );
+    }
+    let chosen = tree.ratio_rate();
+    {
+        let (ns, nodes, segs) = walk_cost(&tree, &rays, reps, SegmentUse::AnyRate);
+        println!(
+            "  walk AnyRate   {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node  (the default's ratio-tracking rate, {chosen:?})",
             ns / nodes.max(1.0)
         );
     }
@@ -761,6 +790,22 @@ fn main() {
             "  bound {:<9} majorant optical depth {bound:7.2} per ray, {:.2} x the exact {exact:.2}",
             format!("{kind:?}"),
             bound / exact
+        );
+    }
+    {
+        let rate: f64 = rays
+            .iter()
+            .step_by(reps)
+            .map(|r| {
+                tree.majorants_for(r, f32::INFINITY, SegmentUse::AnyRate)
+                    .map(|s| s.majorant as f64 * (s.t_max - s.t_min) as f64)
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (rays.len() / reps) as f64;
+        println!(
+            "  rate  AnyRate   optical depth {rate:7.2} per ray, {:.2} x the exact (the default's ratio-tracking rate)",
+            rate / exact
         );
     }
     if walk_only {
@@ -912,7 +957,7 @@ fn main() {
                     r.variance,
                     r.seconds * 1e9 / r.estimates as f64,
                     r.collisions as f64 / r.estimates as f64,
-                    segments(g, &rays, reps),
+                    segments(g, &rays, reps, SegmentUse::Bound),
                     r.efficiency()
                 );
                 eff.push(r.efficiency());
@@ -923,6 +968,27 @@ fn main() {
                 eff[0] / eff[2],
                 if est == "delta" { 10 } else { 3 }
             );
+            if est == "ratio" {
+                // The default grid: pure ratio tracking at its RMS rate (SegmentUse::AnyRate).
+                let r = run(&ratio, &tree, &rays, &t_max, reps, scalar);
+                println!(
+                    "  ratio {name:<7} {:<9} variance {:.5} (rse {:.3}, max |X| {:.2})  {:7.1} ns/estimate  {:5.2} collisions/estimate  {:6.1} segments/ray  efficiency {:.3e}",
+                    "default",
+                    r.variance,
+                    r.variance_rse,
+                    r.max_abs,
+                    r.seconds * 1e9 / r.estimates as f64,
+                    r.collisions as f64 / r.estimates as f64,
+                    segments(&tree, &rays, reps, SegmentUse::AnyRate),
+                    r.efficiency()
+                );
+                println!(
+                    "  ratio {name:<7} default (RMS rate) / Global k 1 = {:.2} (target >= 3), / Tree k 1 = {:.2}, / Grid(64) = {:.2}",
+                    r.efficiency() / eff[2],
+                    r.efficiency() / eff[0],
+                    r.efficiency() / eff[1]
+                );
+            }
         }
     }
 
@@ -941,7 +1007,7 @@ fn main() {
     for kind in [VdbMajorantKind::Tree, VdbMajorantKind::Global] {
         let g = by_kind(kind);
         let mut top = (0.0f64, 0.0f32);
-        for k in [1.0f32, 2.0, 4.0, 8.0] {
+        for k in [1.0f32, 2.0, 4.0, 8.0, 16.0, 32.0] {
             let m = Loosened::new(g, k).unwrap();
             let r = run(&ratio, &m, few, few_t, reps, false);
             println!(
@@ -964,4 +1030,84 @@ fn main() {
         best[1].1,
         best[0].0 / best[1].0
     );
+    let r = run(&ratio, &tree, few, few_t, reps, false);
+    println!(
+        "  ratio default   variance {:.5} (rse {:.3}, max |X| {:.2})  {:7.1} ns/estimate  {:6.2} collisions/estimate  efficiency {:.3e}  ({chosen:?})",
+        r.variance,
+        r.variance_rse,
+        r.max_abs,
+        r.seconds * 1e9 / r.estimates as f64,
+        r.collisions as f64 / r.estimates as f64,
+        r.efficiency()
+    );
+    println!(
+        "  ratio default (RMS rate) / Global at its best k = {:.2} (target >= 3), / Tree at its best k = {:.2}",
+        r.efficiency() / best[1].0,
+        r.efficiency() / best[0].0
+    );
+
+    // With --rate-sweep: the rate's floor and its level and factor, around the model's
+    // choice, on the same rays: what the floor does to the sample variance's stability
+    // (its relative standard error) and the efficiency, and how far the model's choice is
+    // from the best of the candidates.
+    if !rate_sweep {
+        return;
+    }
+    let Some(chosen) = chosen else {
+        println!("  (no per-node rate on this grid)");
+        return;
+    };
+    println!("\nthe ratio-tracking rate around the model's choice {chosen:?}, batched");
+    // The floor at the choice, and at a coarse, low rate where nodes' spikes are far above it.
+    let coarse = VdbRate {
+        level: VdbRateLevel::Region,
+        k: 2.0,
+        ..chosen
+    };
+    for base in [chosen, coarse] {
+        for share in [0.25f32, 1.0 / 16.0, 1.0 / 64.0, 0.0] {
+            let g = tree
+                .clone()
+                .with_ratio_rate(VdbRate {
+                    min_share: share,
+                    ..base
+                })
+                .unwrap();
+            let r = run(&ratio, &g, few, few_t, reps, false);
+            println!(
+                "  {:<7} k {:<2} floor {share:<8.5} variance {:.5} (rse {:.3}, max |X| {:8.2})  {:6.2} collisions/estimate  efficiency {:.3e}",
+                format!("{:?}", base.level),
+                base.k,
+                r.variance,
+                r.variance_rse,
+                r.max_abs,
+                r.collisions as f64 / r.estimates as f64,
+                r.efficiency()
+            );
+        }
+    }
+    for level in [
+        VdbRateLevel::Global,
+        VdbRateLevel::Region,
+        VdbRateLevel::Quad,
+        VdbRateLevel::Leaf,
+    ] {
+        for k in [2.0f32, 8.0, 32.0] {
+            let g = tree
+                .clone()
+                .with_ratio_rate(VdbRate { level, k, ..chosen })
+                .unwrap();
+            let r = run(&ratio, &g, few, few_t, reps, false);
+            println!(
+                "  {:<7} k {k:<2} variance {:.5} (rse {:.3})  {:7.1} ns/estimate  {:6.2} collisions/estimate  {:6.1} segments/ray  efficiency {:.3e}",
+                format!("{level:?}"),
+                r.variance,
+                r.variance_rse,
+                r.seconds * 1e9 / r.estimates as f64,
+                r.collisions as f64 / r.estimates as f64,
+                segments(&g, few, reps, SegmentUse::AnyRate),
+                r.efficiency()
+            );
+        }
+    }
 }
