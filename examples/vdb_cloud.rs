@@ -807,6 +807,54 @@ fn main() {
             "  rate  AnyRate   optical depth {rate:7.2} per ray, {:.2} x the exact (the default's ratio-tracking rate)",
             rate / exact
         );
+        // The limit of ratio tracking's variance x collisions as the rate grows by a factor
+        // k: `T^2 integral(mu^2 / r) integral(r)` for the rate's shape `r`, whatever k; its
+        // optimum, a rate in proportion to the density, `T^2 tau^2`. Over the distinct rays,
+        // midpoints half a voxel apart.
+        let step = 0.5 * h as f32;
+        let limit = |segs: Vec<MajorantSegment>, ray: &Ray| {
+            let (mut i, mut r) = (0.0f64, 0.0f64);
+            for s in segs {
+                let len = s.t_max - s.t_min;
+                let n = (len / step).ceil().max(1.0) as usize;
+                let dt = len / n as f32;
+                r += s.majorant as f64 * len as f64;
+                for j in 0..n {
+                    let mu = tree.density(ray.at(s.t_min + (j as f32 + 0.5) * dt)) as f64;
+                    i += mu * mu / s.majorant as f64 * dt as f64;
+                }
+            }
+            i * r
+        };
+        let (mut opt, mut glob, mut bounds, mut rms) = (0.0, 0.0, 0.0, 0.0);
+        for ray in rays.iter().step_by(reps) {
+            let tau = tree.optical_depth(ray, f32::INFINITY).unwrap();
+            let t2 = (-2.0 * tau).exp();
+            opt += t2 * tau * tau;
+            let global = by_kind(VdbMajorantKind::Global);
+            glob += t2 * limit(global.majorants(ray, f32::INFINITY).collect(), ray);
+            let tree_bounds = by_kind(VdbMajorantKind::Tree);
+            bounds += t2 * limit(tree_bounds.majorants(ray, f32::INFINITY).collect(), ray);
+            let walked = tree.majorants_for(ray, f32::INFINITY, SegmentUse::AnyRate);
+            rms += t2 * limit(walked.collect(), ray);
+        }
+        let distinct = (rays.len() / reps) as f64;
+        let (opt, glob, bounds, rms) = (
+            opt / distinct,
+            glob / distinct,
+            bounds / distinct,
+            rms / distinct,
+        );
+        println!(
+            "  limit of ratio tracking's variance x collisions, mean over the rays: optimum (rate in proportion to the density) {:.4}; global bound {:.4} ({:.2} x); tree bounds {:.4} ({:.2} x); the default's RMS rate {:.4} ({:.2} x)",
+            opt,
+            glob,
+            glob / opt,
+            bounds,
+            bounds / opt,
+            rms,
+            rms / opt
+        );
     }
     if walk_only {
         return;
@@ -1092,7 +1140,7 @@ fn main() {
         VdbRateLevel::Quad,
         VdbRateLevel::Leaf,
     ] {
-        for k in [2.0f32, 8.0, 32.0] {
+        for k in [16.0f32, 64.0, 256.0] {
             let g = tree
                 .clone()
                 .with_ratio_rate(VdbRate { level, k, ..chosen })

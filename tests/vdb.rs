@@ -11,7 +11,7 @@ mod common;
 use common::Family;
 use common::lanes::{density_lanes_at, levels};
 use fearless_simd::dispatch;
-use nulltrack::medium::VdbMajorantKind;
+use nulltrack::medium::{VdbMajorantKind, VdbRate, VdbRateLevel};
 use nulltrack::{AnyEstimator, Medium, Ray, VdbError, VdbGrid, Vec3, batch, reference};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -697,23 +697,30 @@ fn the_tree_walks_one_bound_where_refinement_gains_nothing() {
 }
 
 #[test]
-fn ratio_tracking_samples_at_the_global_bound_until_a_kind_is_chosen() {
-    // The default: the tree for every use but ratio tracking's rate (SegmentUse::Rate),
-    // which walks exactly the global bound's segments; `with_majorants` then serves every
-    // use with its kind, the tree included.
+fn ratio_tracking_samples_at_its_rate_until_a_kind_is_chosen() {
+    // The default: the tree for every use but ratio tracking's: pure ratio tracking
+    // (SegmentUse::AnyRate) walks the per-node RMS rate the model chose (the same as that
+    // rate set explicitly), ratio-then-delta and the clamped variant (SegmentUse::Rate)
+    // exactly the global bound's segments; `with_majorants` then serves every use with its
+    // kind, the tree included.
     use nulltrack::SegmentUse;
     let g = slab(2.0, Some(400.0));
+    let chosen = g.ratio_rate().expect("a per-node rate on the slab");
+    let explicit = g.clone().with_ratio_rate(chosen).unwrap();
     let global = g.clone().with_majorants(VdbMajorantKind::Global).unwrap();
     let tree = g.clone().with_majorants(VdbMajorantKind::Tree).unwrap();
+    assert_eq!((global.ratio_rate(), tree.ratio_rate()), (None, None));
     let mut r = rng("rate use");
     let uses = [
         SegmentUse::Bound,
         SegmentUse::Rate,
+        SegmentUse::AnyRate,
         SegmentUse::Residual,
         SegmentUse::Control,
         SegmentUse::NextFlightBound,
         SegmentUse::NextFlightRate,
     ];
+    let mut differs = 0;
     for _ in 0..100 {
         let o = point_in(&mut r, Vec3::splat(-0.5), Vec3::splat(1.5));
         let ray = Ray::new(o, unit_dir(&mut r)).unwrap();
@@ -725,10 +732,10 @@ fn ratio_tracking_samples_at_the_global_bound_until_a_kind_is_chosen() {
         let of = |m: &VdbGrid, u: SegmentUse| m.majorants_for(&ray, t_max, u).collect::<Vec<_>>();
         let walked = g.majorants(&ray, t_max).collect::<Vec<_>>();
         for u in uses {
-            let want = if u == SegmentUse::Rate {
-                of(&global, u)
-            } else {
-                walked.clone()
+            let want = match u {
+                SegmentUse::Rate => of(&global, u),
+                SegmentUse::AnyRate => of(&explicit, u),
+                _ => walked.clone(),
             };
             assert_eq!(of(&g, u), want, "{u:?} {ray:?}");
             assert_eq!(of(&tree, u), walked, "explicit tree, {u:?} {ray:?}");
@@ -737,8 +744,14 @@ fn ratio_tracking_samples_at_the_global_bound_until_a_kind_is_chosen() {
                 of(&global, SegmentUse::Bound),
                 "explicit global"
             );
+            // Setting the rate leaves every other use as it was.
+            if u != SegmentUse::AnyRate {
+                assert_eq!(of(&explicit, u), of(&g, u), "{u:?}");
+            }
         }
+        differs += (of(&g, SegmentUse::AnyRate) != of(&global, SegmentUse::Rate)) as u32;
     }
+    assert!(differs > 0, "the rate never differs from the global bound");
 }
 
 #[test]
@@ -851,6 +864,254 @@ fn every_estimator_is_unbiased() {
             }
         }
     }
+    fam.finish();
+}
+
+// ---------------------------------------------------------------------------------------
+// Ratio tracking's rate (`SegmentUse::AnyRate`): a rate per node that need not bound.
+
+/// The candidate rates the tests walk: every level at `k` 1 (far below the bound in the
+/// dense nodes) and 8, with the default floor and none.
+fn rates() -> Vec<VdbRate> {
+    let mut out = Vec::new();
+    for level in [
+        VdbRateLevel::Global,
+        VdbRateLevel::Region,
+        VdbRateLevel::Quad,
+        VdbRateLevel::Leaf,
+    ] {
+        for k in [1.0, 8.0] {
+            for min_share in [VdbRate::DEFAULT_MIN_SHARE, 0.0] {
+                out.push(VdbRate {
+                    level,
+                    k,
+                    min_share,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The model's choice on the fixtures, pinned: a change to the statistics, the cost model
+/// or its constants shows here (update the pins with the reason in the commit).
+#[test]
+fn the_rate_models_choice_is_pinned() {
+    let pins = [
+        ("cloud", cloud().grid(), PIN_CLOUD),
+        ("slab", slab(2.0, None), PIN_SLAB),
+        ("slab with a core", slab(2.0, Some(400.0)), PIN_CORE),
+        (
+            "cloud_blosc.vdb",
+            VdbGrid::open(fixture("cloud_blosc.vdb")).unwrap(),
+            PIN_FILE,
+        ),
+    ];
+    let got: Vec<_> = pins.iter().map(|(n, g, _)| (*n, g.ratio_rate())).collect();
+    for (name, g, (level, k)) in &pins {
+        let want = VdbRate {
+            level: *level,
+            k: *k,
+            min_share: VdbRate::DEFAULT_MIN_SHARE,
+        };
+        assert_eq!(g.ratio_rate(), Some(want), "{name}: {got:?}");
+        // An explicit kind serves every use, the rate included.
+        let explicit = g.clone().with_majorants(VdbMajorantKind::Tree).unwrap();
+        assert_eq!(explicit.ratio_rate(), None, "{name}");
+    }
+    // Deterministic: the same voxels, the same choice and the same segments.
+    let (a, b) = (cloud().grid(), cloud().grid());
+    assert_eq!(a.ratio_rate(), b.ratio_rate());
+    for (ray, t_max) in rays(&cloud(), &a, 50, "rate determinism") {
+        let use_ = nulltrack::SegmentUse::AnyRate;
+        assert_eq!(
+            a.majorants_for(&ray, t_max, use_).collect::<Vec<_>>(),
+            b.majorants_for(&ray, t_max, use_).collect::<Vec<_>>()
+        );
+    }
+}
+
+const PIN_CLOUD: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
+const PIN_SLAB: (VdbRateLevel, f32) = (VdbRateLevel::Global, 32.0);
+const PIN_CORE: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
+const PIN_FILE: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
+
+/// The rate's segments are valid, in order, inside `[0, t_max]`, positive, cover every
+/// point of non-zero density (outside them it is 0: nothing is skipped, so ratio tracking
+/// stays unbiased), and keep the floor: the density never exceeds `rate / min_share`, so
+/// every weight `1 - mu / rate` is at least `1 - 1 / min_share`.
+#[test]
+fn rate_segments_cover_the_density_and_keep_the_floor() {
+    use nulltrack::SegmentUse;
+    let nodes = cloud();
+    let base = nodes.grid();
+    let test_rays = rays(&nodes, &base, 400, "rate rays");
+    let mut below = 0u64;
+    for rate in rates() {
+        let g = base.clone().with_ratio_rate(rate).unwrap();
+        let mut r = rng(&format!("{rate:?}"));
+        for (ray, t_max) in &test_rays {
+            let segs: Vec<_> = g.majorants_for(ray, *t_max, SegmentUse::AnyRate).collect();
+            let mut last = 0.0f32;
+            for s in &segs {
+                assert!(
+                    s.is_valid() && s.t_min >= last && s.t_max <= *t_max && s.majorant > 0.0,
+                    "{rate:?}: {s:?} after {last}"
+                );
+                last = s.t_max;
+                let len = s.t_max.min(1e3) - s.t_min;
+                for _ in 0..16 {
+                    let t = s.t_min + r.random::<f32>() * len;
+                    let d = g.density(ray.at(t));
+                    below += (d > s.majorant) as u64;
+                    if rate.min_share > 0.0 {
+                        // The floor is a share of the node's rounded-up bound: the f32
+                        // product may round by an ulp.
+                        assert!(
+                            d * rate.min_share <= s.majorant * (1.0 + 1e-6),
+                            "{rate:?}: density {d} at {t} above {s:?} / {}",
+                            rate.min_share
+                        );
+                    }
+                }
+            }
+            let end = t_max.min(10.0 * (segs.last().map_or(1.0, |s| s.t_max.min(1e3)) + 1.0));
+            for _ in 0..32 {
+                let t = r.random::<f32>() * end;
+                if segs.iter().any(|s| t >= s.t_min && t <= s.t_max) {
+                    continue;
+                }
+                let d = g.density(ray.at(t));
+                assert_eq!(
+                    d, 0.0,
+                    "{rate:?}: density {d} at {t} of {ray:?} between segments"
+                );
+            }
+        }
+    }
+    // The rates at k = 1 lie below the density in places: the case the tests are about.
+    assert!(below > 0);
+}
+
+/// Pure ratio tracking is unbiased at the rate, scalar and batched, and counts no
+/// violation where the density is above it: on the cloud at every candidate rate, on the
+/// slab whose dense leaf is far above a low global rate, and on a file at the model's
+/// choice. The clamped variant, which needs a bound, walks the global bound (its mean is
+/// right there too). The sample variance sets each z-score; Sidak over the family at
+/// `common::ALPHA`.
+#[test]
+fn ratio_tracking_is_unbiased_at_a_rate_below_the_density() {
+    use nulltrack::{RatioTracking, SegmentUse};
+    let nodes = cloud();
+    let o = nodes.oracle();
+    let base = nodes.grid();
+    let cloud_rays = test_rays(&nodes);
+    let core = slab(2.0, Some(400.0));
+    let low = VdbRate {
+        level: VdbRateLevel::Global,
+        k: 1.0,
+        min_share: VdbRate::DEFAULT_MIN_SHARE,
+    };
+    let core_low = core.clone().with_ratio_rate(low).unwrap();
+    let core_ray = (
+        Ray::new(Vec3::new(-0.5, 0.43, 0.43), Vec3::X).unwrap(),
+        f32::INFINITY,
+    );
+    let file = VdbGrid::open(fixture("cloud_blosc.vdb")).unwrap();
+    let file_nodes = nodes_of_file("cloud_blosc.vdb");
+    let file_rays: Vec<(Ray, f32)> = rays(&file_nodes, &file, 400, "file rate rays")
+        .into_iter()
+        .filter(|(ray, t_max)| {
+            let t = (-file.optical_depth(ray, *t_max).unwrap()).exp();
+            t > 0.01 && t < 0.99
+        })
+        .take(2)
+        .collect();
+    assert_eq!(file_rays.len(), 2);
+    // (label, grid, rays, exact transmittances, clamped too)
+    let mut cases: Vec<(String, VdbGrid, Vec<(Ray, f32)>, bool)> = rates()
+        .into_iter()
+        .map(|rate| {
+            (
+                format!("cloud {rate:?}"),
+                base.clone().with_ratio_rate(rate).unwrap(),
+                cloud_rays.clone(),
+                false,
+            )
+        })
+        .collect();
+    cases.push((
+        "cloud, the model's rate".into(),
+        base.clone(),
+        cloud_rays.clone(),
+        false,
+    ));
+    cases.push((
+        "slab core, low global rate".into(),
+        core_low,
+        vec![core_ray],
+        true,
+    ));
+    cases.push((
+        "cloud_blosc.vdb, the model's rate".into(),
+        file,
+        file_rays,
+        false,
+    ));
+    let planned: usize = cases
+        .iter()
+        .map(|c| c.2.len() * 2 * if c.3 { 2 } else { 1 })
+        .sum();
+    let fam = Family::new("vdb rate", common::ALPHA, planned);
+    let n = 40_000;
+    let mut above = 0u64;
+    for (name, g, case_rays, clamped) in &cases {
+        for (ray, t_max) in case_rays {
+            let exact = if name.starts_with("cloud ") || name.starts_with("cloud,") {
+                (-o.depth_to(ray, *t_max)).exp()
+            } else {
+                (-g.optical_depth(ray, *t_max).unwrap()).exp()
+            };
+            // Where the rate is below the density, the weights go negative.
+            for s in g.majorants_for(ray, *t_max, SegmentUse::AnyRate) {
+                let len = s.t_max.min(1e3) - s.t_min;
+                above += (0..64)
+                    .filter(|&i| {
+                        g.density(ray.at(s.t_min + len * (i as f32 + 0.5) / 64.0)) > s.majorant
+                    })
+                    .count() as u64;
+            }
+            let estimators: Vec<(&str, RatioTracking)> = if *clamped {
+                vec![
+                    ("ratio", RatioTracking::new()),
+                    ("clamped", RatioTracking::clamped()),
+                ]
+            } else {
+                vec![("ratio", RatioTracking::new())]
+            };
+            for (est_name, est) in estimators {
+                for (path, scalar) in [("scalar", true), ("batched", false)] {
+                    let label = format!("{name}: {est_name} on {ray:?} [{path}]");
+                    let seed = common::seed_of(&label);
+                    let s = if scalar {
+                        batch::estimate_stats_scalar(&est, g, ray, *t_max, n, seed)
+                    } else {
+                        batch::estimate_stats(&est, g, ray, *t_max, n, seed)
+                    }
+                    .unwrap();
+                    assert_eq!(s.with_violations, 0, "{label}: violations counted");
+                    assert_eq!(s.not_clean, 0, "{label}: {:?}", s.first_bad_status);
+                    let m = common::Moments {
+                        n: s.n,
+                        mean: s.mean,
+                        variance: s.variance,
+                    };
+                    let _ = fam.mean(&label, &m, exact);
+                }
+            }
+        }
+    }
+    assert!(above > 0, "no rate below the density on these rays");
     fam.finish();
 }
 

@@ -33,7 +33,7 @@
 //! times `k` in [`FACTORS`]. Time per estimate, in tentative collisions (the tree's own
 //! units, [`VdbMajorantKind::Tree`](super::VdbMajorantKind::Tree)):
 //! `cost = C_E + collisions + C_S segments + C_V visits`, `C_E` = [`ESTIMATE_COST`],
-//! `C_S` and `C_V` the tree's segment and visit costs. Over a random chord of the content
+//! `C_S` = [`RATE_SEGMENT_COST`], `C_V` = [`RATE_VISIT_COST`], measured on the lanes. Over a random chord of the content
 //! box `B` (isotropic, mean length `L = 4 V_B / S_B`, crossing a convex node `i` of
 //! surface `S_i` with probability `S_i / S_B`, Cauchy–Crofton), with the node volumes
 //! `V_i`:
@@ -49,17 +49,34 @@
 //! the smaller `k`. The choice is a function of the voxels alone: deterministic.
 
 use super::VdbGrid;
-use super::majorants::{Hierarchy, LEAF, Node, SEGMENT_COST, VISIT_COST, region_nodes};
+use super::majorants::{Hierarchy, LEAF, Node, region_nodes};
 use super::tree::{BLOCK_LEN, Slot, Top, Tree, padded};
 #[cfg(doc)]
 use crate::medium::SegmentUse;
 
-/// The fixed cost of one estimate, in tentative collisions: about 7 on the `512^3` clouds of
-/// `examples/vdb_cloud.rs` (the ratio of a one-segment estimate's time to a collision's).
-pub(super) const ESTIMATE_COST: f64 = 7.0;
+/// The fixed cost of one estimate, in tentative collisions (`C_E`).
+///
+/// Fitted on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1
+/// target/release/examples/vdb_cloud --falloff --rays 1024 --rate-sweep`, batched, commit
+/// of this model's first version): `ns = a + b collisions` over the global bound at `k` 1
+/// and 2 gave `a / b` = 39 (`--falloff`) and 59 (`--core`) at `b` = 28 to 32 ns; the
+/// tree's own walk prices an estimate at about 7 collisions (its `C_E` in the majorants'
+/// notes), which undervalued the large factors by a factor of 2 in efficiency.
+pub(super) const ESTIMATE_COST: f64 = 48.0;
 
-/// The factors on the RMS density the model considers.
-pub(super) const FACTORS: [f32; 6] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0];
+/// The cost of a segment of the rate, in tentative collisions (`C_S`): the same run, the
+/// rate per quad (9.3 segments a ray) against the global RMS rate (1) at `k` 32, less the
+/// walk's visits, 55 ns a segment.
+pub(super) const RATE_SEGMENT_COST: f64 = 1.8;
+
+/// The cost of a node the walk steps through, in tentative collisions (`C_V`): the walk
+/// alone, 27.7 ns a node in the same run.
+pub(super) const RATE_VISIT_COST: f64 = 0.9;
+
+/// The factors on the RMS density the model considers. The efficiency rises with `k`
+/// until `k` times the RMS depth is well above `C_E` (the measured plateau of the global
+/// bound was at some 800 collisions an estimate on `--falloff`).
+pub(super) const FACTORS: [f32; 9] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0];
 
 /// The share of the best modelled efficiency the chosen candidate keeps.
 pub(super) const EFFICIENCY_SHARE: f64 = 0.9;
@@ -347,7 +364,7 @@ impl Statistics {
                 (0.0, 0.0)
             };
             return (
-                ESTIMATE_COST + collisions + SEGMENT_COST + VISIT_COST,
+                ESTIMATE_COST + collisions + RATE_SEGMENT_COST + RATE_VISIT_COST,
                 x.exp_m1(),
             );
         }
@@ -372,7 +389,10 @@ impl Statistics {
         });
         let l = chord * h;
         (
-            ESTIMATE_COST + l * collisions + SEGMENT_COST * segments + VISIT_COST * visits,
+            ESTIMATE_COST
+                + l * collisions
+                + RATE_SEGMENT_COST * segments
+                + RATE_VISIT_COST * visits,
             (l * x).exp_m1(),
         )
     }
