@@ -902,8 +902,8 @@ fn the_rate_models_choice_is_pinned() {
         ("slab", slab(2.0, None), PIN_SLAB),
         ("slab with a core", slab(2.0, Some(400.0)), PIN_CORE),
         (
-            "cloud_blosc.vdb",
-            VdbGrid::open(fixture("cloud_blosc.vdb")).unwrap(),
+            "two_floats.vdb b",
+            VdbGrid::open_grid(fixture("two_floats.vdb"), "b").unwrap(),
             PIN_FILE,
         ),
     ];
@@ -919,6 +919,17 @@ fn the_rate_models_choice_is_pinned() {
         let explicit = g.clone().with_majorants(VdbMajorantKind::Tree).unwrap();
         assert_eq!(explicit.ratio_rate(), None, "{name}");
     }
+    // A grid whose content spans more than 32^3 regions (here a root tile of 4096^3) gets
+    // no per-node rate: ratio tracking samples at the global bound, as before.
+    let wide = VdbGrid::open(fixture("cloud_blosc.vdb")).unwrap();
+    assert_eq!(wide.ratio_rate(), None);
+    let ray = Ray::new(Vec3::new(-5000.0, 70.0, 3.0), Vec3::X).unwrap();
+    let use_ = nulltrack::SegmentUse::AnyRate;
+    assert_eq!(
+        wide.majorants_for(&ray, 1e4, use_).collect::<Vec<_>>(),
+        wide.majorants_for(&ray, 1e4, nulltrack::SegmentUse::Rate)
+            .collect::<Vec<_>>()
+    );
     // Deterministic: the same voxels, the same choice and the same segments.
     let (a, b) = (cloud().grid(), cloud().grid());
     assert_eq!(a.ratio_rate(), b.ratio_rate());
@@ -931,10 +942,12 @@ fn the_rate_models_choice_is_pinned() {
     }
 }
 
-const PIN_CLOUD: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
-const PIN_SLAB: (VdbRateLevel, f32) = (VdbRateLevel::Global, 32.0);
-const PIN_CORE: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
-const PIN_FILE: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 32.0);
+// The efficiency rises with k towards a limit no factor reaches while C_E (48 collisions)
+// is not amortised, so every fixture takes the largest factor the model has or one near it.
+const PIN_CLOUD: (VdbRateLevel, f32) = (VdbRateLevel::Quad, 256.0);
+const PIN_SLAB: (VdbRateLevel, f32) = (VdbRateLevel::Region, 256.0);
+const PIN_CORE: (VdbRateLevel, f32) = (VdbRateLevel::Leaf, 256.0);
+const PIN_FILE: (VdbRateLevel, f32) = (VdbRateLevel::Region, 256.0);
 
 /// The rate's segments are valid, in order, inside `[0, t_max]`, positive, cover every
 /// point of non-zero density (outside them it is 0: nothing is skipped, so ratio tracking
@@ -995,8 +1008,7 @@ fn rate_segments_cover_the_density_and_keep_the_floor() {
 
 /// Pure ratio tracking is unbiased at the rate, scalar and batched, and counts no
 /// violation where the density is above it: on the cloud at every candidate rate, on the
-/// slab whose dense leaf is far above a low global rate, and on a file at the model's
-/// choice. The clamped variant, which needs a bound, walks the global bound (its mean is
+/// slab whose dense leaf is above a low global rate, and on a file at the model's choice. The clamped variant, which needs a bound, walks the global bound (its mean is
 /// right there too). The sample variance sets each z-score; Sidak over the family at
 /// `common::ALPHA`.
 #[test]
@@ -1006,10 +1018,13 @@ fn ratio_tracking_is_unbiased_at_a_rate_below_the_density() {
     let o = nodes.oracle();
     let base = nodes.grid();
     let cloud_rays = test_rays(&nodes);
-    let core = slab(2.0, Some(400.0));
+    // The dense leaf (6) is three times the global RMS (about 2.02): at k = 2 the weights
+    // there are `1 - 6 / 4.04`, and `Var / T^2 = e^x - 1` with `x` about 2.85 stays
+    // measurable.
+    let core = slab(2.0, Some(6.0));
     let low = VdbRate {
         level: VdbRateLevel::Global,
-        k: 1.0,
+        k: 2.0,
         min_share: VdbRate::DEFAULT_MIN_SHARE,
     };
     let core_low = core.clone().with_ratio_rate(low).unwrap();
@@ -1017,8 +1032,18 @@ fn ratio_tracking_is_unbiased_at_a_rate_below_the_density() {
         Ray::new(Vec3::new(-0.5, 0.43, 0.43), Vec3::X).unwrap(),
         f32::INFINITY,
     );
-    let file = VdbGrid::open(fixture("cloud_blosc.vdb")).unwrap();
-    let file_nodes = nodes_of_file("cloud_blosc.vdb");
+    let file = VdbGrid::open_grid(fixture("two_floats.vdb"), "b").unwrap();
+    let file_nodes = {
+        let bytes = std::fs::read(fixture("two_floats.vdb")).unwrap();
+        let raw = nulltrack::medium::__vdb_read_for_tests(&bytes, Some("b")).unwrap();
+        Nodes {
+            background: raw.background,
+            scale: raw.scale,
+            translation: raw.translation,
+            leaves: raw.leaves,
+            tiles: raw.tiles.iter().map(|&(o, l, v, _)| (o, l, v)).collect(),
+        }
+    };
     let file_rays: Vec<(Ray, f32)> = rays(&file_nodes, &file, 400, "file rate rays")
         .into_iter()
         .filter(|(ray, t_max)| {
@@ -1053,7 +1078,7 @@ fn ratio_tracking_is_unbiased_at_a_rate_below_the_density() {
         true,
     ));
     cases.push((
-        "cloud_blosc.vdb, the model's rate".into(),
+        "two_floats.vdb b, the model's rate".into(),
         file,
         file_rays,
         false,
