@@ -1006,6 +1006,10 @@ fn rate_segments_cover_the_density_and_keep_the_floor() {
     assert!(below > 0);
 }
 
+/// A case of the rate's unbiasedness test: its label, the grid, its rays, and whether the
+/// clamped variant runs too.
+type RateCase = (String, VdbGrid, Vec<(Ray, f32)>, bool);
+
 /// Pure ratio tracking is unbiased at the rate, scalar and batched, and counts no
 /// violation where the density is above it: on the cloud at every candidate rate, on the
 /// slab whose dense leaf is above a low global rate, and on a file at the model's choice. The clamped variant, which needs a bound, walks the global bound (its mean is
@@ -1053,8 +1057,7 @@ fn ratio_tracking_is_unbiased_at_a_rate_below_the_density() {
         .take(2)
         .collect();
     assert_eq!(file_rays.len(), 2);
-    // (label, grid, rays, exact transmittances, clamped too)
-    let mut cases: Vec<(String, VdbGrid, Vec<(Ray, f32)>, bool)> = rates()
+    let mut cases: Vec<RateCase> = rates()
         .into_iter()
         .map(|rate| {
             (
