@@ -12,6 +12,7 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --falloff # the production-like cloud
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --walk # the walks and bounds only
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --rate-sweep # the ratio rate's floor, level, k
 //! ```
 //!
 //! The clouds: by default the union of five balls whose surface two octaves of noise
@@ -47,8 +48,17 @@
 //! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
 //!    bound, and the tree's ratio to the other two;
-//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1, 2, 4, 8; a quarter of
-//!    the rays but with `--quick`, batched): each structure at its best rate.
+//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1 to 32; a quarter of
+//!    the rays but with `--quick`, batched): each structure at its best rate, and the
+//!    default grid's pure ratio tracking at its own rate (`SegmentUse::AnyRate`, a rate per
+//!    node of `max(k rms, M / 16)` chosen by [`VdbGrid`]'s cost model) on the same rays;
+//!    with `--rate-sweep`, that rate's floor (the relative standard error of the sample
+//!    variance, the largest `|X|`) and its level and `k` around the model's choice.
+//!
+//! Item 2 also prints the limit, as the rate grows by a factor, of ratio tracking's
+//! `variance x collisions` for each rate's shape `r`, the mean over the rays of
+//! `T^2 integral(mu^2 / r) integral(r)`, against its optimum `T^2 tau^2` (a rate in
+//! proportion to the density).
 //!
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
@@ -84,6 +94,52 @@
 //! (`--wide`), 1.08 (`--scale 3`), 0.57 (`--core`), 0.87 (`--falloff`), 1.21
 //! (`--falloff --wide`), 0.64 (`--falloff --core`), 0.98 (`--quick`).
 //!
+//! ## Pure ratio tracking at the default's RMS rate
+//!
+//! `taskset -c 1 target/release/examples/vdb_cloud --rays 1024` with `--core`,
+//! `--falloff` (with `--rate-sweep`), `--falloff --core` and nothing (1024 rays, not the
+//! 4096 of the table above, for time; one pinned run each on the shared machine). The
+//! default grid's ratio tracking (the model's rate: per quad at `k = 256` on the falloff
+//! clouds, per leaf at `k = 256` on the others) over: Mitsuba 3's global bound at `k = 1`
+//! (batched, scalar); the tree's bounds at `k = 1` (batched); the global bound and the
+//! tree's bounds each at its best [`Loosened`] `k` of 1 to 32 (batched, a quarter of the
+//! rays; always 32 or 16). And the limits of `variance x collisions` over the optimum.
+//!
+//! | cloud | / Global k 1 | / Tree k 1 | / Global best k | / Tree best k | limit: Global, Tree, RMS rate over the optimum |
+//! | --- | --- | --- | --- | --- | --- |
+//! | default | 5.63, 5.99 | 5.70 | 1.15 | 1.17 | 2.14, 2.14, 1.06 |
+//! | `--core` | 1.36, 1.38 | 6.06 | 0.96 | 1.24 | 2.15, 2.04, 1.06 |
+//! | `--falloff` | 2.58, 2.33 | 4.19 | 1.25 | 1.17 | 3.38, 2.43, 1.30 |
+//! | `--falloff --core` | 1.36, 1.34 | 4.67 | 1.09 | 1.32 | 3.38, 2.58, 1.31 |
+//!
+//! - The 3x over Mitsuba 3's global bound is reached on the default cloud (5.6 to 6.0),
+//!   not on the others (1.3 to 2.6): where the global bound is loose (the core's twenty
+//!   times the cloud's peak) it is already a rate far above most of the cloud, near its
+//!   own limit, and `k = 1` is its best `k` but for a factor 1.3.
+//! - Over the global bound at its best `k` the RMS rate gains 0.96 to 1.25, and nothing
+//!   could gain 3x: the limit of `variance x collisions` of the best rate there is, one in
+//!   proportion to the density, is only 2.1 to 3.4 times below the global bound's on these
+//!   rays (the density along them varies less than the bound's looseness suggests: the
+//!   core is crossed by few rays, whose `T^2` is tiny, and the mean variance is the other
+//!   rays'). The RMS rate comes within 1.06 to 1.31 of that optimum; what it loses on top
+//!   is mostly its walk (13 to 37 segments and 27 to 91 nodes a ray, 0.7 to 2.9 us an
+//!   estimate).
+//! - The model's factor is always the largest it has, 256 (640 to 780 collisions an
+//!   estimate): the efficiency rises with `k` until `k` times the RMS depth is well above
+//!   the fixed cost of an estimate (`C_E` = 48 collisions, fitted on these runs; at the
+//!   tree's 7 and `k <= 32` the model stopped at 32 and the RMS rate was 0.56 to 0.67 of
+//!   the global bound at its best `k`). On `--falloff` (`--rate-sweep`) the levels at
+//!   `k = 256` measured 1.51 (global RMS), 1.95 (regions), 2.03 (quads, the choice), 1.96
+//!   (leaves) e8, and each level rose from `k = 16` to 64 to 256.
+//! - The floor `r >= M / 16`: at the model's choice it never binds (the same variance with
+//!   the floor at 1/4, 1/16, 1/64 and none). At a coarse, low rate (regions, `k = 2`, the
+//!   first run of `--falloff --core --rate-sweep`, before the constants were fitted) the
+//!   sample variance's relative standard error was 0.026, 0.084, 0.204 and 0.204 with the
+//!   floor at 1/4, 1/16, 1/64 and none, the largest `|X|` 1.35, 6.99, 13.25 and 13.25, the
+//!   efficiency 2.6, 1.7, 0.89 and 1.3 e7: without a floor one dense voxel under a region's
+//!   rate decides the sample variance. 1/16 keeps the weights in `[-15, 1]`; 1/4 was
+//!   steadier still there, at no cost where the model's choice lies.
+//!
 //! What the figures say:
 //!
 //! - On the default cloud the refinement rule of [`VdbMajorantKind::Tree`] now finds that
@@ -104,8 +160,8 @@
 //!   against 8.7 and 5.1 to 5.2 with the core in the falloff cloud); on the falloff cloud
 //!   27 against 9.2 and 1.4 to 1.8. A tenfold gain needs a global bound some hundred
 //!   times the tree's along the rays.
-//! - Ratio tracking under the tree's bounds loses to the global bound wherever these
-//!   differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
+//! - (Before the RMS rate above, which the default now walks for ratio tracking.) Ratio
+//!   tracking under the tree's bounds loses to the global bound wherever these differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
 //!   the global rate, loose, is the better one at the trackers' `k = 1` (0.21 to 0.79).
 //!   At its best `k` each structure nears the limit `T^2 integral(mu^2 / M) integral(M)`
 //!   of `variance x collisions`, which a constant bound makes `L integral(mu^2)`; the

@@ -97,16 +97,28 @@ thread_local! {
 /// children only where a cost rule says the tighter bounds save more lookups than their
 /// extra segments cost (see [`VdbMajorantKind::Tree`]). Those bounds serve the trackers
 /// that sample free flights and the controls (delta, next-flight, residual ratio tracking,
-/// the marching estimators); ratio tracking and ratio-then-delta tracking
-/// ([`SegmentUse::Rate`]) sample at one global bound over the content instead: their
-/// variance falls as the rate rises (`exp(-2 tau + integral mu^2 / mubar)` per unit
-/// weight) while their cost grows with it, so the product tends to a constant and a loose
-/// rate is never much worse, while a tight one is (`T (1 - T)` at the density itself).
-/// Measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1 target/release/
-/// examples/vdb_cloud` with `--core`, `--falloff`, `--wide`, `--scale 3`): the global rate
-/// 1.0 to 4.8 times as efficient as the tree's bounds for ratio tracking, never less within
-/// the run's noise. [`with_majorants`](Self::with_majorants) chooses one kind for every use:
-/// a fixed grid (pbrt-v4's `64^3`), one global bound (Mitsuba 3's), or the tree itself.
+/// the marching estimators). Ratio-then-delta tracking and the clamped ratio tracking
+/// ([`SegmentUse::Rate`]) sample at one global bound over the content: their variance
+/// falls as the rate rises while their cost grows with it, so a loose rate is never much
+/// worse, while a tight one is (`T (1 - T)` at the density itself).
+///
+/// Pure ratio tracking ([`SegmentUse::AnyRate`]), unbiased at any positive rate, samples
+/// at a rate that need not bound: per node of one level (the content, the regions, the
+/// quads or the leaves), `max(k rms, M / 16)`, `rms` the node's RMS density from its
+/// voxels and `M` its bound, the level and `k` chosen by a cost model (see
+/// [`VdbRate`]; Cauchy–Schwarz puts the rate that minimises `variance x collisions` in
+/// proportion to the RMS density, not the maximum). Measured on the `512^3` clouds of
+/// `examples/vdb_cloud.rs` (`taskset -c 1 target/release/examples/vdb_cloud --rays 1024`
+/// with `--core`, `--falloff`, `--falloff --core` and nothing): 1.3 to 6.0 times as
+/// efficient per second as the global bound at `k = 1` (Mitsuba 3's), 3.6 to 6.1 times
+/// the tree's bounds, 0.96 to 1.25 times the global bound at its best
+/// [`Loosened`](crate::Loosened) `k`; the example's notes say why no rate can gain much
+/// more there. A grid whose content spans more than `32^3` regions (or with a hashed top)
+/// keeps the global bound for it. [`with_ratio_rate`](Self::with_ratio_rate) sets the
+/// rate, [`ratio_rate`](Self::ratio_rate) reports it, and
+/// [`with_majorants`](Self::with_majorants) chooses one kind for every use, this one
+/// included: a fixed grid (pbrt-v4's `64^3`), one global bound (Mitsuba 3's), or the tree
+/// itself.
 ///
 /// ```
 /// use nulltrack::{Medium, Ray, Vec3, VdbGrid};

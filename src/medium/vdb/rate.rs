@@ -46,7 +46,18 @@
 //! The efficiency `1 / (Var x cost)` rises with `k` towards the limit `1 / (T^2 (sum l_i
 //! rms_i)^2)`; the model takes, as [`VoxelGrid`](crate::VoxelGrid)'s does, the cheapest
 //! candidate within [`EFFICIENCY_SHARE`] of the best one, ties to the coarser level and
-//! the smaller `k`. The choice is a function of the voxels alone: deterministic.
+//! the smaller `k`. The choice is a function of the voxels alone: deterministic. Only
+//! grids whose content spans at most `32^3` regions are modelled (the regions are the
+//! top of the walk); wider ones, and hashed tops, keep the global bound as the rate.
+//!
+//! # Measured
+//!
+//! `examples/vdb_cloud.rs` (its notes have the table and the commands): on the `512^3`
+//! clouds the model chose `k = 256` per quad or per leaf, 1.3 to 6.0 times as efficient
+//! per second as the global bound at `k = 1`, 0.96 to 1.25 times the global bound at its
+//! best factor, within 1.06 to 1.31 of the optimum rate's limit of `variance x
+//! collisions`. At `k = 256` an estimate takes 640 to 780 collisions: the efficiency per
+//! second, not the time of one estimate, is what the model maximises.
 
 use super::VdbGrid;
 use super::majorants::{Hierarchy, LEAF, Node, region_nodes};
@@ -111,9 +122,15 @@ impl VdbRate {
     /// The rate's floor as a share of the node's bound: `r >= M / 16`, the weights in
     /// `[-15, 1]`.
     ///
-    /// Measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`--rate-floors`), ratio
-    /// tracking at the model's choice with the floor at `1/4`, `1/16`, `1/64` and none: see the
-    /// example's notes for the figures.
+    /// Measured on the `512^3` clouds of `examples/vdb_cloud.rs` (`taskset -c 1
+    /// target/release/examples/vdb_cloud --falloff --core --rays 1024 --rate-sweep`): at a
+    /// coarse, low rate (per region, `k = 2`) the relative standard error of the sample
+    /// variance was 0.026, 0.084, 0.204 and 0.204 with the floor at `1/4`, `1/16`, `1/64`
+    /// and none, the largest `|X|` 1.35, 6.99, 13.25 and 13.25: without a floor a few dense
+    /// voxels under a region's rate decide the sample variance. At the model's choices
+    /// (`k = 256`) the floor never binds (the same variance at every floor). `1/16` bounds
+    /// the weights at `-15` and leaves the model's coarse candidates their low rates; `1/4`
+    /// was steadier still at the coarse rate.
     pub const DEFAULT_MIN_SHARE: f32 = 1.0 / 16.0;
 }
 
