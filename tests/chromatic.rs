@@ -73,11 +73,16 @@ impl Est {
     ];
 
     /// Counts lookups above the shared majorant (the null-collision trackers; the power
-    /// series and ray marching need no bound and count none, as their monochrome forms).
+    /// series and ray marching need no bound and count none, as their monochrome forms, and
+    /// pure ratio tracking samples at a rate that need not bound, `SegmentUse::AnyRate`).
     fn counts_violations(self) -> bool {
         !matches!(
             self,
-            Est::UnbiasedMarching | Est::DebiasedMarching | Est::SeriesCmf | Est::SeriesCumulative
+            Est::UnbiasedMarching
+                | Est::DebiasedMarching
+                | Est::SeriesCmf
+                | Est::SeriesCumulative
+                | Est::Ratio
         )
     }
 
@@ -643,7 +648,7 @@ fn a_channel_above_the_sampling_rate_is_counted_never_silent() {
         for _ in 0..2000 {
             let e = est.run(&m, &ray, 1.0, &mut rng);
             assert_eq!(e.majorant_violations[..2], [0, 0], "{est:?}: {e:?}");
-            if est == Est::Ratio || est == Est::NextFlightRatio {
+            if est == Est::NextFlightRatio {
                 // Ratio weights stay non-zero in blue (1 - 3 = -2): every lookup is live.
                 assert_eq!(e.majorant_violations[2], e.lookups, "{est:?}: {e:?}");
             }
@@ -651,7 +656,13 @@ fn a_channel_above_the_sampling_rate_is_counted_never_silent() {
         }
         assert!(blue > 0, "{est:?}: no violation counted");
     }
-    // Ratio tracking stays unbiased in the violating channel (E[X] = T at any rate).
+    // Pure ratio tracking counts nothing there (its rate need not bound, SegmentUse::AnyRate)
+    // and stays unbiased in the channel above it (E[X] = T at any rate).
+    let mut rng = Pcg64::seed_from_u64(9);
+    for _ in 0..200 {
+        let e = Est::Ratio.run(&m, &ray, 1.0, &mut rng);
+        assert_eq!(e.majorant_violations, [0, 0, 0], "{e:?}");
+    }
     let family = Family::new("violating channel, ratio tracking", ALPHA, 3);
     let (acc, _) = channel_moments(Est::Ratio, &m, &ray, 1.0, 11);
     for (c, mu) in [0.5f64, 1.0, 3.0].into_iter().enumerate() {
