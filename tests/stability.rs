@@ -111,13 +111,14 @@ fn non_bounding_majorant_biases_delta_family_and_not_ratio_family() {
         ratio.estimates.iter().any(|e| e.value < 0.0),
         "negative weights expected"
     );
+    // Pure ratio tracking's rate need not bound (SegmentUse::AnyRate): a density above it
+    // is no violation, and none is counted.
     let violations: u64 = ratio
         .estimates
         .iter()
         .map(|e| e.majorant_violations as u64)
         .sum();
-    let lookups: u64 = ratio.estimates.iter().map(|e| e.lookups as u64).sum();
-    assert_eq!(violations, lookups);
+    assert_eq!(violations, 0);
 
     let nfr = sample(&NextFlightRatioTracking::default(), &m, &ray, 1.0, n, 4);
     assert_mean(&family, &nfr, exact, "next-flight ratio, k = 0.5");
