@@ -12,6 +12,7 @@
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --wide # rays at the whole box
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --falloff # the production-like cloud
 //! taskset -c 1 cargo run --release --example vdb_cloud -- --walk # the walks and bounds only
+//! taskset -c 1 cargo run --release --example vdb_cloud -- --rate-sweep # the ratio rate's floor, level, k
 //! ```
 //!
 //! The clouds: by default the union of five balls whose surface two octaves of noise
@@ -47,8 +48,17 @@
 //! 4. the efficiency `1 / (variance x time)` of delta and ratio tracking with the tree's
 //!    majorants ([`VdbMajorantKind::Tree`]), pbrt-v4's `64^3` grid and Mitsuba 3's global
 //!    bound, and the tree's ratio to the other two;
-//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1, 2, 4, 8; a quarter of
-//!    the rays but with `--quick`, batched): each structure at its best rate.
+//! 5. ratio tracking at `k` times each bound ([`Loosened`], `k` of 1 to 32; a quarter of
+//!    the rays but with `--quick`, batched): each structure at its best rate, and the
+//!    default grid's pure ratio tracking at its own rate (`SegmentUse::AnyRate`, a rate per
+//!    node of `max(k rms, M / 16)` chosen by [`VdbGrid`]'s cost model) on the same rays;
+//!    with `--rate-sweep`, that rate's floor (the relative standard error of the sample
+//!    variance, the largest `|X|`) and its level and `k` around the model's choice.
+//!
+//! Item 2 also prints the limit, as the rate grows by a factor, of ratio tracking's
+//! `variance x collisions` for each rate's shape `r`, the mean over the rays of
+//! `T^2 integral(mu^2 / r) integral(r)`, against its optimum `T^2 tau^2` (a rate in
+//! proportion to the density).
 //!
 //! `--scale K` multiplies every density by `K` (the default cloud has `K = 1`): how the
 //! comparison of the bounds moves with the cloud's optical thickness.
@@ -84,6 +94,52 @@
 //! (`--wide`), 1.08 (`--scale 3`), 0.57 (`--core`), 0.87 (`--falloff`), 1.21
 //! (`--falloff --wide`), 0.64 (`--falloff --core`), 0.98 (`--quick`).
 //!
+//! ## Pure ratio tracking at the default's RMS rate
+//!
+//! `taskset -c 1 target/release/examples/vdb_cloud --rays 1024` with `--core`,
+//! `--falloff` (with `--rate-sweep`), `--falloff --core` and nothing (1024 rays, not the
+//! 4096 of the table above, for time; one pinned run each on the shared machine). The
+//! default grid's ratio tracking (the model's rate: per quad at `k = 256` on the falloff
+//! clouds, per leaf at `k = 256` on the others) over: Mitsuba 3's global bound at `k = 1`
+//! (batched, scalar); the tree's bounds at `k = 1` (batched); the global bound and the
+//! tree's bounds each at its best [`Loosened`] `k` of 1 to 32 (batched, a quarter of the
+//! rays; always 32 or 16). And the limits of `variance x collisions` over the optimum.
+//!
+//! | cloud | / Global k 1 | / Tree k 1 | / Global best k | / Tree best k | limit: Global, Tree, RMS rate over the optimum |
+//! | --- | --- | --- | --- | --- | --- |
+//! | default | 5.63, 5.99 | 5.70 | 1.15 | 1.17 | 2.14, 2.14, 1.06 |
+//! | `--core` | 1.36, 1.38 | 6.06 | 0.96 | 1.24 | 2.15, 2.04, 1.06 |
+//! | `--falloff` | 2.58, 2.33 | 4.19 | 1.25 | 1.17 | 3.38, 2.43, 1.30 |
+//! | `--falloff --core` | 1.36, 1.34 | 4.67 | 1.09 | 1.32 | 3.38, 2.58, 1.31 |
+//!
+//! - The 3x over Mitsuba 3's global bound is reached on the default cloud (5.6 to 6.0),
+//!   not on the others (1.3 to 2.6): where the global bound is loose (the core's twenty
+//!   times the cloud's peak) it is already a rate far above most of the cloud, near its
+//!   own limit, and `k = 1` is its best `k` but for a factor 1.3.
+//! - Over the global bound at its best `k` the RMS rate gains 0.96 to 1.25, and nothing
+//!   could gain 3x: the limit of `variance x collisions` of the best rate there is, one in
+//!   proportion to the density, is only 2.1 to 3.4 times below the global bound's on these
+//!   rays (the density along them varies less than the bound's looseness suggests: the
+//!   core is crossed by few rays, whose `T^2` is tiny, and the mean variance is the other
+//!   rays'). The RMS rate comes within 1.06 to 1.31 of that optimum; what it loses on top
+//!   is mostly its walk (13 to 37 segments and 27 to 91 nodes a ray, 0.7 to 2.9 us an
+//!   estimate).
+//! - The model's factor is always the largest it has, 256 (640 to 780 collisions an
+//!   estimate): the efficiency rises with `k` until `k` times the RMS depth is well above
+//!   the fixed cost of an estimate (`C_E` = 48 collisions, fitted on these runs; at the
+//!   tree's 7 and `k <= 32` the model stopped at 32 and the RMS rate was 0.56 to 0.67 of
+//!   the global bound at its best `k`). On `--falloff` (`--rate-sweep`) the levels at
+//!   `k = 256` measured 1.51 (global RMS), 1.95 (regions), 2.03 (quads, the choice), 1.96
+//!   (leaves) e8, and each level rose from `k = 16` to 64 to 256.
+//! - The floor `r >= M / 16`: at the model's choice it never binds (the same variance with
+//!   the floor at 1/4, 1/16, 1/64 and none). At a coarse, low rate (regions, `k = 2`, the
+//!   first run of `--falloff --core --rate-sweep`, before the constants were fitted) the
+//!   sample variance's relative standard error was 0.026, 0.084, 0.204 and 0.204 with the
+//!   floor at 1/4, 1/16, 1/64 and none, the largest `|X|` 1.35, 6.99, 13.25 and 13.25, the
+//!   efficiency 2.6, 1.7, 0.89 and 1.3 e7: without a floor one dense voxel under a region's
+//!   rate decides the sample variance. 1/16 keeps the weights in `[-15, 1]`; 1/4 was
+//!   steadier still there, at no cost where the model's choice lies.
+//!
 //! What the figures say:
 //!
 //! - On the default cloud the refinement rule of [`VdbMajorantKind::Tree`] now finds that
@@ -104,8 +160,8 @@
 //!   against 8.7 and 5.1 to 5.2 with the core in the falloff cloud); on the falloff cloud
 //!   27 against 9.2 and 1.4 to 1.8. A tenfold gain needs a global bound some hundred
 //!   times the tree's along the rays.
-//! - Ratio tracking under the tree's bounds loses to the global bound wherever these
-//!   differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
+//! - (Before the RMS rate above, which the default now walks for ratio tracking.) Ratio
+//!   tracking under the tree's bounds loses to the global bound wherever these differ: its variance `exp(integral mu^2 / rate) - 1` falls as the rate rises, and
 //!   the global rate, loose, is the better one at the trackers' `k = 1` (0.21 to 0.79).
 //!   At its best `k` each structure nears the limit `T^2 integral(mu^2 / M) integral(M)`
 //!   of `variance x collisions`, which a constant bound makes `L integral(mu^2)`; the
@@ -142,12 +198,12 @@
 //! cell centre, so its box starts half a voxel lower. The cloud is 0 near the box's faces,
 //! where the two conventions differ.
 
-use nulltrack::medium::VdbMajorantKind;
+use nulltrack::medium::{VdbMajorantKind, VdbRate, VdbRateLevel};
 use nulltrack::simd::Vec3x16;
 use nulltrack::simd::fearless_simd::{self, Level, Simd, SimdMask, f32x16, mask32x16};
 use nulltrack::{
     Aabb, DeltaTracking, Estimate, Loosened, MajorantSegment, Medium, RatioTracking, Ray,
-    TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
+    SegmentUse, TransmittanceEstimator, VdbGrid, Vec3, VoxelGrid, batch,
 };
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
@@ -372,6 +428,11 @@ fn wavefront(rays: usize, reps: usize, aim: f32) -> (Vec<Ray>, Vec<f32>) {
 struct Run {
     seconds: f64,
     variance: f64,
+    /// The relative standard error of `variance` (from each ray's fourth central moment):
+    /// how stable the sample variance is.
+    variance_rse: f64,
+    /// The largest `|estimate|`.
+    max_abs: f64,
     collisions: u64,
     estimates: usize,
 }
@@ -399,12 +460,12 @@ fn cpu_seconds() -> f64 {
         * 1e-9
 }
 
-/// The mean number of majorant segments of the rays (each walked to its end).
-fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize) -> f64 {
+/// The mean number of majorant segments for `use_` of the rays (each walked to its end).
+fn segments<M: Medium>(m: &M, rays: &[Ray], reps: usize, use_: SegmentUse) -> f64 {
     let n = rays.len() / reps;
     rays.iter()
         .step_by(reps)
-        .map(|r| m.majorants(r, f32::INFINITY).count())
+        .map(|r| m.majorants_for(r, f32::INFINITY, use_).count())
         .sum::<usize>() as f64
         / n as f64
 }
@@ -479,19 +540,19 @@ fn per_call(mut work: impl FnMut()) -> f64 {
     best
 }
 
-/// The walk alone: CPU nanoseconds per ray to take every segment, nodes the DDA visits per
-/// ray and segments per ray, over the distinct rays.
-fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize) -> (f64, f64, f64) {
+/// The walk alone: CPU nanoseconds per ray to take every segment for `use_`, nodes the DDA
+/// visits per ray and segments per ray, over the distinct rays.
+fn walk_cost(g: &VdbGrid, rays: &[Ray], reps: usize, use_: SegmentUse) -> (f64, f64, f64) {
     let distinct: Vec<Ray> = rays.iter().step_by(reps).copied().collect();
     let (mut nodes, mut segs) = (0u64, 0u64);
     for r in &distinct {
-        let mut w = g.majorants(r, f32::INFINITY);
+        let mut w = g.majorants_for(r, f32::INFINITY, use_);
         segs += w.by_ref().count() as u64;
         nodes += w.__nodes_visited() as u64;
     }
     let seconds = per_call(|| {
         for r in &distinct {
-            for s in g.majorants(black_box(r), f32::INFINITY) {
+            for s in g.majorants_for(black_box(r), f32::INFINITY, use_) {
                 black_box(s);
             }
         }
@@ -602,17 +663,32 @@ fn run<E: TransmittanceEstimator, M: Medium>(
         "estimates that are not clean or saw a majorant violation"
     );
     let mut variance = 0.0;
+    // The variance of the mean of the rays' sample variances: per ray `(m4 - s^4) / reps`.
+    let mut spread = 0.0;
     for group in last.chunks(reps) {
         let mean = group.iter().map(|x| x.value as f64).sum::<f64>() / reps as f64;
-        variance += group
+        let s2 = group
             .iter()
             .map(|x| (x.value as f64 - mean).powi(2))
             .sum::<f64>()
             / (reps - 1) as f64;
+        let m4 = group
+            .iter()
+            .map(|x| (x.value as f64 - mean).powi(4))
+            .sum::<f64>()
+            / reps as f64;
+        variance += s2;
+        spread += (m4 - s2 * s2).max(0.0) / reps as f64;
     }
+    let rays = (last.len() / reps) as f64;
     Run {
         seconds: best,
-        variance: variance / (last.len() / reps) as f64,
+        variance: variance / rays,
+        variance_rse: spread.sqrt() / variance,
+        max_abs: last
+            .iter()
+            .map(|x| (x.value as f64).abs())
+            .fold(0.0, f64::max),
         collisions: last.iter().map(|x| x.collisions as u64).sum(),
         estimates: last.len(),
     }
@@ -625,6 +701,7 @@ fn main() {
     let wide = std::env::args().any(|a| a == "--wide");
     let walk_only = std::env::args().any(|a| a == "--walk");
     let falloff = std::env::args().any(|a| a == "--falloff");
+    let rate_sweep = std::env::args().any(|a| a == "--rate-sweep");
     let args: Vec<String> = std::env::args().collect();
     let scale: f64 = match args.iter().position(|a| a == "--scale") {
         Some(i) => args
@@ -731,10 +808,18 @@ fn main() {
 
     println!("\ncosts: the walk alone (every segment of the distinct rays) and lookups alone");
     for (kind, g, _) in &kinds {
-        let (ns, nodes, segs) = walk_cost(g, &rays, reps);
+        let (ns, nodes, segs) = walk_cost(g, &rays, reps, SegmentUse::Bound);
         println!(
             "  walk {:<9} {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node",
             format!("{kind:?}"),
+            ns / nodes.max(1.0)
+        );
+    }
+    let chosen = tree.ratio_rate();
+    {
+        let (ns, nodes, segs) = walk_cost(&tree, &rays, reps, SegmentUse::AnyRate);
+        println!(
+            "  walk AnyRate   {ns:7.1} ns/ray  {nodes:6.1} nodes visited/ray  {segs:5.1} segments/ray  {:5.1} ns/node  (the default's ratio-tracking rate, {chosen:?})",
             ns / nodes.max(1.0)
         );
     }
@@ -761,6 +846,70 @@ fn main() {
             "  bound {:<9} majorant optical depth {bound:7.2} per ray, {:.2} x the exact {exact:.2}",
             format!("{kind:?}"),
             bound / exact
+        );
+    }
+    {
+        let rate: f64 = rays
+            .iter()
+            .step_by(reps)
+            .map(|r| {
+                tree.majorants_for(r, f32::INFINITY, SegmentUse::AnyRate)
+                    .map(|s| s.majorant as f64 * (s.t_max - s.t_min) as f64)
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (rays.len() / reps) as f64;
+        println!(
+            "  rate  AnyRate   optical depth {rate:7.2} per ray, {:.2} x the exact (the default's ratio-tracking rate)",
+            rate / exact
+        );
+        // The limit of ratio tracking's variance x collisions as the rate grows by a factor
+        // k: `T^2 integral(mu^2 / r) integral(r)` for the rate's shape `r`, whatever k; its
+        // optimum, a rate in proportion to the density, `T^2 tau^2`. Over the distinct rays,
+        // midpoints half a voxel apart.
+        let step = 0.5 * h as f32;
+        let limit = |segs: Vec<MajorantSegment>, ray: &Ray| {
+            let (mut i, mut r) = (0.0f64, 0.0f64);
+            for s in segs {
+                let len = s.t_max - s.t_min;
+                let n = (len / step).ceil().max(1.0) as usize;
+                let dt = len / n as f32;
+                r += s.majorant as f64 * len as f64;
+                for j in 0..n {
+                    let mu = tree.density(ray.at(s.t_min + (j as f32 + 0.5) * dt)) as f64;
+                    i += mu * mu / s.majorant as f64 * dt as f64;
+                }
+            }
+            i * r
+        };
+        let (mut opt, mut glob, mut bounds, mut rms) = (0.0, 0.0, 0.0, 0.0);
+        for ray in rays.iter().step_by(reps) {
+            let tau = tree.optical_depth(ray, f32::INFINITY).unwrap();
+            let t2 = (-2.0 * tau).exp();
+            opt += t2 * tau * tau;
+            let global = by_kind(VdbMajorantKind::Global);
+            glob += t2 * limit(global.majorants(ray, f32::INFINITY).collect(), ray);
+            let tree_bounds = by_kind(VdbMajorantKind::Tree);
+            bounds += t2 * limit(tree_bounds.majorants(ray, f32::INFINITY).collect(), ray);
+            let walked = tree.majorants_for(ray, f32::INFINITY, SegmentUse::AnyRate);
+            rms += t2 * limit(walked.collect(), ray);
+        }
+        let distinct = (rays.len() / reps) as f64;
+        let (opt, glob, bounds, rms) = (
+            opt / distinct,
+            glob / distinct,
+            bounds / distinct,
+            rms / distinct,
+        );
+        println!(
+            "  limit of ratio tracking's variance x collisions, mean over the rays: optimum (rate in proportion to the density) {:.4}; global bound {:.4} ({:.2} x); tree bounds {:.4} ({:.2} x); the default's RMS rate {:.4} ({:.2} x)",
+            opt,
+            glob,
+            glob / opt,
+            bounds,
+            bounds / opt,
+            rms,
+            rms / opt
         );
     }
     if walk_only {
@@ -912,7 +1061,7 @@ fn main() {
                     r.variance,
                     r.seconds * 1e9 / r.estimates as f64,
                     r.collisions as f64 / r.estimates as f64,
-                    segments(g, &rays, reps),
+                    segments(g, &rays, reps, SegmentUse::Bound),
                     r.efficiency()
                 );
                 eff.push(r.efficiency());
@@ -923,6 +1072,27 @@ fn main() {
                 eff[0] / eff[2],
                 if est == "delta" { 10 } else { 3 }
             );
+            if est == "ratio" {
+                // The default grid: pure ratio tracking at its RMS rate (SegmentUse::AnyRate).
+                let r = run(&ratio, &tree, &rays, &t_max, reps, scalar);
+                println!(
+                    "  ratio {name:<7} {:<9} variance {:.5} (rse {:.3}, max |X| {:.2})  {:7.1} ns/estimate  {:5.2} collisions/estimate  {:6.1} segments/ray  efficiency {:.3e}",
+                    "default",
+                    r.variance,
+                    r.variance_rse,
+                    r.max_abs,
+                    r.seconds * 1e9 / r.estimates as f64,
+                    r.collisions as f64 / r.estimates as f64,
+                    segments(&tree, &rays, reps, SegmentUse::AnyRate),
+                    r.efficiency()
+                );
+                println!(
+                    "  ratio {name:<7} default (RMS rate) / Global k 1 = {:.2} (target >= 3), / Tree k 1 = {:.2}, / Grid(64) = {:.2}",
+                    r.efficiency() / eff[2],
+                    r.efficiency() / eff[0],
+                    r.efficiency() / eff[1]
+                );
+            }
         }
     }
 
@@ -941,7 +1111,7 @@ fn main() {
     for kind in [VdbMajorantKind::Tree, VdbMajorantKind::Global] {
         let g = by_kind(kind);
         let mut top = (0.0f64, 0.0f32);
-        for k in [1.0f32, 2.0, 4.0, 8.0] {
+        for k in [1.0f32, 2.0, 4.0, 8.0, 16.0, 32.0] {
             let m = Loosened::new(g, k).unwrap();
             let r = run(&ratio, &m, few, few_t, reps, false);
             println!(
@@ -964,4 +1134,84 @@ fn main() {
         best[1].1,
         best[0].0 / best[1].0
     );
+    let r = run(&ratio, &tree, few, few_t, reps, false);
+    println!(
+        "  ratio default   variance {:.5} (rse {:.3}, max |X| {:.2})  {:7.1} ns/estimate  {:6.2} collisions/estimate  efficiency {:.3e}  ({chosen:?})",
+        r.variance,
+        r.variance_rse,
+        r.max_abs,
+        r.seconds * 1e9 / r.estimates as f64,
+        r.collisions as f64 / r.estimates as f64,
+        r.efficiency()
+    );
+    println!(
+        "  ratio default (RMS rate) / Global at its best k = {:.2} (target >= 3), / Tree at its best k = {:.2}",
+        r.efficiency() / best[1].0,
+        r.efficiency() / best[0].0
+    );
+
+    // With --rate-sweep: the rate's floor and its level and factor, around the model's
+    // choice, on the same rays: what the floor does to the sample variance's stability
+    // (its relative standard error) and the efficiency, and how far the model's choice is
+    // from the best of the candidates.
+    if !rate_sweep {
+        return;
+    }
+    let Some(chosen) = chosen else {
+        println!("  (no per-node rate on this grid)");
+        return;
+    };
+    println!("\nthe ratio-tracking rate around the model's choice {chosen:?}, batched");
+    // The floor at the choice, and at a coarse, low rate where nodes' spikes are far above it.
+    let coarse = VdbRate {
+        level: VdbRateLevel::Region,
+        k: 2.0,
+        ..chosen
+    };
+    for base in [chosen, coarse] {
+        for share in [0.25f32, 1.0 / 16.0, 1.0 / 64.0, 0.0] {
+            let g = tree
+                .clone()
+                .with_ratio_rate(VdbRate {
+                    min_share: share,
+                    ..base
+                })
+                .unwrap();
+            let r = run(&ratio, &g, few, few_t, reps, false);
+            println!(
+                "  {:<7} k {:<2} floor {share:<8.5} variance {:.5} (rse {:.3}, max |X| {:8.2})  {:6.2} collisions/estimate  efficiency {:.3e}",
+                format!("{:?}", base.level),
+                base.k,
+                r.variance,
+                r.variance_rse,
+                r.max_abs,
+                r.collisions as f64 / r.estimates as f64,
+                r.efficiency()
+            );
+        }
+    }
+    for level in [
+        VdbRateLevel::Global,
+        VdbRateLevel::Region,
+        VdbRateLevel::Quad,
+        VdbRateLevel::Leaf,
+    ] {
+        for k in [16.0f32, 64.0, 256.0] {
+            let g = tree
+                .clone()
+                .with_ratio_rate(VdbRate { level, k, ..chosen })
+                .unwrap();
+            let r = run(&ratio, &g, few, few_t, reps, false);
+            println!(
+                "  {:<7} k {k:<2} variance {:.5} (rse {:.3})  {:7.1} ns/estimate  {:6.2} collisions/estimate  {:6.1} segments/ray  efficiency {:.3e}",
+                format!("{level:?}"),
+                r.variance,
+                r.variance_rse,
+                r.seconds * 1e9 / r.estimates as f64,
+                r.collisions as f64 / r.estimates as f64,
+                segments(&g, few, reps, SegmentUse::AnyRate),
+                r.efficiency()
+            );
+        }
+    }
 }
